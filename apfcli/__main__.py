@@ -1,0 +1,5 @@
+"""`python -m apfcli` runs the apf command line."""
+
+from apfcli.cli import main
+
+main()

@@ -1,0 +1,1 @@
+"""Data shipped inside the package: the bundled showcase scenario that `apf run` uses with no argument."""

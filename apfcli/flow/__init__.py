@@ -1,0 +1,13 @@
+"""Potential-flow mathematics of the `potential-flow` planner (paper 000; ALGORITHMS.md §2, §6.3, §6.9).
+
+:mod:`apfcli.flow.elements` holds the paper's elements (sink, circle theorem, doublets, Zhukovsky ellipses,
+corrections, vortices, the weighted superposition of §2.8) as vectorized functions of complex positions;
+:mod:`apfcli.flow.panels` the `panels` obstacle model (source panels, one vortex per body, compensating
+source).  Both return conjugate complex velocities ``c = u - iv`` (ALGORITHMS §0).  Importing this package
+loads numpy only.
+"""
+
+from apfcli.flow.elements import Ellipse, FlowObstacles, fit_ellipse, superposed_velocity
+from apfcli.flow.panels import Boundary, PanelModel
+
+__all__ = ["Boundary", "Ellipse", "FlowObstacles", "PanelModel", "fit_ellipse", "superposed_velocity"]

@@ -1,0 +1,588 @@
+"""The `panels` obstacle model of the `potential-flow` planner (ALGORITHMS §6.3 and §6.9; beyond the paper).
+
+Free space is a polygon: an outer boundary (the workspace box shrunk by the inflation, with obstacles that
+touch a wall fused into it) minus holes (the free bodies).  The field is
+
+    c(z) = sink(z_e) + source(z_s) + Σ_k Gamma_k vortex_k(z) + Σ_p sigma_p panel_p(z)
+
+with constant-strength **source** panels on every boundary, **one point vortex inside each free body** (the
+body's circulation, §2.7), and a **compensating source** of the sink's strength at ``z_s`` (the robot's
+position at the start of a leg), so that the sink's flux has somewhere to come from in the closed box and
+every streamline leaving the robot ends at the sink or at a saddle.  The strengths ``sigma`` make the normal
+velocity zero at every panel's midpoint (its control point).  Conventions are those of ALGORITHMS §0 and
+:mod:`apfcli.flow.elements`: conjugate velocities ``c = u - iv``, ``Gamma > 0`` clockwise, 2*pi absorbed, so a
+panel of strength ``sigma`` (per unit length) is the integral of point sources ``sigma ds / (z - ζ)``.
+
+The linear system depends only on the geometry, so it is assembled and LU-factored once
+(:class:`PanelModel`); each body's unit-circulation solution is one back-substitution done at construction
+(it does not depend on the target); each target costs one more back-substitution
+(:meth:`PanelModel.set_target`), and a change of circulation is a ``(P, B)`` matrix-vector product, never a
+new solve.
+
+Inside a closed outer boundary the interior Neumann problem has a one-dimensional null space (the outer
+boundary's equilibrium density, whose field vanishes inside): the constraint ``Σ sigma_p l_p = 0`` removes it
+and one slack unknown ``s``, a uniform normal velocity through the outer boundary, absorbs the
+discretisation's small violation of flux compatibility.  ``|s|`` is a consistency check
+(:attr:`PanelModel.slack`).
+
+numpy only at import; scipy and shapely are imported inside the functions that use them (start-up time).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+if TYPE_CHECKING:  # pragma: no cover
+    from shapely.geometry.base import BaseGeometry
+
+ComplexArray = NDArray[np.complex128]
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    "Boundary",
+    "PanelModel",
+    "boundaries_from_polygon",
+    "chord_sag",
+    "free_space",
+    "refine_ring",
+    "round_concave_corners",
+    "suggest_circulations",
+]
+
+#: Elements of the (points x panels) work arrays per chunk; about five float arrays of this size live at once.
+CHUNK_ELEMENTS = 1 << 18
+
+
+@dataclass(frozen=True)
+class Boundary:
+    """One closed boundary of the free space: ``coords`` is a ``(K, 2)`` ring (closing point optional).
+
+    ``outer=True`` for the outer boundary (fluid inside), ``False`` for a hole (a free body, fluid outside).
+    Orientation does not matter: :class:`PanelModel` orients rings so that the fluid is on the left.
+    ``vortex_point`` places the body's vortex (holes only); by default the hole's pole of inaccessibility, the
+    interior point farthest from its boundary, so the vortex's own velocity is smallest on the panels.
+    """
+
+    coords: FloatArray
+    outer: bool = False
+    vortex_point: complex | None = None
+
+
+def _ring(coords: ArrayLike) -> FloatArray:
+    """``(K, 2)`` ring without its closing point and without repeated consecutive vertices."""
+    ring = np.asarray(coords, dtype=np.float64).reshape(-1, 2)
+    if len(ring) > 1 and np.all(ring[0] == ring[-1]):
+        ring = ring[:-1]
+    keep = np.any(ring != np.roll(ring, 1, axis=0), axis=1)
+    ring = ring[keep]
+    if len(ring) < 3:
+        raise ValueError("a boundary ring needs at least 3 distinct vertices")
+    return ring
+
+
+def _signed_area(ring: FloatArray) -> float:
+    x, y = ring[:, 0], ring[:, 1]
+    return 0.5 * float(np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y))
+
+
+def refine_ring(coords: ArrayLike, panel_length: float) -> FloatArray:
+    """Vertices of the ring with every edge split into ``ceil(length / panel_length)`` equal panels (§6.9).
+
+    The polygon is unchanged (new vertices lie on the edges); returns ``(P, 2)``, not closed, same
+    orientation as the input.
+    """
+    if panel_length <= 0.0:
+        raise ValueError("panel_length must be > 0")
+    ring = _ring(coords)
+    start = ring
+    end = np.roll(ring, -1, axis=0)
+    edge_length = np.hypot(*(end - start).T)
+    pieces = np.maximum(1, np.ceil(edge_length / panel_length - 1e-9)).astype(np.int64)
+    edge = np.repeat(np.arange(len(ring)), pieces)
+    # fraction along the edge of each new vertex: 0, 1/n, ..., (n-1)/n for an edge cut into n pieces
+    first = np.cumsum(pieces) - pieces
+    fraction = (np.arange(int(pieces.sum())) - first[edge]) / pieces[edge]
+    return start[edge] + fraction[:, None] * (end[edge] - start[edge])
+
+
+def chord_sag(panel_length: float, radius: float) -> float:
+    """Depth ``h^2 / (8 rho)`` by which a straight panel of length h cuts inside an arc of radius rho (§6.9).
+
+    Add it to the inflation so that panels approximating convex arcs of the inflated obstacles stay outside
+    the true inflated shape.
+    """
+    return panel_length**2 / (8.0 * radius)
+
+
+class PanelModel:
+    """Source panels + one vortex per free body + sink + compensating source (ALGORITHMS §6.3, §6.9).
+
+    Parameters
+    ----------
+    boundaries:
+        The free space's boundaries: at most one with ``outer=True`` (none: unbounded fluid around the holes,
+        where no compensating source and no slack are needed).
+    panel_length:
+        Largest panel length ``h``; every edge is cut into equal panels no longer than that.
+
+    After construction, call :meth:`set_target` (one back-substitution), then :meth:`conjugate_velocity`.
+    """
+
+    def __init__(self, boundaries: Sequence[Boundary], panel_length: float) -> None:
+        outer = [b for b in boundaries if b.outer]
+        if len(outer) > 1:
+            raise ValueError("a free-space component has at most one outer boundary")
+        self.panel_length = float(panel_length)
+        self.has_outer = bool(outer)
+
+        rings: list[FloatArray] = []
+        owner: list[FloatArray] = []
+        vortex_points: list[complex] = []
+        self.body_rings: list[FloatArray] = []
+        self.outer_ring: FloatArray | None = None
+        for index, boundary in enumerate(boundaries):
+            ring = _ring(boundary.coords)
+            area = _signed_area(ring)
+            if area == 0.0:
+                raise ValueError("a boundary ring has zero area")
+            # fluid on the left of every panel: the outer ring counter-clockwise, holes clockwise
+            if (area > 0.0) != boundary.outer:
+                ring = ring[::-1]
+            if boundary.outer:
+                self.outer_ring = ring
+            else:
+                self.body_rings.append(ring)
+                vortex_points.append(
+                    complex(boundary.vortex_point) if boundary.vortex_point is not None else _pole(ring)
+                )
+            vertices = refine_ring(ring, panel_length)
+            rings.append(vertices)
+            owner.append(np.full(len(vertices), index))
+
+        start = np.concatenate(rings)
+        end = np.concatenate([np.roll(v, -1, axis=0) for v in rings])
+        self.boundary_index = np.concatenate(owner).astype(np.int64)
+        self.is_outer = np.array([boundaries[i].outer for i in self.boundary_index], dtype=bool)
+        self.z1: ComplexArray = start[:, 0] + 1j * start[:, 1]
+        self.z2: ComplexArray = end[:, 0] + 1j * end[:, 1]
+        delta = self.z2 - self.z1
+        self.lengths: FloatArray = np.abs(delta)
+        self.tangents: ComplexArray = delta / self.lengths
+        self.normals: ComplexArray = 1j * self.tangents  # left normal = into the fluid
+        self.control_points: ComplexArray = 0.5 * (self.z1 + self.z2)
+        self.vortex_points: ComplexArray = np.array(vortex_points, dtype=np.complex128)
+
+        self._factor = self._factorize()
+        # unit-circulation solutions: target-independent, so solved once here (one back-substitution each)
+        vortex_rhs = -self._normal_velocity_of(
+            lambda z: 1j / (z[:, None] - self.vortex_points[None, :]), self.n_bodies
+        )
+        self._circulation_solutions = self._solve(vortex_rhs)  # (P + slack, B)
+        self._target_solution: FloatArray | None = None
+        self.target: complex | None = None
+        self.sink_strength = 0.0
+        self.source_point: complex | None = None
+        self._coefficient_cache: tuple[tuple[float, ...], FloatArray] | None = None
+
+    # --------------------------------------------------------------------------------------------------------
+    # sizes
+    # --------------------------------------------------------------------------------------------------------
+
+    @property
+    def n_panels(self) -> int:
+        return int(self.z1.shape[0])
+
+    @property
+    def n_bodies(self) -> int:
+        return int(self.vortex_points.shape[0])
+
+    @property
+    def n_unknowns(self) -> int:
+        return self.n_panels + int(self.has_outer)
+
+    # --------------------------------------------------------------------------------------------------------
+    # assembly and solve
+    # --------------------------------------------------------------------------------------------------------
+
+    def influence_matrix(self) -> FloatArray:
+        """The ``(P+1, P+1)`` system (``(P, P)`` without an outer boundary) of §6.9, assembled vectorized.
+
+        Row ``i < P``: normal velocity at control point ``i`` due to unit-strength panels (analytic constant-
+        source panel, :meth:`_panel_terms`), plus the slack column (1 on outer-boundary rows).  The diagonal
+        is the fluid-side limit ``pi`` (half the jump ``2 pi sigma`` of a source sheet's normal velocity).
+        Last row: ``Σ sigma_p l_p = 0``.  Rows are built in chunks so memory stays ``O(P * chunk)`` beyond
+        the matrix.
+        """
+        n, size = self.n_panels, self.n_unknowns
+        matrix = np.zeros((size, size))
+        nx, ny = self.normals.real, self.normals.imag
+        tx, ty = self.tangents.real, self.tangents.imag
+        rows = max(1, CHUNK_ELEMENTS // max(n, 1))
+        for lo in range(0, n, rows):
+            hi = min(n, lo + rows)
+            log_ratio, angle = self._panel_terms(self.control_points[lo:hi])
+            # Re(n_i conj(t_j) (ln|d1/d2| + i angle)) with conj(t) the panel's e^{-i theta}
+            dot = nx[lo:hi, None] * tx[None, :] + ny[lo:hi, None] * ty[None, :]
+            cross = ny[lo:hi, None] * tx[None, :] - nx[lo:hi, None] * ty[None, :]
+            block = dot * log_ratio - cross * angle
+            block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi
+            matrix[lo:hi, :n] = block
+        if self.has_outer:
+            matrix[:n, n] = self.is_outer
+            matrix[n, :n] = self.lengths
+        return matrix
+
+    def _factorize(self) -> Any:
+        from scipy.linalg import lu_factor
+
+        return lu_factor(self.influence_matrix(), overwrite_a=True, check_finite=False)
+
+    def _solve(self, rhs: FloatArray) -> FloatArray:
+        from scipy.linalg import lu_solve
+
+        return lu_solve(self._factor, rhs, check_finite=False)
+
+    def _normal_velocity_of(self, element: Any, columns: int) -> FloatArray:
+        """``(P + slack, columns)`` normal velocities ``Re(c n)`` of point elements at the control points."""
+        out = np.zeros((self.n_unknowns, columns))
+        if columns:
+            out[: self.n_panels] = np.real(element(self.control_points) * self.normals[:, None])
+        return out
+
+    def _panel_terms(self, z: ComplexArray) -> tuple[FloatArray, FloatArray]:
+        """``ln|(z - z1)/(z - z2)|`` and ``arg((z - z1)/(z - z2))`` for points ``z`` (n,) against all panels.
+
+        A unit constant-source panel from ``z1`` to ``z2`` has ``c(z) = e^{-i theta} ln((z - z1)/(z - z2))``,
+        the integral of ``ds/(z - ζ(s))``.  The principal log of the ratio has its cut exactly on the panel,
+        so real arithmetic (``atan2`` of cross and dot products) gives the same branch without complex logs,
+        which are several times slower.
+        """
+        x = z.real[:, None]
+        y = z.imag[:, None]
+        ax = x - self.z1.real
+        ay = y - self.z1.imag
+        bx = x - self.z2.real
+        by = y - self.z2.imag
+        angle = np.arctan2(ay * bx - ax * by, ax * bx + ay * by)
+        log_ratio = 0.5 * (np.log(ax * ax + ay * ay) - np.log(bx * bx + by * by))
+        return log_ratio, angle
+
+    # --------------------------------------------------------------------------------------------------------
+    # targets and circulation
+    # --------------------------------------------------------------------------------------------------------
+
+    def set_target(self, z_e: complex, q_e: float = 1.0, z_source: complex | None = None) -> None:
+        """Sink of strength ``q_e`` at the target ``z_e`` and the compensating source (one back-substitution).
+
+        ``z_source`` is the compensating source of the same strength (§6.9 "Walls"): the robot's position at
+        the start of the leg.  ``None`` leaves the sink's flux to the slack, i.e. a uniform inflow through
+        the outer boundary (the variant §6.9 found failing in cavities; exact for unbounded fluid without an
+        outer boundary).  Both points must lie in the fluid.
+        """
+        self.target = complex(z_e)
+        self.sink_strength = float(q_e)
+        self.source_point = None if z_source is None else complex(z_source)
+        rhs = -self._normal_velocity_of(lambda z: self._point_elements(z, include_source=True)[:, None], 1)
+        self._target_solution = self._solve(rhs)[:, 0]
+        self._coefficient_cache = None
+
+    def _point_elements(self, z: ComplexArray, include_source: bool) -> ComplexArray:
+        if self.target is None:
+            raise RuntimeError("call set_target first")
+        c = -self.sink_strength / (z - self.target)
+        if include_source and self.source_point is not None:
+            c = c + self.sink_strength / (z - self.source_point)
+        return c
+
+    def _gammas(self, gammas: ArrayLike | None) -> FloatArray:
+        if gammas is None:
+            return np.zeros(self.n_bodies)
+        g = np.asarray(gammas, dtype=np.float64).reshape(-1)
+        if g.shape != (self.n_bodies,):
+            raise ValueError(f"expected {self.n_bodies} circulations, got {g.shape[0]}")
+        return g
+
+    def solution(self, gammas: ArrayLike | None = None) -> FloatArray:
+        """Unknowns ``[sigma_1..sigma_P, (slack)]`` for circulations ``gammas`` (superposed, no solve)."""
+        if self._target_solution is None:
+            raise RuntimeError("call set_target first")
+        return self._target_solution + self._circulation_solutions @ self._gammas(gammas)
+
+    def strengths(self, gammas: ArrayLike | None = None) -> FloatArray:
+        """Panel source strengths ``sigma`` (per unit length) for circulations ``gammas``."""
+        return self.solution(gammas)[: self.n_panels]
+
+    def slack(self, gammas: ArrayLike | None = None) -> float:
+        """The slack unknown: the uniform normal velocity left on the outer boundary (0 without one)."""
+        return float(self.solution(gammas)[self.n_panels]) if self.has_outer else 0.0
+
+    def _coefficients(self, gammas: FloatArray) -> FloatArray:
+        """``(P, 2)`` real and imaginary parts of ``sigma_j e^{-i theta_j}``, cached per circulations."""
+        key = tuple(gammas.tolist())
+        if self._coefficient_cache is None or self._coefficient_cache[0] != key:
+            panel = self.strengths(gammas) * np.conj(self.tangents)
+            self._coefficient_cache = (key, np.column_stack([panel.real, panel.imag]))
+        return self._coefficient_cache[1]
+
+    # --------------------------------------------------------------------------------------------------------
+    # evaluation
+    # --------------------------------------------------------------------------------------------------------
+
+    def conjugate_velocity(
+        self, z: ArrayLike, gammas: ArrayLike | None = None, include_source: bool = True
+    ) -> ComplexArray:
+        """Conjugate velocity ``c = u - iv`` of the whole model at points ``z`` (any shape), vectorized.
+
+        ``gammas`` are the bodies' circulations (``> 0`` clockwise; order of the hole boundaries).
+        ``include_source=False`` drops the compensating source's own term: at the leg's start, where the
+        source sits, that is the regular part of the field, i.e. the direction the robot departs in.  Points
+        are processed in chunks of ``CHUNK_ELEMENTS / P`` so memory stays bounded.  Points must lie in the
+        fluid (on a panel the value is one side's limit; inside a body it is meaningless).
+        """
+        z = np.asarray(z, dtype=np.complex128)
+        flat = z.reshape(-1)
+        g = self._gammas(gammas)
+        coefficients = self._coefficients(g)
+        out = np.empty(flat.shape, dtype=np.complex128)
+        rows = max(1, CHUNK_ELEMENTS // max(self.n_panels, 1))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for lo in range(0, flat.shape[0], rows):
+                chunk = flat[lo : lo + rows]
+                log_ratio, angle = self._panel_terms(chunk)
+                a = log_ratio @ coefficients
+                b = angle @ coefficients
+                c = (a[:, 0] - b[:, 1]) + 1j * (a[:, 1] + b[:, 0])  # (a0 + i a1) + i (b0 + i b1)
+                c += self._point_elements(chunk, include_source)
+                if self.n_bodies:
+                    c += (1j / (chunk[:, None] - self.vortex_points[None, :])) @ g
+                out[lo : lo + rows] = c
+        return out.reshape(z.shape)
+
+    def velocity(
+        self, points: ArrayLike, gammas: ArrayLike | None = None, include_source: bool = True
+    ) -> FloatArray:
+        """Velocity vectors ``(N, 2)`` at ``(N, 2)`` points: ``conj(c)`` as ``(u, v)``."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        c = self.conjugate_velocity(p[:, 0] + 1j * p[:, 1], gammas, include_source)
+        return np.column_stack([c.real, -c.imag])
+
+    def normal_velocity(
+        self, z: ArrayLike, normals: ArrayLike, gammas: ArrayLike | None = None
+    ) -> FloatArray:
+        """``Re(c n)``: the fluid's velocity component along unit ``normals`` at points ``z``."""
+        return np.real(self.conjugate_velocity(z, gammas) * np.asarray(normals, dtype=np.complex128))
+
+    def contains(self, z: ArrayLike) -> NDArray[np.bool_]:
+        """Whether points lie in the fluid (even-odd rule over all panels), vectorized; on a panel: either."""
+        z = np.asarray(z, dtype=np.complex128)
+        flat = z.reshape(-1)
+        inside = np.zeros(flat.shape, dtype=bool)
+        rows = max(1, CHUNK_ELEMENTS // max(self.n_panels, 1))
+        y1, y2 = self.z1.imag, self.z2.imag
+        x1, x2 = self.z1.real, self.z2.real
+        for lo in range(0, flat.shape[0], rows):
+            x = flat[lo : lo + rows].real[:, None]
+            y = flat[lo : lo + rows].imag[:, None]
+            straddle = (y1 > y) != (y2 > y)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x_cross = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
+            crossings = np.count_nonzero(straddle & (x < x_cross), axis=1)
+            inside[lo : lo + rows] = crossings % 2 == 1
+        if not self.has_outer:
+            inside = ~inside  # crossing holes only: inside a hole means an odd count
+        return inside.reshape(z.shape)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# geometry preprocessing (shapely, off the hot path)
+# ------------------------------------------------------------------------------------------------------------
+
+
+def _pole(ring: FloatArray) -> complex:
+    """Pole of inaccessibility of a ring (shapely's polylabel), falling back to the centroid."""
+    from shapely.geometry import Polygon
+    from shapely.ops import polylabel
+
+    polygon = Polygon(ring)
+    if not polygon.is_valid:
+        polygon = polygon.buffer(0)
+    size = math.sqrt(max(polygon.area, 1e-300))
+    point = polylabel(polygon, tolerance=1e-3 * size) if polygon.area > 0 else polygon.centroid
+    return complex(point.x, point.y)
+
+
+def free_space(
+    bounds: tuple[float, float, float, float],
+    obstacles: Sequence[BaseGeometry] = (),
+    inflation: float = 0.0,
+    circles: Sequence[tuple[float, float, float]] = (),
+    panel_length: float | None = None,
+) -> BaseGeometry:
+    """Free space of the `panels` model (§6.1, §6.9 "Domain"): shrunk box minus inflated obstacles.
+
+    ``obstacles`` are shapely polygons, ``circles`` ``(x, y, radius)``.  Overlapping obstacles are merged by
+    the union (unmerged overlaps put control points inside other bodies); obstacles that reach the shrunk
+    box's edge merge into the outer boundary.  With ``panel_length`` the arcs are drawn with chords about one
+    panel long and the chord sag ``h^2/(8 rho)`` is added to the inflation (§6.9 "Corners") so that straight
+    panels stay outside the true inflated shapes.  Returns a shapely (Multi)Polygon.
+    """
+    from shapely import box, union_all
+    from shapely.geometry import Point
+
+    xmin, ymin, xmax, ymax = bounds
+    smallest_radius = min([inflation] + [r + inflation for (_, _, r) in circles]) if circles else inflation
+    extra = chord_sag(panel_length, smallest_radius) if panel_length and smallest_radius > 0 else 0.0
+
+    def quad_segs(radius: float) -> int:
+        if not panel_length or radius <= 0:
+            return 8
+        return max(2, math.ceil(0.5 * math.pi * radius / panel_length))
+
+    grown = inflation + extra
+    shapes = [g.buffer(grown, quad_segs=quad_segs(grown)) if grown > 0 else g for g in obstacles]
+    shapes += [Point(x, y).buffer(r + grown, quad_segs=quad_segs(r + grown)) for (x, y, r) in circles]
+    room = box(xmin + inflation, ymin + inflation, xmax - inflation, ymax - inflation)
+    return room.difference(union_all(shapes)) if shapes else room
+
+
+def _topology(geometry: BaseGeometry) -> tuple[int, ...]:
+    parts = list(getattr(geometry, "geoms", [geometry]))
+    parts = [p for p in parts if not p.is_empty and p.area > 0]
+    return tuple(sorted(len(p.interiors) for p in parts))
+
+
+def round_concave_corners(
+    space: BaseGeometry,
+    radius: float,
+    keep_points: Sequence[complex] = (),
+    panel_length: float | None = None,
+    min_radius: float | None = None,
+) -> tuple[BaseGeometry, float]:
+    """Round the free space's inner corners by a morphological opening of ``radius`` (§6.9 "Corners").
+
+    ``space.buffer(-radius).buffer(radius)`` fills every corner of the free space whose interior angle is
+    below pi (box corners, the inside of a cup) with a fillet of that radius, where constant panels give
+    their worst spurious velocities; convex obstacle corners are untouched (they are rounded by the inflation
+    already).  The opening also closes passages narrower than ``2 radius``, so the topology (components and
+    holes) is checked, and every point of ``keep_points`` (start, targets) must stay inside; on failure the
+    radius is halved down to ``min_radius`` (default ``radius/8``) and then the space is returned unchanged
+    with radius 0.  Returns ``(geometry, radius used)``.  Use panels no longer than a quarter of the radius.
+    """
+    from shapely.geometry import Point
+
+    reference = _topology(space)
+    floor = radius / 8.0 if min_radius is None else min_radius
+    current = radius
+    while current >= floor and current > 0:
+        segments = max(2, math.ceil(0.5 * math.pi * current / panel_length)) if panel_length else 8
+        opened = space.buffer(-current, quad_segs=segments).buffer(current, quad_segs=segments)
+        ok = not opened.is_empty and _topology(opened) == reference
+        ok = ok and all(opened.contains(Point(p.real, p.imag)) for p in keep_points)
+        if ok:
+            return opened, current
+        current /= 2.0
+    return space, 0.0
+
+
+def boundaries_from_polygon(space: BaseGeometry, point: complex | None = None) -> list[Boundary]:
+    """:class:`Boundary` list of one free-space component: its exterior (outer) and interiors (holes).
+
+    A MultiPolygon needs ``point`` to choose the component that contains it (the robot's).
+    """
+    from shapely.geometry import Point
+
+    parts = [p for p in getattr(space, "geoms", [space]) if not p.is_empty]
+    if len(parts) > 1:
+        if point is None:
+            raise ValueError("the free space has several components: pass the point whose component to use")
+        chosen = [p for p in parts if p.covers(Point(point.real, point.imag))]
+        if not chosen:
+            raise ValueError("the point is not in the free space")
+        parts = chosen[:1]
+    if not parts:
+        raise ValueError("the free space is empty")
+    polygon = parts[0]
+    result = [Boundary(np.asarray(polygon.exterior.coords), outer=True)]
+    result += [Boundary(np.asarray(ring.coords), outer=False) for ring in polygon.interiors]
+    return result
+
+
+# ------------------------------------------------------------------------------------------------------------
+# circulation choice (§6.9 "Symmetry")
+# ------------------------------------------------------------------------------------------------------------
+
+
+def suggest_circulations(
+    model: PanelModel,
+    z_from: complex,
+    z_to: complex,
+    q_e: float = 1.0,
+    fraction: float = 0.5,
+    tie_tolerance: float = 1e-6,
+) -> FloatArray:
+    """Circulation per free body that breaks the symmetric stagnation of §6.9 "Symmetry" (one per hole).
+
+    Only bodies that the straight segment ``z_from -> z_to`` crosses get circulation; the others get 0
+    (circulation on every body made the robot spiral near the goal).  Magnitude ``fraction * 2 U a`` in this
+    module's units, where ``U = q_e / |z_body - z_to|`` is the sink's speed at the body and ``a`` its
+    half-width across the line.  ``2 U a`` (= ``4 pi U a`` in the textbook convention
+    ``W = -i Gamma/(2 pi) ln z``, which is how §6.9's "f * 4 pi U a" reads) is the circulation at which a
+    cylinder's two stagnation points merge, so ``fraction = 0.5`` keeps them on the body and no closed
+    streamline forms (§6.3 "no stronger than keeps the flow free of closed streamlines").
+
+    The sign sends the robot round the more open side: ``Gamma > 0`` (clockwise) passes the body on the left
+    of the travel direction (ALGORITHMS §2.7, checked).  The openness of a side is the gap between the body
+    and the nearest other boundary inside the strip beside the body on that side; equal gaps (within
+    ``tie_tolerance`` relative) choose the left, ``Gamma > 0``, so symmetric scenes are deterministic.
+    """
+    from shapely.geometry import LineString, Polygon
+    from shapely.ops import unary_union
+
+    gammas = np.zeros(model.n_bodies)
+    travel = complex(z_to) - complex(z_from)
+    if abs(travel) == 0.0 or model.n_bodies == 0:
+        return gammas
+    direction = travel / abs(travel)
+    segment = LineString([(z_from.real, z_from.imag), (z_to.real, z_to.imag)])
+    bodies = [Polygon(ring) for ring in model.body_rings]
+    walls = [Polygon(model.outer_ring).exterior] if model.outer_ring is not None else []
+    reach = 1e6 if model.outer_ring is None else 2.0 * float(np.ptp(model.outer_ring, axis=0).max())
+
+    def frame(ring: FloatArray) -> tuple[FloatArray, FloatArray]:
+        w = ((ring[:, 0] + 1j * ring[:, 1]) - complex(z_from)) * np.conj(direction)
+        return w.real, w.imag  # along the travel, and to its left
+
+    for k, body in enumerate(bodies):
+        if not segment.intersects(body):
+            continue
+        along, left = frame(model.body_rings[k])
+        half_width = 0.5 * float(left.max() - left.min())
+        speed = q_e / max(abs(model.vortex_points[k] - complex(z_to)), 1e-12)
+        magnitude = fraction * 2.0 * speed * half_width
+
+        others = unary_union([b.exterior for i, b in enumerate(bodies) if i != k] + walls)
+        gaps = []
+        for lo, hi in ((left.max(), left.max() + reach), (left.min() - reach, left.min())):
+            corners = np.array(
+                [
+                    complex(along.min(), lo),
+                    complex(along.max(), lo),
+                    complex(along.max(), hi),
+                    complex(along.min(), hi),
+                ]
+            )
+            world = complex(z_from) + corners * direction
+            strip = Polygon(np.column_stack([world.real, world.imag]))
+            near = others.intersection(strip)
+            gaps.append(float(body.distance(near)) if not near.is_empty else reach)
+        left_gap, right_gap = gaps
+        scale = max(left_gap, right_gap, 1e-300)
+        sign = 1.0 if left_gap >= right_gap - tie_tolerance * scale else -1.0
+        gammas[k] = sign * magnitude
+    return gammas

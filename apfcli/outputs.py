@@ -1,0 +1,140 @@
+"""Writers for run outputs. Every write is atomic (a temporary file in the same folder, then a rename), so
+an interrupted or failed run never leaves a half-written file, and the same input gives the same bytes."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from apfcli.sim import Run
+
+TRAJECTORY_COLUMNS = ("t", "x", "y", "heading_deg", "speed", "target", "mode", "clearance")
+
+
+def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = False) -> None:
+    """Write ``path`` through ``write(file)`` into a temporary sibling, then rename it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(
+            handle, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})
+        ) as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda f: f.write(text))
+
+
+def json_ready(value: Any) -> Any:
+    """Plain JSON types; non-finite floats become null (JSON has no inf or NaN)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        value = float(value)
+        return value if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def dumps_json(data: Any) -> str:
+    return json.dumps(json_ready(data), indent=2, allow_nan=False) + "\n"
+
+
+def write_json(path: Path, data: Any) -> None:
+    write_text(path, dumps_json(data))
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.6f}"
+
+
+def trajectory_rows(run: Run) -> Iterable[list[str]]:
+    heading_deg = np.degrees(run.heading)
+    for k in range(len(run.t)):
+        row = [
+            _fmt(run.t[k]),
+            _fmt(run.x[k]),
+            _fmt(run.y[k]),
+            f"{heading_deg[k]:.3f}",
+            _fmt(run.speed[k]),
+            str(int(run.target[k])),
+            run.mode[k],
+            _fmt(run.clearance[k]),
+        ]
+        if run.readings is not None:
+            row.extend(_fmt(v) for v in run.readings[k])
+        yield row
+
+
+def write_trajectory(path: Path, run: Run) -> None:
+    """trajectory.csv: t,x,y,heading_deg,speed,target,mode,clearance (+ one column per range sensor)."""
+    header = list(TRAJECTORY_COLUMNS) + list(run.reading_names)
+
+    def write(f: IO[str]) -> None:
+        f.write(",".join(header) + "\n")
+        for row in trajectory_rows(run):
+            f.write(",".join(row) + "\n")
+
+    atomic_write(path, write)
+
+
+def write_polyline_csv(path: Path, points: np.ndarray) -> None:
+    """A plain x,y polyline (used for the straightened path)."""
+
+    def write(f: IO[str]) -> None:
+        f.write("x,y\n")
+        for x, y in points:
+            f.write(f"{_fmt(x)},{_fmt(y)}\n")
+
+    atomic_write(path, write)
+
+
+def run_folder(root: Path, scenario_name: str, planner_name: str) -> Path:
+    """outputs/<scenario>/<planner>; both names are validated ([A-Za-z0-9._-]+, no '..')."""
+    for part in (scenario_name, planner_name):
+        if not part or "/" in part or "\\" in part or part in (".", "..") or ".." in part:
+            raise ValueError(f"unsafe name for an output folder: {part!r}")
+    return root / scenario_name / planner_name
+
+
+def write_run(
+    folder: Path,
+    run: Run,
+    metrics: dict,
+    timing: dict,
+    *,
+    plot: bool = True,
+    reference_points: np.ndarray | None = None,
+) -> list[Path]:
+    """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, path.png/svg."""
+    written = [folder / "trajectory.csv", folder / "metrics.json", folder / "timing.json"]
+    write_trajectory(written[0], run)
+    write_json(written[1], metrics)
+    write_json(written[2], timing)
+    if plot:
+        from apfcli.plotting import path_figure, save_figure
+
+        figure = path_figure(run, metrics, reference_points)
+        png, svg = folder / "path.png", folder / "path.svg"
+        save_figure(figure, png, svg)
+        written += [png, svg]
+    return written

@@ -1,0 +1,57 @@
+"""The planner registry: planner names mapped to ``"module:Class"`` strings, imported on first use.
+
+Built-in planners are listed here; a third-party package adds its own through the entry-point group
+``apfcli.planners`` (``name = "package.module:Class"``) without touching apf. Nothing is imported until a
+planner is asked for by name, so worker processes can re-import a planner from its name alone.
+"""
+
+from __future__ import annotations
+
+import importlib
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.planners.base import Planner
+
+ENTRY_POINT_GROUP = "apfcli.planners"
+
+BUILTIN_PLANNERS: dict[str, str] = {
+    "classic": "apfcli.planners.classic:ClassicPlanner",
+}
+
+# The format's default planner is `potential-flow`; until it is registered, `classic` stands in.
+FORMAT_DEFAULT_PLANNER = "potential-flow"
+
+
+class UnknownPlannerError(LookupError):
+    """A planner name that neither apf nor an installed plug-in provides."""
+
+
+@lru_cache(maxsize=1)
+def planner_specs() -> dict[str, str]:
+    """Every known planner name and its ``"module:Class"`` string; built-ins win over plug-ins."""
+    specs = dict(BUILTIN_PLANNERS)
+    from importlib.metadata import entry_points
+
+    for entry in entry_points(group=ENTRY_POINT_GROUP):
+        specs.setdefault(entry.name, entry.value)
+    return specs
+
+
+def planner_names() -> list[str]:
+    return list(planner_specs())
+
+
+def default_planner_name() -> str:
+    """The planner used when a scenario names none."""
+    return FORMAT_DEFAULT_PLANNER if FORMAT_DEFAULT_PLANNER in planner_specs() else "classic"
+
+
+def load_planner_class(name: str) -> type[Planner]:
+    """Import and return the planner class registered under ``name``."""
+    specs = planner_specs()
+    if name not in specs:
+        raise UnknownPlannerError(f"unknown planner {name!r}; known planners: {', '.join(specs)}")
+    module_name, _, class_name = specs[name].partition(":")
+    return getattr(importlib.import_module(module_name), class_name)

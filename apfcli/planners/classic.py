@@ -1,0 +1,53 @@
+"""`classic`: Khatib's artificial potential field (ALGORITHMS.md §1), the baseline that gets stuck.
+
+    U_a = ½ k ||X − X_a||²                          F_a = −k (X − X_a)
+    U_i = ½ η (1/ρ_i − 1/ρ_0)²  for ρ_i ≤ ρ_0       F_i = η (1/ρ_i − 1/ρ_0) (1/ρ_i²) ∇ρ_i
+
+ρ_i is the clearance to obstacle i inflated by the robot radius plus the safety margin (§6.1); the four
+walls and the moving discs (at their present positions) are obstacles like any other. The total force is
+used as the desired velocity (gradient flow), which the simulator saturates at the robot's maximum speed: far
+from everything the robot drives at full speed, it slows into the goal, and at a local minimum of U it comes
+to rest, which the simulator reports as `stuck`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydantic import Field
+
+from apfcli.planners.base import Command, Observation, Planner, PlannerParams
+
+# Below this clearance (m) the repulsion is evaluated as if at this clearance, to keep it finite.
+_RHO_FLOOR = 1e-3
+
+
+class ClassicParams(PlannerParams):
+    k: float = Field(1.0, gt=0, description="Attractive gain k (1/s): F_a = -k (X - X_goal).")
+    eta: float = Field(1.0, gt=0, description="Repulsive gain η (m³/s): scales F_rep = η(1/ρ - 1/ρ0)/ρ² ∇ρ.")
+    rho0: float = Field(
+        2.0, gt=0, description="Influence distance ρ0 (m): obstacles further away do not repel."
+    )
+
+
+class ClassicPlanner(Planner):
+    name = "classic"
+    summary = "Khatib's attractive/repulsive potential field: the baseline that gets stuck in local minima."
+    Params = ClassicParams
+    params: ClassicParams
+
+    def repulsion(self, points: np.ndarray, t: float) -> np.ndarray:
+        """Sum of Khatib's repulsive forces (N, 2) of every obstacle and wall."""
+        distance, gradient = self.world.distances(points, t)
+        rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
+        rho0 = self.params.rho0
+        magnitude = np.where(rho <= rho0, self.params.eta * (1.0 / rho - 1.0 / rho0) / rho**2, 0.0)
+        return np.einsum("nk,nkj->nj", magnitude, gradient)
+
+    def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        attraction = -self.params.k * (points - self.targets[target_index])
+        return attraction + self.repulsion(points, t)
+
+    def command(self, obs: Observation) -> Command:
+        force = self.field(obs.position[None], obs.t, obs.target_index)[0]
+        return Command(force, "attract")

@@ -1,0 +1,307 @@
+"""The simulation loop: observation -> planner -> kinematic limits -> continuous collision check -> record.
+
+The simulator, not the planner, enforces the robot's limits (speed, acceleration, turn rate), follows the
+targets in order, and decides how a run ends: ``reached`` (the last target), ``collision`` (the first
+contact, found continuously along the step), ``timeout`` (``sim.max_time``) or ``stuck`` (the centre stayed
+within ``stuck_radius`` of its mean for ``stuck_time`` seconds).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from apfcli.planners import load_planner_class
+from apfcli.planners.base import Observation, Planner
+from apfcli.scenario import PlannerSpec, Scenario
+from apfcli.world import World
+
+STATUSES = ("reached", "collision", "timeout", "stuck")
+
+
+class PlannerFailure(RuntimeError):
+    """A planner returned something the simulator cannot use (a bug in the planner, reported as such)."""
+
+
+@dataclass(frozen=True)
+class Collision:
+    t: float
+    position: tuple[float, float]
+    obstacle: str  # e.g. "obstacles[2] (circle)" or "wall xmax"
+
+
+@dataclass
+class Run:
+    """Everything one simulation produced. Arrays have one entry per recorded state (steps + 1)."""
+
+    scenario: Scenario
+    planner_name: str
+    planner_params: dict
+    status: str
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray  # rad
+    speed: np.ndarray
+    target: np.ndarray  # active target index at each state
+    mode: list[str]  # what the planner was doing at each state
+    clearance: np.ndarray  # clearance at each recorded state
+    swept_static: np.ndarray  # minimum static clearance over each step (steps,)
+    swept_moving: np.ndarray  # minimum moving-disc clearance over each step (steps,), inf without discs
+    targets_reached: int
+    collision: Collision | None
+    planner_time: float  # s spent in planner.command
+    sim_time: float  # s spent in limits, collision checks and recording
+    wall_time: float
+    escape_modes: frozenset[str]
+    readings: np.ndarray | None = None  # (states, sensors) when the planner used range sensors
+    reading_names: tuple[str, ...] = ()
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return len(self.t) - 1
+
+    @property
+    def reached(self) -> bool:
+        return self.status == "reached"
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.stack([self.x, self.y], axis=1)
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def apply_limits(
+    desired: np.ndarray,
+    previous: np.ndarray,
+    heading: float,
+    dt: float,
+    max_speed: float,
+    max_accel: float | None,
+    max_turn_rate: float | None,
+) -> tuple[np.ndarray, float]:
+    """The velocity the robot can actually take, and its new heading.
+
+    Speed is clipped to ``max_speed``. With a turn-rate limit the heading turns at most ``max_turn_rate*dt``
+    towards the desired direction and the robot drives along the new heading at the desired speed times
+    the cosine of the remaining error (it slows while misaligned and turns in place when facing away).
+    With an acceleration limit the change of the velocity vector is clipped to ``max_accel*dt``; since the
+    result lies between the previous and the turn-limited velocity, the turn limit still holds.
+    """
+    velocity = np.asarray(desired, dtype=float)
+    speed = math.hypot(velocity[0], velocity[1])
+    if speed > max_speed:
+        velocity = velocity * (max_speed / speed)
+        speed = max_speed
+    new_heading = heading
+    if max_turn_rate is not None:
+        if speed > 1e-12:
+            wanted = math.atan2(velocity[1], velocity[0])
+            max_turn = max_turn_rate * dt
+            new_heading = wrap_angle(heading + min(max(wrap_angle(wanted - heading), -max_turn), max_turn))
+            aligned_speed = speed * max(math.cos(wrap_angle(wanted - new_heading)), 0.0)
+            velocity = aligned_speed * np.array([math.cos(new_heading), math.sin(new_heading)])
+        else:
+            velocity = np.zeros(2)
+    if max_accel is not None:
+        change = velocity - previous
+        size = math.hypot(change[0], change[1])
+        if size > max_accel * dt:
+            velocity = previous + change * (max_accel * dt / size)
+    speed = math.hypot(velocity[0], velocity[1])
+    if speed > 1e-12:
+        new_heading = math.atan2(velocity[1], velocity[0])
+    return velocity, new_heading
+
+
+def _point_segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
+    ab = b - a
+    length2 = float(ab @ ab)
+    s = 0.0 if length2 == 0 else min(max(float((point - a) @ ab) / length2, 0.0), 1.0)
+    return float(np.linalg.norm(point - (a + s * ab)))
+
+
+def make_planner(scenario: Scenario, world: World, spec: PlannerSpec | None = None) -> Planner:
+    spec = spec or scenario.planner_spec
+    planner_class = load_planner_class(spec.name)
+    return planner_class.from_spec(world, scenario, spec.params)
+
+
+def simulate(
+    scenario: Scenario,
+    planner: PlannerSpec | str | None = None,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> Run:
+    """Simulate ``scenario`` with ``planner`` (a name, a spec, or the scenario's own planner)."""
+    wall_start = time.perf_counter()
+    if isinstance(planner, str):
+        planner = scenario.planner_spec_for(planner)
+    spec = planner or scenario.planner_spec
+    world = World(scenario)
+    instance = make_planner(scenario, world, spec)
+
+    robot, sim = scenario.robot, scenario.sim
+    dt = sim.dt
+    max_steps = max(1, int(math.ceil(sim.max_time / dt - 1e-9)))
+    max_turn = math.radians(robot.max_turn_rate) if robot.max_turn_rate is not None else None
+    targets = np.array([t.position for t in scenario.targets], dtype=float)
+    tolerances = [scenario.target_tolerance(i) for i in range(len(targets))]
+    stuck_window = int(round(sim.stuck_time / dt)) if sim.stuck_time is not None else None
+    stuck_radius = scenario.stuck_radius
+
+    size = max_steps + 1
+    ts = np.zeros(size)
+    xy = np.zeros((size, 2))
+    headings = np.zeros(size)
+    speeds = np.zeros(size)
+    target_idx = np.zeros(size, dtype=int)
+    clearances = np.zeros(size)
+    swept_static = np.zeros(max_steps)
+    swept_moving = np.zeros(max_steps)
+    modes: list[str] = []
+    readings: list[np.ndarray] = []
+
+    position = np.array(robot.start, dtype=float)
+    start_heading = (
+        math.radians(robot.heading)
+        if robot.heading is not None
+        else math.atan2(targets[0][1] - position[1], targets[0][0] - position[0])
+    )
+    heading = wrap_angle(start_heading)
+    velocity = np.zeros(2)
+    t = 0.0
+    target = 0
+    while target < len(targets) and np.linalg.norm(position - targets[target]) <= tolerances[target]:
+        target += 1
+
+    ts[0], xy[0], headings[0], target_idx[0] = t, position, heading, min(target, len(targets) - 1)
+    clearances[0] = world.clearance(position[None], t)[0]
+
+    planner_time = 0.0
+    sim_time = 0.0
+    status = "reached" if target >= len(targets) else ""
+    collision: Collision | None = None
+    n = 0  # index of the last recorded state
+    report_every = max(1, int(round(1.0 / dt)))
+
+    while not status:
+        moving_positions, moving_velocities = world.moving.state(t)
+        obs = Observation(
+            t=t,
+            position=position.copy(),
+            velocity=velocity.copy(),
+            heading=heading,
+            target_index=target,
+            target=targets[target],
+            moving_positions=moving_positions,
+            moving_velocities=moving_velocities,
+        )
+        clock = time.perf_counter()
+        command = instance.command(obs)
+        now = time.perf_counter()
+        planner_time += now - clock
+        clock = now
+        desired = np.asarray(command.velocity, dtype=float)
+        if desired.shape != (2,) or not np.all(np.isfinite(desired)):
+            raise PlannerFailure(
+                f"planner {spec.name!r} returned the velocity {command.velocity!r} at t = {t:.3f} s, "
+                f"position {position.round(4).tolist()}"
+            )
+        modes.append(command.mode)
+        if command.readings is not None:
+            readings.append(np.asarray(command.readings, dtype=float))
+
+        velocity, heading = apply_limits(
+            desired, velocity, heading, dt, robot.max_speed, robot.max_accel, max_turn
+        )
+        new_position = position + velocity * dt
+        sweep = world.sweep(position, new_position, t, t + dt)
+        step_t = dt
+        if sweep.clearance < 0:
+            fraction = world.first_contact(position, new_position, t, t + dt)
+            new_position = position + fraction * (new_position - position)
+            step_t = fraction * dt
+            sweep_to_contact = world.sweep(position, new_position, t, t + step_t)
+            column = (
+                sweep.static_column
+                if sweep.static_clearance <= sweep.moving_clearance
+                else world.n_static + sweep.moving_index
+            )
+            collision = Collision(
+                t + step_t, (float(new_position[0]), float(new_position[1])), world.column_label(column)
+            )
+            status = "collision"
+            sweep = (
+                sweep_to_contact  # the run ends at the contact: record what happened, not the planned step
+            )
+
+        # A target counts as reached if the centre passed within its tolerance during the step.
+        if (
+            not status
+            and _point_segment_distance(targets[target], position, new_position) <= tolerances[target]
+        ):
+            target += 1
+            if target >= len(targets):
+                status = "reached"
+
+        n += 1
+        t = t + step_t
+        position = new_position
+        ts[n], xy[n], headings[n], speeds[n] = t, position, heading, math.hypot(velocity[0], velocity[1])
+        target_idx[n] = min(target, len(targets) - 1)
+        clearances[n] = world.clearance(position[None], t)[0]
+        swept_static[n - 1], swept_moving[n - 1] = sweep.static_clearance, sweep.moving_clearance
+
+        if not status and stuck_window is not None and n >= stuck_window and n % 5 == 0:
+            window = xy[n - stuck_window : n + 1]
+            spread = np.linalg.norm(window - window.mean(axis=0), axis=1).max()
+            if spread <= stuck_radius:
+                status = "stuck"
+        if not status and n >= max_steps:
+            status = "timeout"
+        sim_time += time.perf_counter() - clock
+        if progress is not None and n % report_every == 0:
+            progress(t, sim.max_time)
+
+    if modes:
+        modes.append(modes[-1])
+    else:
+        modes.append("attract")
+    recorded_readings = None
+    if readings:
+        readings.append(readings[-1])
+        recorded_readings = np.stack(readings)
+    return Run(
+        scenario=scenario,
+        planner_name=spec.name,
+        planner_params=instance.params.model_dump(mode="json"),
+        status=status,
+        t=ts[: n + 1].copy(),
+        x=xy[: n + 1, 0].copy(),
+        y=xy[: n + 1, 1].copy(),
+        heading=headings[: n + 1].copy(),
+        speed=speeds[: n + 1].copy(),
+        target=target_idx[: n + 1].copy(),
+        mode=modes,
+        clearance=clearances[: n + 1].copy(),
+        swept_static=swept_static[:n].copy(),
+        swept_moving=swept_moving[:n].copy(),
+        targets_reached=min(target, len(targets)),
+        collision=collision,
+        planner_time=planner_time,
+        sim_time=sim_time,
+        wall_time=time.perf_counter() - wall_start,
+        escape_modes=instance.escape_modes,
+        readings=recorded_readings,
+        reading_names=tuple(instance.reading_names) if recorded_readings is not None else (),
+    )
