@@ -175,8 +175,17 @@ def path_figure(
     """The figure of one run (path.png / path.svg)."""
     scenario = run.scenario
     figure, axes = new_figure(scenario)
-    draw_scene(axes, scenario, instants_for(float(run.t[-1])))
+    instants = instants_for(float(run.t[-1]))
+    draw_scene(axes, scenario, instants)
     handles = scene_legend_handles(scenario)
+    if scenario.moving_discs():
+        # The robot at the instants the moving discs are drawn, so that encounters can be read off the plot.
+        for k, t in enumerate(instants):
+            index = min(int(np.searchsorted(run.t, t)), len(run.t) - 1)
+            alpha = 0.15 + 0.55 * (k + 1) / len(instants)
+            axes.add_patch(CirclePatch((run.x[index], run.y[index]), scenario.robot.radius, fill=False, ec="black",
+                                       lw=1.0, alpha=alpha))
+        handles.append(Line2D([], [], marker="o", mfc="none", mec="black", ls="none", label="robot at the same instants"))
 
     if reference_points is not None and len(reference_points) > 1:
         axes.plot(reference_points[:, 0], reference_points[:, 1], color="#5f6368", lw=0.9, ls=(0, (1, 2)))

@@ -206,8 +206,11 @@ class Expectation(_Model):
 
 
 class Scenario(_Model):
-    version: int = Field(description="Format version; this build reads 1.")
-    name: str = Field(description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.")
+    version: int = Field(description="Format version; this build reads 1.", json_schema_extra={"enum": [1]})
+    name: str = Field(
+        description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.",
+        json_schema_extra={"pattern": "^[A-Za-z0-9._-]+$"},
+    )
     description: str = ""
     workspace: Workspace
     robot: Robot
@@ -317,6 +320,18 @@ _PLAIN_TAGS = {
 Path_ = tuple[Any, ...]
 
 
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader, also reading YAML 1.2 floats without a dot or exponent sign (``1e-3``, ``2E5``),
+    which PyYAML's YAML 1.1 resolver reads as strings: a strict float field would refuse ``max_speed: 1e3``."""
+
+
+_ScenarioLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
 @dataclass
 class LocatedData:
     """Plain data from a YAML file, with the (line, column) of every value and mapping key (1-based)."""
@@ -339,7 +354,7 @@ def _short_tag(tag: str) -> str:
 class _Walker:
     """Turns composed YAML nodes into plain data while recording where every value came from."""
 
-    def __init__(self, loader: yaml.SafeLoader, source: str):
+    def __init__(self, loader: _ScenarioLoader, source: str):
         self.loader = loader
         self.source = source
         self.value_marks: dict[Path_, tuple[int, int]] = {}
@@ -424,7 +439,7 @@ def read_yaml(path: str | Path, text: str | None = None) -> LocatedData:
             raise ScenarioError([Problem(source, "", f"not UTF-8 text ({error.reason})")]) from None
         except OSError as error:
             raise ScenarioError([Problem(source, "", f"cannot read: {error.strerror}")]) from None
-    loader = yaml.SafeLoader(text)
+    loader = _ScenarioLoader(text)
     try:
         root = loader.get_single_node()
     except yaml.MarkedYAMLError as error:
@@ -505,7 +520,7 @@ def apply_overrides(located: LocatedData, overrides: Iterable[str]) -> None:
 
 def _parse_override_value(text: str) -> Any:
     try:
-        value = yaml.safe_load(text)
+        value = yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader: no tags beyond plain data
     except yaml.YAMLError:
         raise ValueError(f"cannot parse value {text!r}") from None
     if isinstance(value, dict):
@@ -585,7 +600,10 @@ class _Locator:
             elif kind == "value_error":
                 message = message.removeprefix("Value error, ")
             value = item.get("input")
-            if kind not in ("missing", "extra_forbidden") and isinstance(value, (int, float, str, bool)):
+            # Our own validators (value_error) already quote the value in their message.
+            if kind not in ("missing", "extra_forbidden", "value_error") and isinstance(
+                value, (int, float, str, bool)
+            ):
                 message += f" (got {value!r})"
             problems.append(self.problem(path, message, key=kind == "extra_forbidden"))
         return problems
@@ -715,12 +733,14 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
             vertices = obstacle.points if isinstance(obstacle, Polygon) else obstacle.vertices()
             polygon = ShapelyPolygon(vertices)
             field = "points" if isinstance(obstacle, Polygon) else "size"
-            if not polygon.is_valid:
+            # Collinear vertices first: shapely reports them as a "self-intersection", which misleads. The
+            # hull, not the polygon's own area, because a bow-tie's signed halves cancel to zero area too.
+            if polygon.convex_hull.area <= 1e-12:
+                problems.append(locator.problem((*where, field), "the polygon has zero area"))
+            elif not polygon.is_valid:
                 problems.append(
                     locator.problem((*where, field), f"not a simple polygon: {explain_validity(polygon)}")
                 )
-            elif polygon.area <= 1e-12:
-                problems.append(locator.problem((*where, field), "the polygon has zero area"))
             else:
                 static_shapes.append((index, polygon))
         elif isinstance(obstacle, MovingDisc):

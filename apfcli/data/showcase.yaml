@@ -21,7 +21,7 @@ obstacles:
   - {type: rectangle, center: [10.5, 6.5], size: [1.0, 4.0], angle: 20}
   - {type: polygon, points: [[15.5, 4.5], [17.5, 5.0], [16.0, 7.0]]}
   - {type: circle, center: [14.0, 9.5], radius: 0.8}
-  - {type: moving_disc, radius: 0.4, start: [9.0, 0.8], velocity: [0.0, 0.35]}
+  - {type: moving_disc, radius: 0.4, start: [9.0, 0.8], velocity: [0.0, 0.35], bounce: true}
   - {type: moving_disc, radius: 0.4, waypoints: [[0, 17.0, 11.0], [12, 17.0, 7.8], [24, 12.5, 7.8]]}
 planner:
   name: classic

@@ -1,0 +1,41 @@
+"""The committed JSON Schema is the generated one, is Draft-07, and accepts every bundled scenario."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+from apfcli.scenario import json_schema
+
+ROOT = Path(__file__).resolve().parent.parent
+SCHEMA_FILE = ROOT / "scenarios" / "scenario.schema.json"
+SCENARIO_FILES = sorted(ROOT.glob("scenarios/**/*.yaml")) + [ROOT / "apfcli" / "data" / "showcase.yaml"]
+
+
+def test_committed_schema_equals_the_generated_one() -> None:
+    committed = json.loads(SCHEMA_FILE.read_text())
+    assert committed == json_schema(), "regenerate with: apf schema > scenarios/scenario.schema.json"
+
+
+def test_schema_is_draft_07() -> None:
+    schema = json_schema()
+    assert schema["$schema"] == "http://json-schema.org/draft-07/schema#"
+    jsonschema.Draft7Validator.check_schema(schema)
+    assert "$defs" not in json.dumps(schema)
+
+
+@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.name)
+def test_every_bundled_scenario_satisfies_the_schema(path: Path) -> None:
+    jsonschema.Draft7Validator(json_schema()).validate(yaml.safe_load(path.read_text()))
+
+
+def test_schema_rejects_a_misspelt_field_and_an_unknown_planner_parameter() -> None:
+    data = yaml.safe_load((ROOT / "scenarios" / "u-cup.yaml").read_text())
+    data["robot"]["radiu"] = 1.0
+    data["planner"] = {"name": "classic", "params": {"kk": 1}}
+    errors = list(jsonschema.Draft7Validator(json_schema()).iter_errors(data))
+    assert len(errors) == 2
