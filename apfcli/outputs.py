@@ -123,25 +123,15 @@ def run_folder(root: Path, scenario_name: str, planner_name: str) -> Path:
     return root / scenario_name / planner_name
 
 
-def write_run(
-    folder: Path,
-    run: Run,
-    metrics: dict,
-    timing: dict,
-    *,
-    plot: bool = True,
-    reference_points: np.ndarray | None = None,
-) -> list[Path]:
-    """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, path.png/svg."""
+def write_run(folder: Path, run: Run, metrics: dict, timing: dict, plots: dict[str, bytes] | None = None) -> list[Path]:
+    """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, and path.png/svg
+    when ``plots`` (from ``apfcli.plotting.render_path``) are given."""
     written = [folder / "trajectory.csv", folder / "metrics.json", folder / "timing.json"]
     write_trajectory(written[0], run)
     write_json(written[1], metrics)
     write_json(written[2], timing)
-    if plot:
-        from apfcli.plotting import path_figure, save_figure
-
-        figure = path_figure(run, metrics, reference_points)
-        png, svg = folder / "path.png", folder / "path.svg"
-        save_figure(figure, png, svg)
-        written += [png, svg]
+    for fmt, data in (plots or {}).items():
+        path = folder / f"path.{fmt}"
+        atomic_write(path, lambda f, data=data: f.write(data), binary=True)
+        written.append(path)
     return written

@@ -183,9 +183,19 @@ def path_figure(
         for k, t in enumerate(instants):
             index = min(int(np.searchsorted(run.t, t)), len(run.t) - 1)
             alpha = 0.15 + 0.55 * (k + 1) / len(instants)
-            axes.add_patch(CirclePatch((run.x[index], run.y[index]), scenario.robot.radius, fill=False, ec="black",
-                                       lw=1.0, alpha=alpha))
-        handles.append(Line2D([], [], marker="o", mfc="none", mec="black", ls="none", label="robot at the same instants"))
+            axes.add_patch(
+                CirclePatch(
+                    (run.x[index], run.y[index]),
+                    scenario.robot.radius,
+                    fill=False,
+                    ec="black",
+                    lw=1.0,
+                    alpha=alpha,
+                )
+            )
+        handles.append(
+            Line2D([], [], marker="o", mfc="none", mec="black", ls="none", label="robot at the same instants")
+        )
 
     if reference_points is not None and len(reference_points) > 1:
         axes.plot(reference_points[:, 0], reference_points[:, 1], color="#5f6368", lw=0.9, ls=(0, (1, 2)))
@@ -262,16 +272,204 @@ def _segments(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.stack([positions[:-1][keep], positions[1:][keep]], axis=1)
 
 
-def save_figure(figure: Figure, png: Path | None, svg: Path | None, dpi: int = 130) -> None:
-    """Save PNG and SVG atomically with fixed metadata, so reruns give identical SVG bytes."""
-    for path, fmt, metadata in (
-        (png, "png", {"Software": None}),
-        (svg, "svg", {"Date": None, "Creator": None}),
-    ):
-        if path is None:
-            continue
+def figure_bytes(figure: Figure, dpi: int = 130) -> dict[str, bytes]:
+    """PNG and SVG bytes of a figure with fixed metadata, so reruns give identical SVG bytes."""
+    out = {}
+    for fmt, metadata in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
         buffer = io.BytesIO()
         with matplotlib.rc_context({"svg.hashsalt": _SVG_SALT, "svg.fonttype": "path"}):
             figure.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
-        data = buffer.getvalue()
+        out[fmt] = buffer.getvalue()
+    return out
+
+
+def render_path(
+    run, metrics: dict, reference_points: np.ndarray | None = None, straightened: np.ndarray | None = None
+) -> dict[str, bytes]:
+    """path.png and path.svg of a run, as bytes (rendered wherever the run happened)."""
+    return figure_bytes(path_figure(run, metrics, reference_points, straightened))
+
+
+def save_figure(figure: Figure, stem: Path) -> list[Path]:
+    """Write ``stem``.png and ``stem``.svg atomically; returns the paths."""
+    return write_figure_bytes(figure_bytes(figure), stem)
+
+
+def write_figure_bytes(images: dict[str, bytes], stem: Path) -> list[Path]:
+    paths = []
+    for fmt, data in images.items():
+        path = stem.with_suffix(f".{fmt}")
         atomic_write(path, lambda f, data=data: f.write(data), binary=True)
+        paths.append(path)
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf compare: all planners' paths over one scene, and the per-planner aggregate over many scenes
+
+STATUS_MARKERS = {"reached": "o", "collision": "X", "stuck": "s", "timeout": "D"}
+
+
+def compare_figure(
+    scenario: Scenario, runs: Sequence, metrics: Sequence[dict], reference_points: np.ndarray | None = None
+) -> Figure:
+    """Every planner's path over the same scene, one colour per planner, the end marked by status."""
+    figure, axes = new_figure(scenario)
+    duration = max(float(run.t[-1]) for run in runs) if runs else 0.0
+    draw_scene(axes, scenario, instants_for(duration))
+    handles = scene_legend_handles(scenario)
+    if reference_points is not None and len(reference_points) > 1:
+        axes.plot(reference_points[:, 0], reference_points[:, 1], color="#5f6368", lw=0.9, ls=(0, (1, 2)))
+        handles.append(
+            Line2D([], [], color="#5f6368", lw=0.9, ls=(0, (1, 2)), label="shortest path (reference)")
+        )
+    for k, (run, m) in enumerate(zip(runs, metrics, strict=True)):
+        color = PLANNER_COLORS[k % len(PLANNER_COLORS)]
+        axes.plot(run.x, run.y, color=color, lw=1.8, alpha=0.9)
+        marker = STATUS_MARKERS.get(run.status, "o")
+        axes.plot(run.x[-1], run.y[-1], marker=marker, color=color, mec="black", ms=9, ls="none", zorder=5)
+        ratio = m.get("path_length_ratio")
+        ratio_text = f", ×{ratio:.2f}" if ratio is not None and run.reached else ""
+        label = f"{run.planner_name}: {run.status} ({m['path_length']:.1f} m{ratio_text})"
+        handles.append(Line2D([], [], color=color, lw=1.8, marker=marker, mec="black", label=label))
+    axes.set_title(f"{scenario.name} — {len(runs)} planner(s) compared", fontsize=10)
+    axes.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=2, fontsize=8, frameon=False
+    )
+    return figure
+
+
+AGGREGATE_METRICS = (
+    ("path_length_ratio", "path length / shortest", True),
+    ("time", "time (s)", True),
+    ("min_clearance", "min clearance (m)", False),
+    ("smoothness", "smoothness (deg/m)", True),
+    ("step_time_us", "step cost (µs)", False),
+)
+
+
+def aggregate_figure(rows: Sequence[dict]) -> Figure:
+    """Planner Arena style: success rate bars, then box plots of the numeric metrics per planner.
+
+    Path-length ratio, time and smoothness are over successful runs; clearance and step cost over all runs.
+    """
+    planners = list(dict.fromkeys(row["planner"] for row in rows))
+    figure = Figure(figsize=(3.0 * (len(AGGREGATE_METRICS) + 1), 4.2), layout="constrained")
+    axes_list = figure.subplots(1, len(AGGREGATE_METRICS) + 1)
+    colors = [PLANNER_COLORS[k % len(PLANNER_COLORS)] for k in range(len(planners))]
+    rates, counts = [], []
+    for planner in planners:
+        mine = [row for row in rows if row["planner"] == planner]
+        counts.append(len(mine))
+        rates.append(100.0 * sum(1 for row in mine if row["reached"]) / max(len(mine), 1))
+    bars = axes_list[0].bar(range(len(planners)), rates, color=colors)
+    for bar, rate, n in zip(bars, rates, counts, strict=True):
+        axes_list[0].annotate(
+            f"{rate:.0f}%\nn={n}",
+            (bar.get_x() + bar.get_width() / 2, rate),
+            ha="center",
+            va="bottom",
+            fontsize=8,
+        )
+    axes_list[0].set_ylim(0, 118)
+    axes_list[0].set_title("success rate (%)", fontsize=10)
+    for axes, (key, title, successes_only) in zip(axes_list[1:], AGGREGATE_METRICS, strict=True):
+        data = []
+        for planner in planners:
+            values = [
+                row[key]
+                for row in rows
+                if row["planner"] == planner and (row["reached"] or not successes_only)
+            ]
+            data.append([v for v in values if v is not None and np.isfinite(v)])
+        positions = [k for k, values in enumerate(data) if values]
+        if positions:
+            boxes = axes.boxplot(
+                [data[k] for k in positions],
+                positions=positions,
+                widths=0.6,
+                patch_artist=True,
+                medianprops={"color": "black"},
+            )
+            for patch, k in zip(boxes["boxes"], positions, strict=True):
+                patch.set_facecolor(colors[k])
+                patch.set_alpha(0.6)
+        axes.set_title(title + (" (successes)" if successes_only else ""), fontsize=10)
+    for axes in axes_list:
+        axes.set_xticks(range(len(planners)), planners, rotation=30, ha="right", fontsize=8)
+        axes.set_xlim(-0.6, len(planners) - 0.4)
+        axes.grid(True, axis="y", lw=0.3, alpha=0.5)
+    return figure
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Animation
+
+
+def animate(
+    scenario: Scenario, runs: Sequence, path: Path, fps: int = 10, max_frames: int = 150, dpi: int = 72
+) -> Path:
+    """A GIF of the run(s): robots with their trails, moving discs and targets over time (Pillow writer).
+
+    Frames are sampled evenly in simulated time; the bytes depend only on the runs, so reruns match.
+    """
+    import os
+    import tempfile
+
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    from apfcli.world import World
+
+    world = World(scenario)
+    duration = max(float(run.t[-1]) for run in runs)
+    frames = max(2, min(max_frames, int(duration * fps) + 1))
+    times = np.linspace(0.0, duration, frames)
+    figure, axes = new_figure(scenario, width=7.0)
+    draw_scene(axes, scenario, (0.0,), moving_labels=False)
+    for patch in list(axes.patches):  # moving discs are redrawn each frame
+        if patch.get_facecolor()[:3] == matplotlib.colors.to_rgb(MOVING_COLOR):
+            patch.remove()
+    for text in list(axes.texts):
+        if text.get_text() == "":
+            text.remove()
+    disc_patches = [
+        CirclePatch((0, 0), r, fc=MOVING_COLOR, ec=MOVING_COLOR, alpha=0.7) for r in world.moving.radii
+    ]
+    for patch in disc_patches:
+        axes.add_patch(patch)
+    robots, trails = [], []
+    for k, run in enumerate(runs):
+        color = PLANNER_COLORS[k % len(PLANNER_COLORS)]
+        (trail,) = axes.plot([], [], color=color, lw=1.6, label=run.planner_name)
+        robot = CirclePatch((run.x[0], run.y[0]), scenario.robot.radius, fc=color, ec="black", lw=0.8)
+        axes.add_patch(robot)
+        robots.append(robot)
+        trails.append(trail)
+    clock = axes.set_title("", fontsize=10)
+    if len(runs) > 1:
+        axes.legend(loc="upper left", fontsize=8)
+
+    def draw(frame: int) -> list:
+        t = times[frame]
+        positions = world.moving.positions(float(t))
+        for patch, centre in zip(disc_patches, positions, strict=True):
+            patch.center = centre
+        for run, robot, trail in zip(runs, robots, trails, strict=True):
+            index = min(int(np.searchsorted(run.t, t, side="right")) - 1, len(run.t) - 1)
+            robot.center = (run.x[index], run.y[index])
+            trail.set_data(run.x[: index + 1], run.y[: index + 1])
+        clock.set_text(f"{scenario.name}   t = {t:5.1f} s")
+        return [*disc_patches, *robots, *trails, clock]
+
+    animation = FuncAnimation(figure, draw, frames=frames, blit=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".gif", dir=path.parent)
+    os.close(handle)
+    try:
+        animation.save(temporary, writer=PillowWriter(fps=fps), dpi=dpi)
+        os.chmod(temporary, 0o644)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+    return path

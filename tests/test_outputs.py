@@ -10,6 +10,7 @@ import pytest
 
 from apfcli.metrics import compute_metrics, reference_path, timing_metrics
 from apfcli.outputs import TRAJECTORY_COLUMNS, atomic_write, run_folder, write_run
+from apfcli.plotting import render_path
 from apfcli.scenario import load_scenario
 from apfcli.sim import simulate
 
@@ -21,7 +22,8 @@ def write_once(folder: Path, name: str = "waypoint-disc") -> list[Path]:
     run = simulate(scenario, "classic")
     reference = reference_path(scenario)
     metrics = compute_metrics(run, reference)
-    return write_run(folder, run, metrics, timing_metrics(run), reference_points=reference.points)
+    plots = render_path(run, metrics, reference.points)
+    return write_run(folder, run, metrics, timing_metrics(run), plots)
 
 
 def test_rerun_gives_byte_identical_csv_json_and_svg(tmp_path: Path) -> None:

@@ -1,0 +1,298 @@
+"""Many (scenario, planner) jobs: discovery, one execution path through joblib, deterministic results.
+
+Workers receive plain data (the validated scenario as a dict and the planner spec) and return plain data
+(metrics, timings, unmet expectations, the trajectory arrays and, when asked, the rendered plot bytes).
+Only the parent process writes files and prints. The backend is joblib's `loky` process pool by default;
+`dask` (the optional extra ``apfcli[dask]``) runs the same jobs on a Dask cluster, local or remote.
+Results come back in any order and are put back in job order, so every backend gives the same output.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
+
+BACKENDS = ("loky", "dask", "sequential")
+
+
+@dataclass(frozen=True)
+class Job:
+    """One simulation to run: plain data only, so that it pickles cheaply to any worker."""
+
+    index: int
+    source: str  # the scenario file, as found
+    scenario: dict[str, Any]  # the validated scenario, as plain data
+    scenario_hash: str
+    planner: dict[str, Any]  # {"name": ..., "params": {...}}
+    plot: bool = False
+
+    @property
+    def scenario_name(self) -> str:
+        return self.scenario["name"]
+
+    @property
+    def planner_name(self) -> str:
+        return self.planner["name"]
+
+
+@dataclass(frozen=True)
+class InvalidFile:
+    source: str
+    problems: list[str]
+
+
+@dataclass
+class JobPlan:
+    jobs: list[Job] = field(default_factory=list)
+    invalid: list[InvalidFile] = field(default_factory=list)
+
+
+def scenario_hash(scenario: Scenario) -> str:
+    """A hash of the validated scenario's content (comments and formatting of the file do not count)."""
+    return hashlib.sha256(scenario.model_dump_json().encode()).hexdigest()[:16]
+
+
+def discover(paths: Sequence[Path]) -> list[Path]:
+    """Scenario files under the given paths: files as given, folders searched recursively for *.yaml/*.yml."""
+    found: list[Path] = []
+    for path in paths:
+        if path.is_dir():
+            found.extend(p for p in path.rglob("*") if p.suffix in (".yaml", ".yml") and p.is_file())
+        else:
+            found.append(path)
+    unique = dict.fromkeys(sorted(found))  # sorted: the same jobs in the same order on every machine
+    return list(unique)
+
+
+def planner_specs_for(scenario: Scenario, selection: str) -> list[PlannerSpec]:
+    """`scenario`: the file's planner; `all`: every registered planner; else a comma-separated list."""
+    from apfcli.planners import planner_names
+
+    if selection == "scenario":
+        return [scenario.planner_spec]
+    names = planner_names() if selection == "all" else [n.strip() for n in selection.split(",") if n.strip()]
+    return [scenario.planner_spec_for(name) for name in names]
+
+
+def plan_jobs(files: Sequence[Path], selection: str = "scenario", plot: bool = False) -> JobPlan:
+    """Load every file (collecting invalid ones) and make one job per (scenario, planner)."""
+    plan = JobPlan()
+    seen_names: dict[str, str] = {}
+    for path in files:
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError as error:
+            plan.invalid.append(InvalidFile(str(path), [str(p) for p in error.problems]))
+            continue
+        if scenario.name in seen_names:
+            plan.invalid.append(
+                InvalidFile(
+                    str(path),
+                    [
+                        f"{path}: name: {scenario.name!r} is also the name of {seen_names[scenario.name]}; "
+                        "their output folders would collide"
+                    ],
+                )
+            )
+            continue
+        seen_names[scenario.name] = str(path)
+        data = scenario.model_dump(mode="json")
+        digest = scenario_hash(scenario)
+        for spec in planner_specs_for(scenario, selection):
+            plan.jobs.append(
+                Job(
+                    len(plan.jobs),
+                    str(path),
+                    data,
+                    digest,
+                    {"name": spec.name, "params": dict(spec.params)},
+                    plot,
+                )
+            )
+    return plan
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The worker side
+
+
+def execute(job: Job) -> dict[str, Any]:
+    """Run one job and return plain results (runs in a worker process, or in the parent when sequential)."""
+    from apfcli.expectations import check_expectations
+    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
+    from apfcli.sim import simulate
+
+    scenario = Scenario.model_validate(job.scenario)
+    spec = PlannerSpec(**job.planner)
+    run = simulate(scenario, spec)
+    reference = reference_path(scenario)
+    metrics = compute_metrics(run, reference)
+    metrics["scenario_hash"] = job.scenario_hash
+    failures = check_expectations(scenario, spec.name, metrics)
+    result: dict[str, Any] = {
+        "index": job.index,
+        "metrics": metrics,
+        "timing": timing_metrics(run),
+        "failures": [
+            {"condition": f.condition, "expected": f.expected, "measured": f.measured} for f in failures
+        ],
+        "run": run_to_plain(run),
+        "plots": None,
+    }
+    if job.plot:
+        from apfcli.plotting import render_path
+
+        result["plots"] = render_path(run, metrics, reference.points)
+    return result
+
+
+def run_to_plain(run) -> dict[str, Any]:
+    """The arrays of a Run, without the scenario (which the parent already has)."""
+    return {
+        "planner_name": run.planner_name,
+        "planner_params": run.planner_params,
+        "status": run.status,
+        "t": run.t,
+        "x": run.x,
+        "y": run.y,
+        "heading": run.heading,
+        "speed": run.speed,
+        "target": run.target,
+        "mode": run.mode,
+        "clearance": run.clearance,
+        "swept_static": run.swept_static,
+        "swept_moving": run.swept_moving,
+        "targets_reached": run.targets_reached,
+        "collision": None if run.collision is None else vars(run.collision),
+        "planner_time": run.planner_time,
+        "sim_time": run.sim_time,
+        "wall_time": run.wall_time,
+        "escape_modes": sorted(run.escape_modes),
+        "readings": run.readings,
+        "reading_names": list(run.reading_names),
+    }
+
+
+def run_from_plain(scenario: Scenario, data: dict[str, Any]):
+    from apfcli.sim import Collision, Run
+
+    values = dict(data)
+    values["collision"] = None if data["collision"] is None else Collision(**data["collision"])
+    values["escape_modes"] = frozenset(data["escape_modes"])
+    values["reading_names"] = tuple(data["reading_names"])
+    return Run(scenario=scenario, **values)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Execution
+
+
+class Interrupted(Exception):
+    """A batch stopped by Ctrl-C or SIGTERM; ``signal_number`` says which."""
+
+    def __init__(self, signal_number: int):
+        super().__init__(f"interrupted by signal {signal_number}")
+        self.signal_number = signal_number
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """Make SIGTERM behave like Ctrl-C in the parent, so both stop the workers the same way."""
+    received: list[int] = []
+
+    def handler(signum: int, frame: Any) -> None:
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    except KeyboardInterrupt:
+        raise Interrupted(received[0] if received else signal.SIGINT) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def default_workers() -> int:
+    return os.cpu_count() or 1
+
+
+def run_jobs(
+    jobs: Sequence[Job],
+    *,
+    n_jobs: int | None = None,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    on_result: Callable[[Job, dict[str, Any]], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Execute jobs and return their results in job order, whatever order they finish in.
+
+    ``on_result`` is called in the parent as each job finishes (to write its files and advance a progress
+    bar), so an interruption keeps everything finished so far. Raises Interrupted on Ctrl-C or SIGTERM,
+    after the workers have been stopped.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
+    by_index = {job.index: job for job in jobs}
+    results: dict[int, dict[str, Any]] = {}
+    with _terminate_as_interrupt():
+        for result in _results(jobs, n_jobs, backend, scheduler):
+            results[result["index"]] = result
+            if on_result is not None:
+                on_result(by_index[result["index"]], result)
+    return [results[job.index] for job in jobs]
+
+
+def _results(jobs: Sequence[Job], n_jobs: int | None, backend: str, scheduler: str | None) -> Iterable[dict]:
+    workers = n_jobs or default_workers()
+    if (
+        backend == "sequential"
+        or (backend == "loky" and workers == 1)
+        or len(jobs) <= 1
+        and backend != "dask"
+    ):
+        for job in jobs:
+            yield execute(job)
+        return
+    from joblib import Parallel, delayed, parallel_config
+
+    if backend == "loky":
+        parallel = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered", batch_size=1)
+        yield from parallel(delayed(execute)(job) for job in jobs)
+        return
+    with _dask_client(scheduler, workers) as client:
+        with parallel_config(backend="dask", wait_for_workers_timeout=60):
+            parallel = Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)
+            yield from parallel(delayed(execute)(job) for job in jobs)
+        del client
+
+
+@contextmanager
+def _dask_client(scheduler: str | None, workers: int):
+    """A client for the scheduler at ``scheduler``, or for a local cluster of ``workers`` processes."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - depends on the installation
+        raise RuntimeError("the dask backend needs the optional extra: pip install 'apfcli[dask]'") from None
+    if scheduler:
+        client = Client(scheduler)
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, dashboard_address=":0", processes=True)
+    client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        cluster.close()

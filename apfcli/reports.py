@@ -1,0 +1,305 @@
+"""Machine-readable results of many runs: summary rows (CSV, JSON), JUnit XML, an SQLite database, and
+the per-planner aggregate that `apf compare` and `apf batch` print (success rate, medians and IQRs)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import platform
+import socket
+import sqlite3
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from apfcli import __version__
+from apfcli.outputs import json_ready, write_json, write_text
+
+METRIC_COLUMNS = (
+    "status",
+    "reached",
+    "collision_free",
+    "targets_reached",
+    "targets_total",
+    "time",
+    "path_length",
+    "shortest_path_length",
+    "path_length_ratio",
+    "min_clearance",
+    "min_clearance_static",
+    "min_clearance_moving",
+    "smoothness",
+    "oscillations",
+    "escapes",
+    "steps",
+)
+TIMING_COLUMNS = ("wall_time", "step_time_us", "planner_step_us", "sim_step_us")
+SUMMARY_COLUMNS = (
+    ("file", "scenario", "planner", "scenario_hash")
+    + METRIC_COLUMNS
+    + TIMING_COLUMNS
+    + ("collision_obstacle", "expectations_failed", "planner_params")
+)
+
+
+def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
+    """One flat row per run: every metric, the timings and the unmet expectations."""
+    metrics, timing = result["metrics"], result["timing"]
+    row: dict[str, Any] = {
+        "file": source,
+        "scenario": metrics["scenario"],
+        "planner": metrics["planner"],
+        "scenario_hash": metrics.get("scenario_hash", ""),
+    }
+    row.update({key: metrics[key] for key in METRIC_COLUMNS})
+    row.update({key: timing[key] for key in TIMING_COLUMNS})
+    row["collision_obstacle"] = metrics["collision"]["obstacle"] if metrics["collision"] else None
+    row["expectations_failed"] = [failure_text(f) for f in result["failures"]]
+    row["planner_params"] = metrics["planner_params"]
+    return row
+
+
+def failure_text(failure: dict[str, Any]) -> str:
+    condition, expected, measured = failure["condition"], failure["expected"], failure["measured"]
+    relation = "<= " if condition.startswith("max_") else ">= " if condition.startswith("min_") else ""
+    return f"{condition}: expected {relation}{expected!r}, measured {measured!r}"
+
+
+def _csv_value(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    if isinstance(value, list):
+        return "; ".join(str(v) for v in value)
+    if isinstance(value, dict):
+        return json.dumps(value, sort_keys=True)
+    return str(value)
+
+
+def rows_csv(rows: Sequence[dict[str, Any]], columns: Sequence[str] = SUMMARY_COLUMNS) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_csv_value(row.get(column)) for column in columns])
+    return buffer.getvalue()
+
+
+def write_summary(
+    folder: Path, rows: Sequence[dict[str, Any]], invalid: Sequence[Any], extra: dict | None = None
+) -> None:
+    """summary.csv and summary.json (one row per run, plus the files that did not validate)."""
+    write_text(folder / "summary.csv", rows_csv(rows))
+    write_json(
+        folder / "summary.json",
+        {
+            "apf_version": __version__,
+            **(extra or {}),
+            "runs": list(rows),
+            "invalid_files": [{"file": f.source, "problems": f.problems} for f in invalid],
+        },
+    )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Aggregates per planner
+
+
+@dataclass(frozen=True)
+class PlannerAggregate:
+    planner: str
+    runs: int
+    successes: int
+    collisions: int
+    ratio_median: float | None
+    ratio_iqr: float | None
+    time_median: float | None
+    time_iqr: float | None
+
+    @property
+    def success_rate(self) -> float:
+        return self.successes / self.runs if self.runs else 0.0
+
+
+def _median_iqr(values: list[float]) -> tuple[float | None, float | None]:
+    if not values:
+        return None, None
+    q1, median, q3 = np.percentile(values, [25, 50, 75])
+    return float(median), float(q3 - q1)
+
+
+def aggregate(rows: Sequence[dict[str, Any]]) -> list[PlannerAggregate]:
+    """Success rate (with n), medians and IQRs of path-length ratio and time over successes, collisions."""
+    planners = list(dict.fromkeys(row["planner"] for row in rows))
+    out = []
+    for planner in planners:
+        mine = [row for row in rows if row["planner"] == planner]
+        successes = [row for row in mine if row["reached"]]
+        ratio = _median_iqr(
+            [row["path_length_ratio"] for row in successes if row["path_length_ratio"] is not None]
+        )
+        time = _median_iqr([row["time"] for row in successes])
+        collisions = sum(1 for row in mine if row["status"] == "collision")
+        out.append(PlannerAggregate(planner, len(mine), len(successes), collisions, *ratio, *time))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------------
+# JUnit XML
+
+
+def junit_xml(rows: Sequence[dict[str, Any]], invalid: Sequence[Any], suite_name: str = "apf") -> str:
+    """One testcase per scenario × planner (a failure per unmet expectation, metrics as properties), and
+    one erroring testcase per scenario file that does not validate."""
+    from xml.etree import ElementTree as ET
+
+    failures = sum(1 for row in rows if row["expectations_failed"])
+    suites = ET.Element("testsuites", name=suite_name)
+    suite = ET.SubElement(
+        suites,
+        "testsuite",
+        name=suite_name,
+        tests=str(len(rows) + len(invalid)),
+        failures=str(failures),
+        errors=str(len(invalid)),
+        skipped="0",
+        time=f"{sum(row['wall_time'] for row in rows):.3f}",
+    )
+    suites.set("tests", suite.get("tests"))
+    suites.set("failures", suite.get("failures"))
+    suites.set("errors", suite.get("errors"))
+    for row in rows:
+        case = ET.SubElement(
+            suite,
+            "testcase",
+            classname=row["file"],
+            name=f"{row['scenario']}[{row['planner']}]",
+            time=f"{row['wall_time']:.3f}",
+        )
+        properties = ET.SubElement(case, "properties")
+        for key in METRIC_COLUMNS + ("scenario_hash",):
+            ET.SubElement(properties, "property", name=key, value=_csv_value(row.get(key)))
+        for text in row["expectations_failed"]:
+            failure = ET.SubElement(case, "failure", message=text, type="expectation")
+            failure.text = text
+    for bad in invalid:
+        case = ET.SubElement(
+            suite, "testcase", classname=bad.source, name=f"{Path(bad.source).name}[validate]", time="0"
+        )
+        error = ET.SubElement(case, "error", message="invalid scenario file", type="ScenarioError")
+        error.text = "\n".join(bad.problems)
+    ET.indent(suites)
+    return '<?xml version="1.0" encoding="utf-8"?>\n' + ET.tostring(suites, encoding="unicode") + "\n"
+
+
+def write_junit(path: Path, rows: Sequence[dict[str, Any]], invalid: Sequence[Any]) -> None:
+    write_text(path, junit_xml(rows, invalid))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# SQLite
+
+DB_SCHEMA = """
+CREATE TABLE IF NOT EXISTS experiments (
+    id INTEGER PRIMARY KEY,
+    started_at TEXT NOT NULL,        -- UTC, ISO 8601
+    host TEXT NOT NULL,
+    platform TEXT NOT NULL,
+    apf_version TEXT NOT NULL,
+    command TEXT NOT NULL,
+    backend TEXT NOT NULL,
+    workers INTEGER NOT NULL
+);
+CREATE TABLE IF NOT EXISTS runs (
+    id INTEGER PRIMARY KEY,
+    experiment_id INTEGER NOT NULL REFERENCES experiments(id),
+    scenario_file TEXT NOT NULL,
+    scenario TEXT NOT NULL,
+    scenario_hash TEXT NOT NULL,
+    planner TEXT NOT NULL,
+    planner_params TEXT NOT NULL,    -- JSON
+    status TEXT NOT NULL,
+    reached INTEGER NOT NULL,
+    collision_free INTEGER NOT NULL,
+    targets_reached INTEGER NOT NULL,
+    targets_total INTEGER NOT NULL,
+    time REAL NOT NULL,
+    path_length REAL NOT NULL,
+    shortest_path_length REAL,
+    path_length_ratio REAL,
+    min_clearance REAL NOT NULL,
+    min_clearance_static REAL NOT NULL,
+    min_clearance_moving REAL,
+    smoothness REAL NOT NULL,
+    oscillations INTEGER NOT NULL,
+    escapes INTEGER NOT NULL,
+    steps INTEGER NOT NULL,
+    wall_time REAL NOT NULL,
+    step_time_us REAL NOT NULL,
+    collision_obstacle TEXT,
+    expectations_failed TEXT NOT NULL  -- JSON list
+);
+CREATE INDEX IF NOT EXISTS runs_by_planner ON runs (planner, scenario_hash);
+"""
+_DB_RUN_COLUMNS = (
+    ("scenario_file", "file"),
+    ("scenario", "scenario"),
+    ("scenario_hash", "scenario_hash"),
+    ("planner", "planner"),
+    ("planner_params", "planner_params"),
+    *((c, c) for c in METRIC_COLUMNS),
+    ("wall_time", "wall_time"),
+    ("step_time_us", "step_time_us"),
+    ("collision_obstacle", "collision_obstacle"),
+    ("expectations_failed", "expectations_failed"),
+)
+
+
+class ResultsDatabase:
+    """An SQLite file that batches append to: one experiment per batch, one row per run, committed as
+    each run finishes (an interrupted batch keeps its finished runs)."""
+
+    def __init__(self, path: Path, command: str, backend: str, workers: int):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.connection = sqlite3.connect(path)
+        self.connection.executescript(DB_SCHEMA)
+        cursor = self.connection.execute(
+            "INSERT INTO experiments (started_at, host, platform, apf_version, command, backend, workers) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?)",
+            (
+                datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                socket.gethostname(),
+                platform.platform(),
+                __version__,
+                command,
+                backend,
+                workers,
+            ),
+        )
+        self.experiment_id = cursor.lastrowid
+        self.connection.commit()
+
+    def add(self, row: dict[str, Any]) -> None:
+        values = []
+        for _, key in _DB_RUN_COLUMNS:
+            value = json_ready(row.get(key))
+            if isinstance(value, (dict, list)):
+                value = json.dumps(value, sort_keys=True)
+            values.append(value)
+        names = ", ".join(name for name, _ in _DB_RUN_COLUMNS)
+        marks = ", ".join("?" for _ in _DB_RUN_COLUMNS)
+        self.connection.execute(
+            f"INSERT INTO runs (experiment_id, {names}) VALUES (?, {marks})", (self.experiment_id, *values)
+        )
+        self.connection.commit()
+
+    def close(self) -> None:
+        self.connection.close()
