@@ -72,10 +72,10 @@ def handle_errors(command: F) -> F:
             raise
         except ScenarioError as error:
             for problem in error.problems:
-                console.print(f"[red]error[/red] {_escape(str(problem))}")
+                _print_problem(str(problem))
             raise typer.Exit(EXIT_USAGE) from None
         except UserError as error:
-            console.print(f"[red]error[/red] {_escape(str(error))}")
+            _print_problem(str(error))
             raise typer.Exit(EXIT_USAGE) from None
         except KeyboardInterrupt:
             console.print("[yellow]interrupted[/yellow]")
@@ -83,11 +83,19 @@ def handle_errors(command: F) -> F:
         except Exception as error:
             if _state["debug"]:
                 raise
-            console.print(f"[red]internal error[/red] {type(error).__name__}: {_escape(str(error))}")
+            console.print(
+                f"[red]internal error[/red] {type(error).__name__}: {_escape(str(error))}", soft_wrap=True
+            )
             console.print("This is a bug in apf or a planner; rerun with --debug for the traceback.")
             raise typer.Exit(EXIT_INTERNAL) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def _print_problem(text: str) -> None:
+    # soft_wrap: one problem stays on one line whatever the terminal width (rich would otherwise wrap at
+    # 80 columns when stderr is not a terminal), so that CI logs and grep see file:line and field together.
+    console.print(f"[red]error[/red] {_escape(text)}", soft_wrap=True)
 
 
 def _escape(text: str) -> str:
@@ -174,7 +182,12 @@ def _run_one(scenario, out: Path, *, plot: bool, quiet: bool) -> dict[str, Any]:
     timing = timing_metrics(run)
     failures = check_expectations(scenario, run.planner_name, metrics)
     folder = run_folder(out, scenario.name, run.planner_name)
-    written = write_run(folder, run, metrics, timing, plot=plot, reference_points=reference.points)
+    plots = None
+    if plot:
+        from apfcli.plotting import render_path
+
+        plots = render_path(run, metrics, reference.points)
+    written = write_run(folder, run, metrics, timing, plots)
     return {"metrics": metrics, "timing": timing, "failures": failures, "folder": folder, "written": written}
 
 
@@ -254,10 +267,10 @@ def _print_run_summary(result: dict[str, Any]) -> None:
         )
     console.print(table)
     for failure in result["failures"]:
-        console.print(f"[red]expectation failed[/red] {_escape(str(failure))}")
+        console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
     if not result["failures"] and m.get("scenario"):
         pass
-    console.print(f"outputs in [bold]{result['folder']}[/bold]")
+    console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -279,9 +292,9 @@ def validate(
         except ScenarioError as error:
             bad += 1
             for problem in error.problems:
-                console.print(f"[red]error[/red] {_escape(str(problem))}")
+                _print_problem(str(problem))
         else:
-            console.print(f"[green]ok[/green] {_escape(str(path))}")
+            console.print(f"[green]ok[/green] {_escape(str(path))}", soft_wrap=True)
     if bad:
         console.print(f"{bad} of {len(files)} file(s) invalid")
         raise typer.Exit(EXIT_USAGE)

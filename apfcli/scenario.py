@@ -528,21 +528,34 @@ def _parse_override_value(text: str) -> Any:
     return value
 
 
+def _is_planner_entry(path: Path_) -> bool:
+    """``planner`` or ``compare[i]``: entries that have a short form (a bare planner name)."""
+    return path == ("planner",) or (len(path) == 2 and path[0] == "compare" and isinstance(path[1], int))
+
+
 def _set_path(data: Any, path: Path_, value: Any) -> None:
     node = data
     for depth, key in enumerate(path[:-1]):
         following = path[depth + 1]
+        prefix = path[: depth + 1]
         if isinstance(key, int):
             if not isinstance(node, list) or key >= len(node):
-                raise ValueError(f"{format_path(path[: depth + 1])} does not exist")
-            node = node[key]
-            continue
-        if not isinstance(node, dict):
-            raise ValueError(f"{format_path(path[:depth])} is not a mapping")
-        if key not in node or node[key] is None:
-            if isinstance(following, int):
-                raise ValueError(f"{format_path(path[: depth + 1])} does not exist")
-            node[key] = {}
+                raise ValueError(f"{format_path(prefix)} does not exist")
+        else:
+            if not isinstance(node, dict):
+                raise ValueError(f"{format_path(path[:depth])} is not a mapping")
+            if key not in node or node[key] is None:
+                if isinstance(following, int):
+                    raise ValueError(f"{format_path(prefix)} does not exist")
+                # `--set planner.params.k=2` on a file without a planner sets the default planner's k.
+                node[key] = {}
+                if prefix == ("planner",):
+                    from apfcli.planners import default_planner_name
+
+                    node[key] = {"name": default_planner_name()}
+        # `planner: classic` is short for `{name: classic}`; expand it so that `planner.params.k` can be set.
+        if _is_planner_entry(prefix) and isinstance(node[key], str):
+            node[key] = {"name": node[key]}
         node = node[key]
     last = path[-1]
     if isinstance(last, int):

@@ -30,7 +30,9 @@ def random_scene(n_static: int, n_moving: int, seed: int = 0) -> dict:
         if min(np.linalg.norm(centre - start), np.linalg.norm(centre - goal)) < 2.0:
             continue
         if len(obstacles) % 2 == 0:
-            obstacles.append({"type": "circle", "center": centre.tolist(), "radius": float(rng.uniform(0.2, 0.6))})
+            obstacles.append(
+                {"type": "circle", "center": centre.tolist(), "radius": float(rng.uniform(0.2, 0.6))}
+            )
         else:  # a random star-shaped (often non-convex) polygon
             k = int(rng.integers(3, 8))
             # Jittered but ordered angles, gaps below π: the polygon is star-shaped about its centre.
@@ -45,7 +47,13 @@ def random_scene(n_static: int, n_moving: int, seed: int = 0) -> dict:
                 break
         velocity = rng.uniform(-0.5, 0.5, size=2)
         obstacles.append(
-            {"type": "moving_disc", "radius": 0.3, "start": centre.tolist(), "velocity": velocity.tolist(), "bounce": True}
+            {
+                "type": "moving_disc",
+                "radius": 0.3,
+                "start": centre.tolist(),
+                "velocity": velocity.tolist(),
+                "bounce": True,
+            }
         )
     return {
         "version": 1,
@@ -69,7 +77,9 @@ def step_cost_us(data: dict, planner: str, steps: int, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--planner", default="classic")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--steps", type=int, default=100)
@@ -78,7 +88,9 @@ def main() -> None:
     args = parser.parse_args()
     static_counts = [int(v) for v in args.static.split(",")]
     moving_counts = [int(v) for v in args.moving.split(",")]
-    print(f"planner {args.planner}: median µs per step (planner + simulator), {args.steps} steps × {args.repeats}")
+    print(
+        f"planner {args.planner}: median µs per step (planner + simulator), {args.steps} steps × {args.repeats}"
+    )
     print(f"{'static':>7} " + " ".join(f"{f'{m} moving':>14}" for m in moving_counts))
     baseline = None
     for n_static in static_counts:

@@ -1,0 +1,400 @@
+"""The scenario format (SCENARIO_FORMAT.md) through the library: what loads, with which values and defaults.
+
+Refusals are tested through the command line in test_cli.py (exit code, located messages, no output
+folder); here the focus is on the values a valid file produces and on the library-level error objects.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from apfcli.planners import default_planner_name
+from apfcli.scenario import (
+    Circle,
+    MovingDisc,
+    Polygon,
+    Problem,
+    Rectangle,
+    ScenarioError,
+    json_schema,
+    load_scenario,
+    parse_override_path,
+    scenario_from_dict,
+)
+
+# The format's own complete example, adapted so that its planner exists: only `classic` is registered for
+# now, so `planner`, `compare` and `expect` name only `classic` (and `all`).
+FORMAT_EXAMPLE = """\
+# yaml-language-server: $schema=../schema/scenario.schema.json
+version: 1
+name: two-cylinders-vortex          # [A-Za-z0-9._-]+, used in output paths
+description: Two fixed cylinders with a stagnation point between them.
+workspace:
+  bounds: [0, 0, 20, 12]            # xmin, ymin, xmax, ymax; the boundary is a wall
+robot:
+  start: [1, 6]
+  heading: 0                        # optional; default: towards the first target
+  radius: 0.2                       # default 0.2
+  max_speed: 1.2                    # required, > 0
+  max_accel: null                   # optional, m/s^2; null = unlimited
+  max_turn_rate: null               # optional, deg/s; null = turns at once
+targets:                            # required, visited in order; the last is the goal
+  - [10, 9]                         # short form
+  - {position: [19, 6], tolerance: 0.3, name: goal}
+goal_tolerance: 0.2                 # for targets without their own tolerance
+obstacles:
+  - {type: circle, center: [10, 5], radius: 1.0}
+  - {type: polygon, points: [[4, 1], [6, 1], [6, 3], [4, 3]]}
+  - {type: rectangle, center: [14, 9], size: [3, 0.5], angle: 30}
+  - {type: moving_disc, radius: 0.5, start: [15, 1], velocity: [0, 0.4]}
+  - {type: moving_disc, radius: 0.4, waypoints: [[0, 18, 11], [5, 12, 6], [9, 12, 6], [12, 5, 6]]}
+planner:                            # what `apf run` uses; default {name: potential-flow}
+  name: classic
+  params: {}                        # the planner's own parameters; unknown keys are errors
+compare: [classic]                  # default for `apf compare`: all
+sim:
+  dt: 0.05                          # step, s
+  max_time: 120                     # s; the run ends as `timeout`
+  stuck_time: 15                    # s within stuck_radius ends the run as `stuck`; null = never
+expect:                             # optional; see "Expectations"
+  all: {reached: true, collision_free: true}
+  classic: {reached: false}
+"""
+
+# The smallest valid scenario: only the required fields.
+MINIMAL = """\
+version: 1
+name: minimal
+workspace:
+  bounds: [0, 0, 10, 10]
+robot:
+  start: [1, 1]
+  max_speed: 1.0
+targets:
+  - [4, 5]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "scenario.yaml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def load_text(tmp_path: Path, text: str, **kwargs):
+    return load_scenario(write(tmp_path, text), **kwargs)
+
+
+def problems_of(tmp_path: Path, text: str, **kwargs) -> list[Problem]:
+    with pytest.raises(ScenarioError) as caught:
+        load_text(tmp_path, text, **kwargs)
+    return caught.value.problems
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The complete example
+
+
+def test_format_example_loads_every_field(tmp_path):
+    scenario = load_text(tmp_path, FORMAT_EXAMPLE)
+
+    assert scenario.version == 1
+    assert scenario.name == "two-cylinders-vortex"
+    assert scenario.description.startswith("Two fixed cylinders")
+    assert scenario.workspace.bounds == [0, 0, 20, 12]
+
+    robot = scenario.robot
+    assert (robot.start, robot.heading, robot.radius, robot.max_speed) == ([1, 6], 0, 0.2, 1.2)
+    assert robot.max_accel is None and robot.max_turn_rate is None
+
+    # Short form [x, y] and long form {position, tolerance, name}.
+    first, goal = scenario.targets
+    assert (first.position, first.tolerance, first.name) == ([10, 9], None, None)
+    assert (goal.position, goal.tolerance, goal.name) == ([19, 6], 0.3, "goal")
+    assert scenario.target_tolerance(0) == 0.2  # goal_tolerance for the target without its own
+    assert scenario.target_tolerance(1) == 0.3
+
+    kinds = [type(o) for o in scenario.obstacles]
+    assert kinds == [Circle, Polygon, Rectangle, MovingDisc, MovingDisc]
+    assert scenario.obstacles[0].center == [10, 5] and scenario.obstacles[0].radius == 1.0
+    assert scenario.obstacles[1].points == [[4, 1], [6, 1], [6, 3], [4, 3]]
+    assert scenario.obstacles[2].size == [3, 0.5] and scenario.obstacles[2].angle == 30
+    constant, timed = scenario.obstacles[3], scenario.obstacles[4]
+    assert (constant.start, constant.velocity, constant.waypoints, constant.bounce) == (
+        [15, 1],
+        [0, 0.4],
+        None,
+        False,
+    )
+    assert timed.waypoints == [[0, 18, 11], [5, 12, 6], [9, 12, 6], [12, 5, 6]] and timed.start is None
+    assert [i for i, _ in scenario.moving_discs()] == [3, 4]
+    assert [i for i, _ in scenario.static_circles()] == [0]
+    assert [i for i, _ in scenario.static_polygons()] == [1, 2]
+
+    assert scenario.planner.name == "classic" and scenario.planner.params == {}
+    assert scenario.planner_spec.name == "classic"
+    assert [entry.name for entry in scenario.compare] == ["classic"]
+    assert (scenario.sim.dt, scenario.sim.max_time, scenario.sim.stuck_time) == (0.05, 120, 15)
+    assert set(scenario.expect) == {"all", "classic"}
+
+
+def test_format_example_validates_against_the_json_schema():
+    """What `apf schema` publishes accepts the example and refuses a misspelt field (editors rely on it)."""
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+
+    schema = json_schema()
+    jsonschema.Draft7Validator.check_schema(schema)
+    validator = jsonschema.Draft7Validator(schema)
+    data = yaml.safe_load(FORMAT_EXAMPLE)
+    assert list(validator.iter_errors(data)) == []
+
+    data["robot"]["radiu"] = 0.3
+    assert any("radiu" in error.message for error in validator.iter_errors(data))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Defaults
+
+
+def test_defaults_of_optional_fields(tmp_path):
+    scenario = load_text(tmp_path, MINIMAL)
+
+    assert scenario.robot.radius == 0.2
+    assert scenario.robot.heading is None  # the simulator turns it towards the first target
+    assert scenario.robot.max_accel is None and scenario.robot.max_turn_rate is None
+    assert scenario.goal_tolerance == 0.2
+    assert scenario.target_tolerance(0) == 0.2
+    assert scenario.sim.dt == 0.05
+    assert scenario.sim.max_time == 300
+    assert scenario.sim.stuck_time == 15
+    assert scenario.stuck_radius == 0.25  # max(radius 0.2, 0.25)
+    assert scenario.obstacles == []
+    assert scenario.description == ""
+    assert scenario.planner is None
+    assert scenario.planner_spec.name == default_planner_name()
+    assert scenario.expect == {} and scenario.expectation_for("classic") is None
+
+
+def test_stuck_radius_default_follows_a_large_robot_and_can_be_given(tmp_path):
+    large = load_text(tmp_path, MINIMAL.replace("  max_speed: 1.0\n", "  max_speed: 1.0\n  radius: 0.4\n"))
+    assert large.stuck_radius == 0.4  # max(0.4, 0.25)
+
+    given = load_text(tmp_path, MINIMAL + "sim: {stuck_radius: 0.1}\n")
+    assert given.stuck_radius == 0.1
+
+
+def test_stuck_time_null_disables_the_stuck_check(tmp_path):
+    assert load_text(tmp_path, MINIMAL + "sim: {stuck_time: null}\n").sim.stuck_time is None
+
+
+def test_goal_tolerance_applies_to_targets_without_their_own(tmp_path):
+    text = MINIMAL.replace("  - [4, 5]\n", "  - [4, 5]\n  - {position: [6, 6], tolerance: 0.5}\n")
+    scenario = load_text(tmp_path, text + "goal_tolerance: 0.1\n")
+    assert [scenario.target_tolerance(i) for i in range(2)] == [0.1, 0.5]
+
+
+@pytest.mark.parametrize(
+    ("heading_line", "expected_rad"),
+    [
+        ("", math.atan2(5 - 1, 4 - 1)),  # default: from the start (1, 1) towards the first target (4, 5)
+        ("  heading: 90\n", math.pi / 2),  # degrees in the file, radians inside
+    ],
+)
+def test_initial_heading(tmp_path, heading_line, expected_rad):
+    from apfcli.sim import simulate
+
+    text = MINIMAL.replace("  max_speed: 1.0\n", "  max_speed: 1.0\n" + heading_line)
+    scenario = load_text(tmp_path, text + "planner: classic\nsim: {max_time: 0.05}\n")
+    run = simulate(scenario)
+    assert run.heading[0] == pytest.approx(expected_rad)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Rectangles are polygons
+
+
+@pytest.mark.parametrize("angle", [0, 30, 90, -135])
+def test_rectangle_becomes_a_rotated_polygon(tmp_path, angle):
+    text = MINIMAL + f"obstacles:\n  - {{type: rectangle, center: [6, 4], size: [3, 1], angle: {angle}}}\n"
+    scenario = load_text(tmp_path, text)
+    [(index, vertices)] = scenario.static_polygons()
+    assert index == 0
+    corners = [complex(x, y) for x, y in vertices]
+    assert sum(corners) / 4 == pytest.approx(complex(6, 4))
+    edges = [corners[(i + 1) % 4] - corners[i] for i in range(4)]
+    assert [abs(e) for e in edges] == pytest.approx([3, 1, 3, 1])
+    # The first edge runs along the width, turned counter-clockwise by `angle` degrees.
+    rotation = complex(math.cos(math.radians(angle)), math.sin(math.radians(angle)))
+    assert edges[0] / 3 == pytest.approx(rotation)
+
+
+def test_rectangle_angle_defaults_to_zero(tmp_path):
+    text = MINIMAL + "obstacles:\n  - {type: rectangle, center: [6, 4], size: [2, 1]}\n"
+    [(_, vertices)] = load_text(tmp_path, text).static_polygons()
+    assert [complex(x, y) for x, y in vertices] == pytest.approx([5 + 3.5j, 7 + 3.5j, 7 + 4.5j, 5 + 4.5j])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Expectations
+
+
+def test_expect_planner_entry_overrides_keys_of_all(tmp_path):
+    scenario = load_text(tmp_path, FORMAT_EXAMPLE)
+    classic = scenario.expectation_for("classic")
+    # `reached` comes from the planner's own entry, `collision_free` from `all`.
+    assert classic.model_dump(exclude_none=True) == {"reached": False, "collision_free": True}
+    # A planner without its own entry gets `all` alone.
+    other = scenario.expectation_for("some-other-planner")
+    assert other.model_dump(exclude_none=True) == {"reached": True, "collision_free": True}
+
+
+def test_expect_planner_entry_without_all(tmp_path):
+    scenario = load_text(tmp_path, MINIMAL + "expect:\n  classic: {max_time: 12, min_clearance: 0.05}\n")
+    assert scenario.expectation_for("classic").model_dump(exclude_none=True) == {
+        "max_time": 12,
+        "min_clearance": 0.05,
+    }
+    assert scenario.expectation_for("some-other-planner") is None
+
+
+def test_every_expectation_condition_loads(tmp_path):
+    conditions = (
+        "{reached: true, collision_free: true, status: reached, max_time: 30, max_path_length: 12, "
+        "max_path_length_ratio: 1.5, min_clearance: 0.1}"
+    )
+    scenario = load_text(tmp_path, MINIMAL + f"expect:\n  all: {conditions}\n")
+    assert scenario.expectation_for("classic").model_dump() == {
+        "reached": True,
+        "collision_free": True,
+        "status": "reached",
+        "max_time": 30,
+        "max_path_length": 12,
+        "max_path_length_ratio": 1.5,
+        "min_clearance": 0.1,
+    }
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Planner entries
+
+
+def test_planner_short_form_and_compare_entries_with_params(tmp_path):
+    text = MINIMAL + "planner: classic\ncompare: [classic, {name: classic, params: {k: 2}}]\n"
+    scenario = load_text(tmp_path, text)
+    assert scenario.planner.name == "classic" and scenario.planner.params == {}
+    assert [(c.name, c.params) for c in scenario.compare] == [("classic", {}), ("classic", {"k": 2})]
+
+
+def test_planner_params_are_checked_against_the_planner_model(tmp_path):
+    problems = problems_of(tmp_path, MINIMAL + "planner: {name: classic, params: {k: 0, rho0: 3}}\n")
+    assert [p.field for p in problems] == ["planner.params.k"]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Numbers
+
+
+def test_exponent_floats_are_numbers(tmp_path):
+    """YAML 1.2 floats without a dot (1e3, 5E-2) are numbers, not the strings PyYAML's 1.1 rules make them."""
+    scenario = load_text(
+        tmp_path, MINIMAL.replace("max_speed: 1.0", "max_speed: 1e3") + "sim: {dt: 5E-2, max_time: 1.5e+2}\n"
+    )
+    assert (scenario.robot.max_speed, scenario.sim.dt, scenario.sim.max_time) == (1000.0, 0.05, 150.0)
+
+
+def test_integers_are_accepted_where_numbers_are_expected(tmp_path):
+    scenario = load_text(tmp_path, MINIMAL.replace("max_speed: 1.0", "max_speed: 2"))
+    assert scenario.robot.max_speed == 2
+
+
+# ---------------------------------------------------------------------------------------------------------
+# --set overrides through the library
+
+
+@pytest.mark.parametrize(
+    ("override", "read"),
+    [
+        ("planner.params.k=2", lambda s: s.planner.params["k"] == 2),
+        ("robot.max_speed=0.5", lambda s: s.robot.max_speed == 0.5),
+        ("obstacles[0].radius=0.5", lambda s: s.obstacles[0].radius == 0.5),
+        ("robot.start=[2, 3]", lambda s: s.robot.start == [2, 3]),
+        ("targets[0][1]=6", lambda s: s.targets[0].position == [4, 6]),
+        ("sim.stuck_time=null", lambda s: s.sim.stuck_time is None),
+        ("robot.max_accel=1e1", lambda s: s.robot.max_accel == 10.0),
+    ],
+)
+def test_override_takes_effect(tmp_path, override, read):
+    text = MINIMAL + "planner: {name: classic}\nobstacles:\n  - {type: circle, center: [7, 7], radius: 1}\n"
+    assert read(load_text(tmp_path, text, overrides=[override]))
+
+
+@pytest.mark.parametrize("planner_line", ["planner: classic\n", ""], ids=["short-form", "no-planner"])
+def test_override_of_planner_params_without_a_planner_mapping(tmp_path, planner_line):
+    """`--set planner.params.k=2` works on `planner: classic` and on a file that names no planner."""
+    scenario = load_text(tmp_path, MINIMAL + planner_line, overrides=["planner.params.k=2"])
+    assert scenario.planner.params == {"k": 2}
+    assert scenario.planner.name == ("classic" if planner_line else default_planner_name())
+
+
+def test_override_value_failing_validation_names_the_override(tmp_path):
+    problems = problems_of(tmp_path, MINIMAL, overrides=["robot.max_speed=-1"])
+    [problem] = problems
+    assert problem.field == "robot.max_speed"
+    assert "--set robot.max_speed=-1" in problem.message
+
+
+@pytest.mark.parametrize(
+    ("text", "path"),
+    [
+        ("planner.params.k", ("planner", "params", "k")),
+        ("obstacles[2].radius", ("obstacles", 2, "radius")),
+        ("targets[0][1]", ("targets", 0, 1)),
+    ],
+)
+def test_parse_override_path(text, path):
+    assert parse_override_path(text) == path
+
+
+@pytest.mark.parametrize("text", ["robot..max_speed", "", "[0].x", "robot.", "robot.max speed", "a[x]"])
+def test_parse_override_path_refuses_bad_syntax(text):
+    with pytest.raises(ValueError, match="not a field path"):
+        parse_override_path(text)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Error objects
+
+
+def test_problems_carry_file_line_column_and_field(tmp_path):
+    path = write(tmp_path, MINIMAL.replace("max_speed: 1.0", "max_speed: -1.0"))
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path)
+    [problem] = caught.value.problems
+    assert (problem.source, problem.line, problem.column, problem.field) == (
+        str(path),
+        7,
+        14,
+        "robot.max_speed",
+    )
+    assert str(problem) == f"{path}:7:14: robot.max_speed: Input should be greater than 0 (got -1.0)"
+    assert str(caught.value) == str(problem)
+
+
+def test_own_validator_messages_do_not_repeat_the_value(tmp_path):
+    [problem] = problems_of(tmp_path, MINIMAL.replace("version: 1", "version: 2"))
+    assert problem.message.count("2") == 1, problem.message
+
+
+def test_scenario_from_dict_validates_plain_data():
+    import yaml
+
+    scenario = scenario_from_dict(yaml.safe_load(MINIMAL))
+    assert scenario.name == "minimal"
+    with pytest.raises(ScenarioError) as caught:
+        scenario_from_dict({**yaml.safe_load(MINIMAL), "nme": "x"}, source="<worker>")
+    [problem] = caught.value.problems
+    assert (problem.source, problem.field, problem.line) == ("<worker>", "nme", None)
