@@ -82,6 +82,13 @@ def planner_specs_for(scenario: Scenario, selection: str) -> list[PlannerSpec]:
     return [scenario.planner_spec_for(name) for name in names]
 
 
+def job_for(index: int, source: str, scenario: Scenario, spec: PlannerSpec, plot: bool = False) -> Job:
+    data = scenario.model_dump(mode="json")
+    return Job(
+        index, source, data, scenario_hash(scenario), {"name": spec.name, "params": dict(spec.params)}, plot
+    )
+
+
 def plan_jobs(files: Sequence[Path], selection: str = "scenario", plot: bool = False) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner)."""
     plan = JobPlan()
@@ -104,35 +111,72 @@ def plan_jobs(files: Sequence[Path], selection: str = "scenario", plot: bool = F
             )
             continue
         seen_names[scenario.name] = str(path)
-        data = scenario.model_dump(mode="json")
-        digest = scenario_hash(scenario)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(
-                Job(
-                    len(plan.jobs),
-                    str(path),
-                    data,
-                    digest,
-                    {"name": spec.name, "params": dict(spec.params)},
-                    plot,
-                )
-            )
+            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot))
     return plan
+
+
+def write_result(out: Path, job: Job, result: dict[str, Any]) -> Path:
+    """Write one finished job's files into OUT/<scenario>/<planner>/ (in the parent process)."""
+    from apfcli.outputs import run_folder, write_run
+
+    folder = run_folder(out, job.scenario_name, job.planner_name)
+    run = run_from_plain(Scenario.model_validate(job.scenario), result["run"])
+    write_run(folder, run, result["metrics"], result["timing"], result["plots"])
+    return folder
+
+
+def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
+    """The result of an earlier run of this very job (same scenario hash and parameters), if complete.
+
+    Used by ``--resume``; the trajectory is not reloaded, so a resumed result has no "run" entry.
+    """
+    import json
+
+    from apfcli.expectations import check_expectations
+    from apfcli.outputs import run_folder
+    from apfcli.planners import load_planner_class
+
+    folder = run_folder(out, job.scenario_name, job.planner_name)
+    files = [folder / name for name in ("trajectory.csv", "metrics.json", "timing.json")]
+    if not all(f.is_file() for f in files):
+        return None
+    try:
+        metrics = json.loads(files[1].read_text())
+        timing = json.loads(files[2].read_text())
+    except (OSError, ValueError):
+        return None
+    params = load_planner_class(job.planner_name).Params.model_validate(job.planner["params"])
+    same_params = metrics.get("planner_params") == params.model_dump(mode="json")
+    if metrics.get("scenario_hash") != job.scenario_hash or not same_params:
+        return None
+    failures = check_expectations(Scenario.model_validate(job.scenario), job.planner_name, metrics)
+    return {
+        "index": job.index,
+        "metrics": metrics,
+        "timing": timing,
+        "failures": [
+            {"condition": f.condition, "expected": f.expected, "measured": f.measured} for f in failures
+        ],
+        "run": None,
+        "plots": None,
+        "resumed": True,
+    }
 
 
 # ---------------------------------------------------------------------------------------------------------
 # The worker side
 
 
-def execute(job: Job) -> dict[str, Any]:
-    """Run one job and return plain results (runs in a worker process, or in the parent when sequential)."""
+def execute(job: Job, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
+    """Run one job and return plain results (in a worker process, or in the parent when sequential)."""
     from apfcli.expectations import check_expectations
     from apfcli.metrics import compute_metrics, reference_path, timing_metrics
     from apfcli.sim import simulate
 
     scenario = Scenario.model_validate(job.scenario)
     spec = PlannerSpec(**job.planner)
-    run = simulate(scenario, spec)
+    run = simulate(scenario, spec, progress=progress)
     reference = reference_path(scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash

@@ -11,7 +11,8 @@ from __future__ import annotations
 import functools
 import json
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
@@ -33,7 +34,8 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="rich",
 )
-console = Console(stderr=True, highlight=False)
+# Off a terminal (CI logs, pipes) rich would wrap at 80 columns; tables read better wider.
+console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 150)
 _state = {"debug": False}
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -170,34 +172,30 @@ def run(
 
 
 def _run_one(scenario, out: Path, *, plot: bool, quiet: bool) -> dict[str, Any]:
-    from apfcli.expectations import check_expectations
-    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
-    from apfcli.outputs import run_folder, write_run
-    from apfcli.sim import simulate
+    """Run the scenario's planner in this process, through the same job code as compare and batch."""
+    from apfcli.batch import execute, job_for, write_result
+    from apfcli.expectations import Failure
 
-    spec = scenario.planner_spec
-    run = _simulate_with_progress(simulate, scenario, spec, quiet)
-    reference = reference_path(scenario)
-    metrics = compute_metrics(run, reference)
-    timing = timing_metrics(run)
-    failures = check_expectations(scenario, run.planner_name, metrics)
-    folder = run_folder(out, scenario.name, run.planner_name)
-    plots = None
-    if plot:
-        from apfcli.plotting import render_path
-
-        plots = render_path(run, metrics, reference.points)
-    written = write_run(folder, run, metrics, timing, plots)
-    return {"metrics": metrics, "timing": timing, "failures": failures, "folder": folder, "written": written}
+    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot)
+    with _sim_progress(scenario, job.planner_name, quiet) as progress:
+        result = execute(job, progress=progress)
+    folder = write_result(out, job, result)
+    failures = [Failure(**f) for f in result["failures"]]
+    return {"metrics": result["metrics"], "timing": result["timing"], "failures": failures, "folder": folder}
 
 
-def _simulate_with_progress(simulate, scenario, spec, quiet: bool):
+@contextmanager
+def _sim_progress(
+    scenario, planner_name: str, quiet: bool
+) -> Iterator[Callable[[float, float], None] | None]:
+    """A transient bar of simulated time on stderr (terminals only)."""
     if quiet or not console.is_terminal:
-        return simulate(scenario, spec)
+        yield None
+        return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     with Progress(
-        TextColumn(f"[bold]{scenario.name}[/bold] · {spec.name}"),
+        TextColumn(f"[bold]{_escape(scenario.name)}[/bold] · {planner_name}"),
         BarColumn(),
         TextColumn("sim t = {task.completed:.1f} / {task.total:.0f} s"),
         TimeElapsedColumn(),
@@ -205,7 +203,36 @@ def _simulate_with_progress(simulate, scenario, spec, quiet: bool):
         transient=True,
     ) as progress:
         task = progress.add_task("run", total=scenario.sim.max_time)
-        return simulate(scenario, spec, progress=lambda t, total: progress.update(task, completed=t))
+        yield lambda t, total: progress.update(task, completed=t)
+
+
+@contextmanager
+def _jobs_progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
+    """A bar of finished runs on stderr; quiet when not a terminal or with --json."""
+    if quiet or not console.is_terminal or total == 0:
+        yield lambda label: None
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    with Progress(
+        TextColumn("[bold]runs[/bold]"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        TextColumn("{task.description}"),
+        console=console,
+        transient=True,
+    ) as progress:
+        task = progress.add_task("", total=total)
+        yield lambda label: progress.update(task, advance=1, description=_escape(label))
 
 
 def _json_result(result: dict[str, Any]) -> dict[str, Any]:
@@ -268,8 +295,6 @@ def _print_run_summary(result: dict[str, Any]) -> None:
     console.print(table)
     for failure in result["failures"]:
         console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
-    if not result["failures"] and m.get("scenario"):
-        pass
     console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
 
 
@@ -313,7 +338,7 @@ def planners(as_json: bool = typer.Option(False, "--json", help="Print as JSON o
         for field_name, field in planner_class.Params.model_fields.items():
             default = field.get_default(call_default_factory=True)
             params.append({"name": field_name, "default": default, "description": field.description or ""})
-        doc = (planner_class.__doc__ or "").strip()
+        doc = (sys.modules[planner_class.__module__].__doc__ or "").strip()
         described.append({"name": name, "summary": planner_class.summary, "doc": doc, "params": params})
     if as_json:
         from apfcli.outputs import json_ready
@@ -352,3 +377,361 @@ def schema(
     else:
         write_text(out, text)
         console.print(f"schema written to {out}")
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf compare and apf batch
+
+
+def _planner_selection(text: str | None) -> str | None:
+    """Check a --planners value: `scenario`, `all`, or known planner names separated by commas."""
+    if text is None or text in ("scenario", "all"):
+        return text
+    from apfcli.planners import planner_names
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in planner_names()]
+    if not names or unknown:
+        raise UserError(
+            f"--planners: unknown planner(s) {', '.join(unknown) or text!r}; known: {', '.join(planner_names())}"
+        )
+    return ",".join(names)
+
+
+def _check_jobs(jobs: int | None) -> None:
+    if jobs is not None and jobs < 1:
+        raise UserError("-j/--jobs must be at least 1")
+
+
+RESULT_COLUMNS = (
+    ("status", "status"),
+    ("time", "time s"),
+    ("path_length", "path m"),
+    ("path_length_ratio", "× shortest"),
+    ("min_clearance", "min clr m"),
+    ("smoothness", "deg/m"),
+    ("oscillations", "osc."),
+    ("escapes", "escapes"),
+    ("step_time_us", "µs/step"),
+)
+
+
+def _cell(key: str, value: Any) -> str:
+    if key == "status":
+        return f"[{STATUS_STYLE.get(value, '')}]{value}[/]"
+    if key in ("smoothness", "step_time_us"):
+        return _fmt(value, 0)
+    if key in ("time", "path_length"):
+        return _fmt(value, 1)
+    if key == "path_length_ratio":
+        return _fmt(value, 2)
+    return _fmt(value)
+
+
+def _results_table(title: str, rows: list[dict[str, Any]], first: str = "planner") -> Table:
+    table = Table(title=title, title_justify="left")
+    table.add_column(first, style="cyan", no_wrap=True)
+    for _, header in RESULT_COLUMNS:
+        table.add_column(header, justify="right")
+    table.add_column("expectations")
+    for row in rows:
+        failed = row["expectations_failed"]
+        verdict = "[red]" + _escape("; ".join(failed)) + "[/red]" if failed else "[green]ok[/green]"
+        table.add_row(_escape(str(row[first])), *(_cell(key, row[key]) for key, _ in RESULT_COLUMNS), verdict)
+    return table
+
+
+def _aggregate_table(rows: list[dict[str, Any]]) -> Table:
+    from apfcli.reports import aggregate
+
+    table = Table(title="per planner (medians and IQRs over successful runs)", title_justify="left")
+    for header in ("planner", "success", "collisions", "× shortest (IQR)", "time s (IQR)"):
+        table.add_column(header, justify="left" if header == "planner" else "right")
+    for a in aggregate(rows):
+        ratio = f"{a.ratio_median:.2f} ({a.ratio_iqr:.2f})" if a.ratio_median is not None else "—"
+        time = f"{a.time_median:.1f} ({a.time_iqr:.1f})" if a.time_median is not None else "—"
+        table.add_row(a.planner, f"{a.success_rate:.0%} of {a.runs}", str(a.collisions), ratio, time)
+    return table
+
+
+def _execute_all(jobs, *, n_jobs, backend, scheduler, quiet, on_each=None):
+    """Run jobs with a progress bar; returns results in job order (a thin wrapper over batch.run_jobs)."""
+    from apfcli.batch import run_jobs
+
+    with _jobs_progress(len(jobs), quiet) as advance:
+
+        def on_result(job, result) -> None:
+            if on_each is not None:
+                on_each(job, result)
+            advance(f"{job.scenario_name} · {job.planner_name}")
+
+        return run_jobs(jobs, n_jobs=n_jobs, backend=backend, scheduler=scheduler, on_result=on_result)
+
+
+@app.command()
+@handle_errors
+def compare(
+    scenarios: list[Path] = typer.Argument(..., help="Scenario files.", show_default=False),
+    planners: str | None = typer.Option(
+        None,
+        "--planners",
+        help="Comma-separated planners, or `all`; default: each file's `compare` list, else all.",
+    ),
+    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    jobs: int | None = typer.Option(
+        None, "--jobs", "-j", help="Parallel worker processes (default: all cores)."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the rows (and aggregate) as JSON on stdout."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Skip the per-run and overlay figures."),
+    animate: bool = typer.Option(False, "--animate", help="Also write compare.gif per scenario."),
+) -> None:
+    """Run several planners on the same scenario(s) and compare them side by side.
+
+    Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv, compare.png, compare.svg
+    (every path over the scene). With several scenarios, also OUT/compare/aggregate.csv and box plots of
+    the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
+    """
+    from apfcli.batch import job_for, planner_specs_for, run_from_plain, write_result
+    from apfcli.reports import rows_csv, summary_row
+
+    selection = _planner_selection(planners)
+    _check_jobs(jobs)
+    loaded = [load(path) for path in scenarios]  # bad input stops here, before anything runs or is written
+    names = [s.name for s in loaded]
+    if len(set(names)) != len(names):
+        raise UserError("two scenarios share a name; their output folders would collide")
+    plan = []
+    for path, scenario in zip(scenarios, loaded, strict=True):
+        specs = scenario.compare_specs() if selection is None else planner_specs_for(scenario, selection)
+        plan.extend(job_for(len(plan), str(path), scenario, spec, plot=not no_plot) for spec in specs)
+    results = _execute_all(
+        plan,
+        n_jobs=jobs,
+        backend="loky",
+        scheduler=None,
+        quiet=as_json,
+        on_each=lambda job, result: write_result(out, job, result),
+    )
+    rows = [summary_row(job.source, result) for job, result in zip(plan, results, strict=True)]
+
+    for scenario in loaded:
+        mine = [
+            (job, result, row)
+            for job, result, row in zip(plan, results, rows, strict=True)
+            if job.scenario_name == scenario.name
+        ]
+        folder = out / scenario.name
+        from apfcli.outputs import write_text
+
+        write_text(folder / "compare.csv", rows_csv([row for _, _, row in mine]))
+        runs = [run_from_plain(scenario, result["run"]) for _, result, _ in mine]
+        if not no_plot:
+            from apfcli.metrics import reference_path
+            from apfcli.plotting import compare_figure, save_figure
+
+            figure = compare_figure(
+                scenario, runs, [r["metrics"] for _, r, _ in mine], reference_path(scenario).points
+            )
+            save_figure(figure, folder / "compare")
+        if animate:
+            from apfcli.plotting import animate as write_animation
+
+            write_animation(scenario, runs, folder / "compare.gif")
+        if not as_json:
+            console.print(_results_table(f"{scenario.name}  ({folder}/compare.csv)", [r for _, _, r in mine]))
+    if len(loaded) > 1:
+        from apfcli.outputs import write_text
+
+        aggregate_folder = out / "compare"
+        write_text(aggregate_folder / "aggregate.csv", rows_csv(rows))
+        if not no_plot:
+            from apfcli.plotting import aggregate_figure, save_figure
+
+            save_figure(aggregate_figure(rows), aggregate_folder / "aggregate")
+        if not as_json:
+            console.print(_aggregate_table(rows))
+    failed = any(row["expectations_failed"] for row in rows)
+    if as_json:
+        from apfcli.outputs import json_ready
+
+        typer.echo(json.dumps(json_ready({"runs": rows}), indent=2))
+    raise typer.Exit(EXIT_EXPECTATION if failed else EXIT_OK)
+
+
+class _StopBatch(Exception):
+    """--fail-fast: a run broke an expectation."""
+
+
+@app.command()
+@handle_errors
+def batch(
+    paths: list[Path] = typer.Argument(
+        ..., help="Scenario files or folders (searched recursively for *.yaml/*.yml).", show_default=False
+    ),
+    jobs: int | None = typer.Option(None, "--jobs", "-j", help="Parallel workers (default: all cores)."),
+    planners: str = typer.Option(
+        "scenario", "--planners", help="`scenario` (each file's), `all`, or a,b,..."
+    ),
+    backend: str = typer.Option(
+        "loky", "--backend", help="`loky` (local processes) or `dask` (apfcli[dask])."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786; default: a local cluster."
+    ),
+    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    name: str = typer.Option("batch", "--name", help="Folder under OUT for summary.csv and summary.json."),
+    junit: Path | None = typer.Option(None, "--junit", help="Write a JUnit XML report here."),
+    db: Path | None = typer.Option(None, "--db", help="Append the runs to this SQLite database."),
+    fail_fast: bool = typer.Option(False, "--fail-fast", help="Stop at the first unmet expectation."),
+    resume: bool = typer.Option(
+        False, "--resume", help="Skip runs already in OUT with the same scenario and parameters."
+    ),
+    plots: bool = typer.Option(False, "--plots", help="Also write path.png/svg for every run."),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print the summary as JSON on stdout (no progress bar)."
+    ),
+) -> None:
+    """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
+
+    Writes OUT/<scenario>/<planner>/ per run, and OUT/NAME/summary.csv and summary.json (one row per run,
+    every metric and the unmet expectations). Exit 0 when every expectation holds, 1 when one fails, 2 when
+    a file is invalid (after the valid ones ran). Ctrl-C or SIGTERM stops the workers and keeps the finished
+    runs; --resume then does the rest.
+    """
+    from apfcli.batch import BACKENDS, Interrupted, discover, plan_jobs, previous_result, write_result
+    from apfcli.reports import ResultsDatabase, summary_row, write_junit, write_summary
+
+    if backend not in BACKENDS or backend == "sequential":
+        raise UserError(f"--backend: use loky or dask, not {backend!r}")
+    if scheduler and backend != "dask":
+        raise UserError("--scheduler needs --backend dask")
+    _check_jobs(jobs)
+    from apfcli.outputs import run_folder
+
+    try:
+        run_folder(out, name, "summary")  # refuses unsafe --name values before anything runs
+    except ValueError as error:
+        raise UserError(f"--name: {error}") from None
+    selection = _planner_selection(planners) or "scenario"
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        raise UserError(f"no such file or folder: {', '.join(missing)}")
+    files = discover(paths)
+    if not files:
+        raise UserError(f"no *.yaml or *.yml files under {', '.join(str(p) for p in paths)}")
+    plan = plan_jobs(files, selection, plot=plots)
+    for bad in plan.invalid:
+        for problem in bad.problems:
+            _print_problem(problem)
+    if fail_fast and plan.invalid:
+        raise typer.Exit(EXIT_USAGE)
+
+    results: dict[int, dict[str, Any]] = {}
+    to_run = []
+    for job in plan.jobs:
+        previous = previous_result(out, job) if resume else None
+        if previous is not None:
+            results[job.index] = previous
+        else:
+            to_run.append(job)
+    if resume and not as_json:
+        console.print(f"resuming: {len(results)} run(s) already done, {len(to_run)} to run")
+
+    import os
+
+    workers = jobs or os.cpu_count() or 1
+    database = ResultsDatabase(db, " ".join(["apf", *sys.argv[1:]]), backend, workers) if db else None
+    if database is not None:
+        for index in sorted(results):
+            database.add(summary_row(plan.jobs[index].source, results[index]))
+
+    def on_each(job, result) -> None:
+        write_result(out, job, result)
+        results[job.index] = result
+        if database is not None:
+            database.add(summary_row(job.source, result))
+        if fail_fast and result["failures"]:
+            raise _StopBatch
+
+    interrupted: Interrupted | None = None
+    stopped = False
+    try:
+        _execute_all(
+            to_run, n_jobs=jobs, backend=backend, scheduler=scheduler, quiet=as_json, on_each=on_each
+        )
+    except Interrupted as error:
+        interrupted = error
+    except _StopBatch:
+        stopped = True
+    finally:
+        if database is not None:
+            database.close()
+
+    finished = [job for job in plan.jobs if job.index in results]
+    rows = [summary_row(job.source, results[job.index]) for job in finished]
+    summary_folder = out / name
+    write_summary(summary_folder, rows, plan.invalid, {"complete": len(finished) == len(plan.jobs)})
+    if junit is not None:
+        write_junit(junit, rows, plan.invalid)
+    failed = any(row["expectations_failed"] for row in rows)
+    if as_json:
+        from apfcli.outputs import json_ready
+
+        typer.echo(
+            json.dumps(
+                json_ready({"runs": rows, "invalid_files": [b.source for b in plan.invalid]}), indent=2
+            )
+        )
+    else:
+        if rows:
+            console.print(
+                _results_table(
+                    f"{len(rows)} run(s)",
+                    [dict(r, run=f"{r['scenario']} · {r['planner']}") for r in rows],
+                    first="run",
+                )
+            )
+            console.print(_aggregate_table(rows))
+        if plan.invalid:
+            console.print(
+                f"[red]{len(plan.invalid)} invalid file(s)[/red]: "
+                + ", ".join(b.source for b in plan.invalid)
+            )
+        console.print(f"summary in [bold]{_escape(str(summary_folder))}[/bold]", soft_wrap=True)
+    if interrupted is not None:
+        console.print(
+            f"[yellow]interrupted[/yellow]: {len(finished)} of {len(plan.jobs)} run(s) finished and kept; "
+            "rerun with --resume to do the rest"
+        )
+        raise typer.Exit(128 + interrupted.signal_number)
+    if stopped:
+        console.print("[red]stopped at the first unmet expectation (--fail-fast)[/red]")
+    if plan.invalid:
+        raise typer.Exit(EXIT_USAGE)
+    raise typer.Exit(EXIT_EXPECTATION if failed else EXIT_OK)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf generate
+
+
+@app.command()
+@handle_errors
+def generate(
+    kind: str = typer.Argument(..., help="forest, polygons, traffic or maze.", show_default=False),
+    seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same files."),
+    count: int = typer.Option(10, "--count", "-n", help="How many scenarios."),
+    out: Path = typer.Option(Path("generated"), "--out", "-o", help="Folder for the files."),
+) -> None:
+    """Write random scenario files, valid by construction and solvable (checked with the shortest path)."""
+    from apfcli.generate import KINDS, write_scenarios
+    from apfcli.generate import generate as make
+
+    if kind not in KINDS:
+        raise UserError(f"unknown kind {kind!r}; kinds: {', '.join(KINDS)}")
+    if count < 1:
+        raise UserError("--count must be at least 1")
+    paths = write_scenarios(make(kind, seed, count), out)
+    console.print(
+        f"wrote {len(paths)} {kind} scenario(s) to [bold]{_escape(str(out))}[/bold]", soft_wrap=True
+    )

@@ -74,6 +74,7 @@ def _compute_reference_path(scenario: Scenario) -> ReferencePath:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
     from shapely.geometry import Point
+    from shapely.ops import nearest_points  # not imported by `import shapely`
 
     free = free_space(scenario)
     waypoints = [np.array(scenario.robot.start, dtype=float)]
@@ -83,7 +84,7 @@ def _compute_reference_path(scenario: Scenario) -> ReferencePath:
             waypoints.append(np.array(target.position, dtype=float))
             continue
         # A target closer to an obstacle than the robot radius: the centre can only get within tolerance.
-        _, nearest = shapely.ops.nearest_points(point, free)
+        _, nearest = nearest_points(point, free)
         if point.distance(nearest) > scenario.target_tolerance(index):
             return ReferencePath(None, np.empty((0, 2)))
         waypoints.append(np.array([nearest.x, nearest.y]))
@@ -131,15 +132,24 @@ def _reflex_corners(free) -> tuple[np.ndarray, np.ndarray]:
             continue
         polygon = orient(polygon, sign=1.0)  # exterior CCW, holes CW: the free side is always on the left
         for ring in [polygon.exterior, *polygon.interiors]:
-            ring_points = np.asarray(ring.coords)[:-1]
+            ring_points = _without_near_duplicates(np.asarray(ring.coords)[:-1])
             previous, following = np.roll(ring_points, 1, axis=0), np.roll(ring_points, -1, axis=0)
-            turn = _cross2(ring_points - previous, following - ring_points)
-            reflex = turn < -1e-12  # a right turn with the free side on the left
+            incoming, outgoing = ring_points - previous, following - ring_points
+            lengths = np.linalg.norm(incoming, axis=1) * np.linalg.norm(outgoing, axis=1)
+            turn = _cross2(incoming, outgoing) / np.maximum(lengths, 1e-300)  # sine of the turn angle
+            reflex = turn < -1e-9  # a right turn with the free side on the left
             corners.append(ring_points[reflex])
             neighbours.append(np.stack([previous[reflex], following[reflex]], axis=1))
     if not corners:
         return np.empty((0, 2)), np.empty((0, 2, 2))
     return np.concatenate(corners), np.concatenate(neighbours)
+
+
+def _without_near_duplicates(points: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+    """Drop ring vertices that repeat their predecessor up to rounding (shapely's unions leave such pairs,
+    e.g. 2.85 and 2.8499999999999996, and the corner between them would otherwise look straight)."""
+    keep = np.linalg.norm(points - np.roll(points, 1, axis=0), axis=1) > tolerance
+    return points[keep] if keep.any() else points[:1]
 
 
 def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,209 @@
+"""`apf compare`, `apf batch` and `apf generate` through the CLI, including a real interrupted batch."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import yaml
+from typer.testing import CliRunner
+
+from apfcli.cli import app
+
+ROOT = Path(__file__).resolve().parent.parent
+runner = CliRunner()
+
+
+def copy_scenarios(folder: Path, names: list[str]) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name in names:
+        target = folder / f"{name}.yaml"
+        target.write_text((ROOT / "scenarios" / f"{name}.yaml").read_text())
+        paths.append(target)
+    return paths
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as f:
+        return list(csv.DictReader(f))
+
+
+def test_compare_writes_tables_overlays_and_aggregate(tmp_path: Path) -> None:
+    files = copy_scenarios(tmp_path / "in", ["open-field", "u-cup"])
+    out = tmp_path / "out"
+    result = runner.invoke(
+        app, ["compare", *map(str, files), "--planners", "classic", "--out", str(out), "-j", "1"]
+    )
+    assert result.exit_code == 0, result.output
+    for name in ("open-field", "u-cup"):
+        rows = read_csv(out / name / "compare.csv")
+        assert [r["planner"] for r in rows] == ["classic"]
+        metrics = json.loads((out / name / "classic" / "metrics.json").read_text())
+        assert rows[0]["status"] == metrics["status"]
+        assert float(rows[0]["path_length"]) == float(f"{metrics['path_length']:.6g}")
+        assert (out / name / "compare.png").stat().st_size > 10_000
+        assert (out / name / "compare.svg").is_file()
+    aggregate = read_csv(out / "compare" / "aggregate.csv")
+    assert len(aggregate) == 2
+    assert (out / "compare" / "aggregate.png").is_file()
+
+
+def test_compare_exits_1_on_an_unmet_expectation(tmp_path: Path) -> None:
+    path = tmp_path / "cup.yaml"
+    data = yaml.safe_load((ROOT / "scenarios" / "u-cup.yaml").read_text())
+    data["expect"] = {"classic": {"reached": True}}
+    path.write_text(yaml.safe_dump(data))
+    result = runner.invoke(
+        app, ["compare", str(path), "--planners", "classic", "--out", str(tmp_path / "o"), "--no-plot"]
+    )
+    assert result.exit_code == 1
+    assert "reached: expected True, measured False" in result.stderr
+
+
+def test_compare_with_bad_input_exits_2_before_running(tmp_path: Path) -> None:
+    good = copy_scenarios(tmp_path / "in", ["open-field"])[0]
+    bad = tmp_path / "in" / "bad.yaml"
+    bad.write_text("version: 1\nname: bad\n")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["compare", str(good), str(bad), "--out", str(out)])
+    assert result.exit_code == 2
+    assert "bad.yaml:1" in result.stderr
+    assert not out.exists()
+    result = runner.invoke(app, ["compare", str(good), "--planners", "nope", "--out", str(out)])
+    assert result.exit_code == 2 and "nope" in result.stderr
+
+
+def test_batch_runs_valid_files_then_exits_2_for_an_invalid_one(tmp_path: Path) -> None:
+    folder = tmp_path / "suite"
+    copy_scenarios(folder / "sub", ["open-field", "u-cup", "crossing-disc"])
+    (folder / "broken.yml").write_text("version: 1\nname: broken\nrobot: {start: [1, 1]}\n")
+    out, report, db = tmp_path / "out", tmp_path / "report.xml", tmp_path / "runs.sqlite"
+    args = ["batch", str(folder), "--out", str(out), "-j", "2", "--junit", str(report), "--db", str(db)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert "broken.yml:3" in result.stderr  # robot.max_speed is missing, located
+    rows = read_csv(out / "batch" / "summary.csv")
+    assert sorted(r["scenario"] for r in rows) == ["crossing-disc", "open-field", "u-cup"]
+    summary = json.loads((out / "batch" / "summary.json").read_text())
+    assert [f["file"] for f in summary["invalid_files"]] == [str(folder / "broken.yml")]
+    for row in summary["runs"]:  # summary rows equal the per-run metrics.json values
+        metrics = json.loads((out / row["scenario"] / row["planner"] / "metrics.json").read_text())
+        for key in (
+            "status",
+            "time",
+            "path_length",
+            "min_clearance",
+            "path_length_ratio",
+            "steps",
+            "escapes",
+        ):
+            assert row[key] == metrics[key], key
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert suite is not None
+    assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("4", "0", "1")
+    assert len(suite.findall("testcase/error")) == 1
+    with sqlite3.connect(db) as connection:
+        assert connection.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 3
+    # A second batch appends to the same database as a new experiment.
+    assert runner.invoke(app, [*args[:2], "--out", str(out), "--db", str(db), "-j", "1"]).exit_code == 2
+    with sqlite3.connect(db) as connection:
+        assert connection.execute("SELECT COUNT(*) FROM experiments").fetchone()[0] == 2
+        assert connection.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 6
+
+
+def test_batch_exits_1_on_an_unmet_expectation_and_reports_it_in_junit(tmp_path: Path) -> None:
+    folder = tmp_path / "suite"
+    folder.mkdir()
+    data = yaml.safe_load((ROOT / "scenarios" / "u-cup.yaml").read_text())
+    data["expect"] = {"classic": {"reached": True, "max_time": 5}}
+    (folder / "cup.yaml").write_text(yaml.safe_dump(data))
+    copy_scenarios(folder, ["open-field"])
+    report = tmp_path / "report.xml"
+    result = runner.invoke(
+        app, ["batch", str(folder), "--out", str(tmp_path / "o"), "--junit", str(report), "-j", "1"]
+    )
+    assert result.exit_code == 1
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert suite is not None and suite.get("failures") == "1"
+    failures = suite.findall("testcase/failure")
+    assert sorted(f.get("message").split(":")[0] for f in failures) == ["max_time", "reached"]
+    assert "measured 19.0" in " ".join(f.get("message") for f in failures)
+
+
+def test_batch_fail_fast_and_usage_errors(tmp_path: Path) -> None:
+    folder = tmp_path / "suite"
+    copy_scenarios(folder, ["open-field"])
+    out = str(tmp_path / "o")
+    assert runner.invoke(app, ["batch", str(tmp_path / "missing"), "--out", out]).exit_code == 2
+    assert runner.invoke(app, ["batch", str(folder), "--backend", "spark", "--out", out]).exit_code == 2
+    assert runner.invoke(app, ["batch", str(folder), "--scheduler", "tcp://x:1", "--out", out]).exit_code == 2
+    assert runner.invoke(app, ["batch", str(folder), "--name", "../up", "--out", out]).exit_code == 2
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert runner.invoke(app, ["batch", str(empty), "--out", out]).exit_code == 2
+    result = runner.invoke(app, ["batch", str(folder), "--json", "--out", out, "-j", "1"])
+    assert result.exit_code == 0
+    assert json.loads(result.stdout)["runs"][0]["scenario"] == "open-field"
+
+
+def test_generate_writes_reproducible_valid_files(tmp_path: Path) -> None:
+    for attempt in ("a", "b"):
+        result = runner.invoke(
+            app, ["generate", "forest", "--seed", "3", "--count", "2", "--out", str(tmp_path / attempt)]
+        )
+        assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in (tmp_path / "a").iterdir())
+    assert names == ["forest-s3-000.yaml", "forest-s3-001.yaml"]
+    for name in names:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert runner.invoke(app, ["validate", *(str(tmp_path / "a" / n) for n in names)]).exit_code == 0
+    assert runner.invoke(app, ["generate", "lava", "--out", str(tmp_path / "c")]).exit_code == 2
+
+
+def slow_suite(folder: Path, count: int) -> None:
+    """Scenarios that take a second or two each: classic oscillating in a cup, never declared stuck."""
+    folder.mkdir(parents=True)
+    base = yaml.safe_load((ROOT / "scenarios" / "u-cup.yaml").read_text())
+    for k in range(count):
+        data = dict(base, name=f"slow-{k}", sim={"max_time": 150, "stuck_time": None}, expect={})
+        (folder / f"slow-{k}.yaml").write_text(yaml.safe_dump(data))
+
+
+def test_interrupted_batch_keeps_complete_files_and_resume_finishes_the_rest(tmp_path: Path) -> None:
+    folder, out = tmp_path / "slow", tmp_path / "out"
+    slow_suite(folder, 6)
+    command = [sys.executable, "-m", "apfcli", "batch", str(folder), "--out", str(out), "-j", "2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(out.glob("slow-*/classic/metrics.json")):
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode == 128 + signal.SIGTERM, stderr.decode()
+    done = sorted(out.glob("slow-*/classic/metrics.json"))
+    assert 1 <= len(done) < 6
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]  # no half-written file
+    for metrics_file in done:
+        folder_done = metrics_file.parent
+        json.loads(metrics_file.read_text())
+        assert {p.name for p in folder_done.iterdir()} >= {"trajectory.csv", "metrics.json", "timing.json"}
+    summary = json.loads((out / "batch" / "summary.json").read_text())
+    assert summary["complete"] is False and len(summary["runs"]) == len(done)
+    stamps = {p: p.stat().st_mtime_ns for p in done}
+
+    result = subprocess.run([*command, "--resume"], env=env, capture_output=True, timeout=300)
+    assert result.returncode == 0, result.stderr.decode()
+    assert f"{len(done)} run(s) already done" in result.stderr.decode()
+    assert all(p.stat().st_mtime_ns == stamp for p, stamp in stamps.items())  # not redone
+    summary = json.loads((out / "batch" / "summary.json").read_text())
+    assert summary["complete"] is True and len(summary["runs"]) == 6
