@@ -155,6 +155,9 @@ def run(
     out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
     as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON on stdout."),
     no_plot: bool = typer.Option(False, "--no-plot", help="Skip path.png and path.svg."),
+    animate: bool = typer.Option(
+        False, "--animate", help="Also write run.gif: the robot, its trail and the discs."
+    ),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -163,7 +166,7 @@ def run(
     """
     _check_planner_name(planner)
     loaded = load(scenario, overrides, planner)
-    result = _run_one(loaded, out, plot=not no_plot, quiet=as_json)
+    result = _run_one(loaded, out, plot=not no_plot, quiet=as_json, animate=animate)
     if as_json:
         typer.echo(json.dumps(_json_result(result), indent=2))
     else:
@@ -171,15 +174,19 @@ def run(
     raise typer.Exit(EXIT_EXPECTATION if result["failures"] else EXIT_OK)
 
 
-def _run_one(scenario, out: Path, *, plot: bool, quiet: bool) -> dict[str, Any]:
+def _run_one(scenario, out: Path, *, plot: bool, quiet: bool, animate: bool = False) -> dict[str, Any]:
     """Run the scenario's planner in this process, through the same job code as compare and batch."""
-    from apfcli.batch import execute, job_for, write_result
+    from apfcli.batch import execute, job_for, run_from_plain, write_result
     from apfcli.expectations import Failure
 
     job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot)
     with _sim_progress(scenario, job.planner_name, quiet) as progress:
         result = execute(job, progress=progress)
     folder = write_result(out, job, result)
+    if animate:
+        from apfcli.plotting import animate as write_animation
+
+        write_animation(scenario, [run_from_plain(scenario, result["run"])], folder / "run.gif")
     failures = [Failure(**f) for f in result["failures"]]
     return {"metrics": result["metrics"], "timing": result["timing"], "failures": failures, "folder": folder}
 

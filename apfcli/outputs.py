@@ -16,6 +16,8 @@ import numpy as np
 from apfcli.sim import Run
 
 TRAJECTORY_COLUMNS = ("t", "x", "y", "heading_deg", "speed", "target", "mode", "clearance")
+# Optional outputs of a run folder, removed when a new run into the folder does not produce them.
+STALE_IF_NOT_REWRITTEN = ("path.png", "path.svg", "run.gif", "trajectory_straightened.csv")
 
 
 def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = False) -> None:
@@ -127,6 +129,9 @@ def write_run(folder: Path, run: Run, metrics: dict, timing: dict, plots: dict[s
     """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, and path.png/svg
     when ``plots`` (from ``apfcli.plotting.render_path``) are given."""
     written = [folder / "trajectory.csv", folder / "metrics.json", folder / "timing.json"]
+    # Outputs of an earlier run into this folder that this run does not rewrite would be stale.
+    for name in STALE_IF_NOT_REWRITTEN:
+        (folder / name).unlink(missing_ok=True)
     write_trajectory(written[0], run)
     write_json(written[1], metrics)
     write_json(written[2], timing)

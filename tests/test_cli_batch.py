@@ -207,3 +207,20 @@ def test_interrupted_batch_keeps_complete_files_and_resume_finishes_the_rest(tmp
     assert all(p.stat().st_mtime_ns == stamp for p, stamp in stamps.items())  # not redone
     summary = json.loads((out / "batch" / "summary.json").read_text())
     assert summary["complete"] is True and len(summary["runs"]) == 6
+
+
+def test_run_and_compare_animate_write_gifs(tmp_path: Path) -> None:
+    data = yaml.safe_load((ROOT / "scenarios" / "crossing-disc.yaml").read_text())
+    data["sim"] = {"max_time": 2.0}  # a short run: a handful of frames
+    data["expect"] = {}
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["run", str(path), "--animate", "--no-plot", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert (out / "crossing-disc" / "classic" / "run.gif").read_bytes()[:6] == b"GIF89a"
+    result = runner.invoke(
+        app, ["compare", str(path), "--planners", "classic", "--animate", "--no-plot", "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    assert (out / "crossing-disc" / "compare.gif").read_bytes()[:6] == b"GIF89a"

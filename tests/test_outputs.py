@@ -72,3 +72,25 @@ def test_atomic_write_leaves_nothing_when_writing_fails(tmp_path: Path) -> None:
 def test_run_folder_refuses_names_that_escape_the_output_root(tmp_path: Path, name: str) -> None:
     with pytest.raises(ValueError):
         run_folder(tmp_path, name, "classic")
+
+
+def test_animation_is_written_and_deterministic(tmp_path: Path) -> None:
+    from apfcli.plotting import animate
+
+    scenario = load_scenario(SCENARIOS / "crossing-disc.yaml")
+    run = simulate(scenario, "classic")
+    first = animate(scenario, [run], tmp_path / "a.gif", max_frames=8)
+    second = animate(scenario, [run], tmp_path / "b.gif", max_frames=8)
+    data = first.read_bytes()
+    assert data[:6] == b"GIF89a"
+    assert data == second.read_bytes()
+    assert not [p for p in tmp_path.iterdir() if p.suffix == ".tmp" or p.name.startswith(".")]
+
+
+def test_a_rerun_without_plots_removes_the_stale_figures(tmp_path: Path) -> None:
+    write_once(tmp_path)
+    assert (tmp_path / "path.png").is_file()
+    scenario = load_scenario(SCENARIOS / "waypoint-disc.yaml")
+    run = simulate(scenario, "classic")
+    write_run(tmp_path, run, compute_metrics(run), timing_metrics(run), None)
+    assert not (tmp_path / "path.png").exists() and not (tmp_path / "path.svg").exists()
