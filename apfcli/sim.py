@@ -232,10 +232,12 @@ def simulate(
             new_position = position + fraction * (new_position - position)
             step_t = fraction * dt
             sweep_to_contact = world.sweep(position, new_position, t, t + step_t)
+            # Name what was touched first: the obstacle nearest along the step up to the contact, not the
+            # one the full planned step would have gone deepest into.
             column = (
-                sweep.static_column
-                if sweep.static_clearance <= sweep.moving_clearance
-                else world.n_static + sweep.moving_index
+                sweep_to_contact.static_column
+                if sweep_to_contact.static_clearance <= sweep_to_contact.moving_clearance
+                else world.n_static + sweep_to_contact.moving_index
             )
             collision = Collision(
                 t + step_t, (float(new_position[0]), float(new_position[1])), world.column_label(column)

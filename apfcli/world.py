@@ -449,30 +449,29 @@ class World:
             centres_a = centres_b
         return best
 
-    def first_contact(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float, samples: int = 64) -> float:
+    def first_contact(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float) -> float:
         """Fraction s in [0, 1] of the step at which the robot first touches an obstacle.
 
-        Called once, when a sweep has found a collision. The clearance is sampled along the step and the
-        first sign change refined by bisection; if sampling misses a brief touch, the end of the step is
-        returned.
+        Called once, when a sweep has found a collision. The least clearance over the first part of the
+        step, ``sweep(p0, p0 + s (p1 - p0))``, is exact and can only fall as s grows, so bisection on its
+        sign finds the first contact however briefly it lasts (sampling the clearance along the step misses
+        a grazing touch between two samples and then reports a point past the contact).
         """
 
-        def clearance_at(s: float) -> float:
+        def touched_by(s: float) -> bool:
             point = p0 + s * (p1 - p0)
-            return float(self.clearance(point[None], t0 + s * (t1 - t0))[0])
+            return self.sweep(p0, point, t0, t0 + s * (t1 - t0)).clearance < 0
 
-        fractions = np.linspace(0.0, 1.0, samples + 1)
-        values = np.array([clearance_at(s) for s in fractions])
-        negative = np.flatnonzero(values < 0)
-        if len(negative) == 0:
+        if touched_by(0.0):
+            return 0.0
+        if not touched_by(1.0):
             return 1.0
-        high = float(fractions[negative[0]])
-        low = float(fractions[max(negative[0] - 1, 0)])
-        if clearance_at(low) < 0:
-            return low
-        for _ in range(50):
+        low, high = 0.0, 1.0
+        for _ in range(60):  # 2^-60 of a step: far below floating-point resolution of the positions
             middle = 0.5 * (low + high)
-            if clearance_at(middle) < 0:
+            if middle in (low, high):
+                break
+            if touched_by(middle):
                 high = middle
             else:
                 low = middle
