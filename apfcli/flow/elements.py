@@ -472,7 +472,8 @@ def superposed_velocity(
 
     ``k1=None`` means ``M_W = 1``, which is what §6.5 uses for the heading (the speed is ``max_speed * M_W``).
     With one obstacle ``λ = 1`` exactly, so with ``M_D = 1`` the field is the exact flow of §2.6 eq 8.
-    The value at ``z = z_e`` is 0 (the sink singularity; the heading there is irrelevant).
+    The value at ``z = z_e`` is 0 (the sink singularity; the heading there is irrelevant).  The target must
+    lie outside every obstacle (§2.1 "Requirement"); points inside an obstacle are meaningless.
     """
     z = _c(z)
     zp = z.reshape(-1, 1)  # (N, 1) against the obstacles' (M,)
@@ -532,13 +533,14 @@ class Ellipse(NamedTuple):
 
 
 def fit_ellipse(
-    points: ArrayLike, tol: float = 1e-9, max_iter: int = 10_000, min_semi_axis: float = 1e-6
+    points: ArrayLike, tol: float = 1e-7, max_iter: int = 10_000, min_semi_axis: float = 1e-6
 ) -> Ellipse:
     """Minimum-area ellipse enclosing a point set (Khachiyan), for static polygons in `ellipses` (§6.3).
 
     ``points`` is an ``(n, 2)`` array (a convex piece of an already inflated polygon: enclosing its vertices
-    encloses the piece, because an ellipse is convex).  Khachiyan's barycentric coordinate ascent converges to
-    the minimum-volume enclosing ellipse (MVEE); it is then scaled by the largest Mahalanobis radius so that
+    encloses the piece, because an ellipse is convex).  Khachiyan's barycentric coordinate ascent with
+    Todd-Yildirim away steps converges to the minimum-volume enclosing ellipse (MVEE; the area is within
+    about ``tol`` relative of the optimum); it is then scaled by the largest Mahalanobis radius so that
     every point is enclosed exactly, whatever the tolerance.  The MVEE is the tightest choice of centre,
     orientation and axes together (a PCA box fit is tight only for symmetric shapes).  A degenerate set
     (one point, collinear points) gets ``min_semi_axis`` across.  Off the hot path.
@@ -566,21 +568,29 @@ def fit_ellipse(
             complex(centre[0], centre[1]), semi_major, min_semi_axis, float(np.arctan2(axis[1], axis[0]))
         )
 
-    # Khachiyan in lifted coordinates q = (x, y, 1); work in centred, scaled units for conditioning
+    # Khachiyan in lifted coordinates q = (x, y, 1), with Todd-Yildirim "away" steps that take weight off
+    # interior points (plain Khachiyan needs thousands of iterations on elongated sets); centred and scaled
+    # units for conditioning.  Optimality: every lifted Mahalanobis radius M_i <= 3, with equality on the
+    # support; stop when both violations are below tol.
     x = spread / scale
     n = len(x)
     q = np.vstack([x.T, np.ones(n)])  # (3, n)
     u = np.full(n, 1.0 / n)
     for _ in range(max_iter):
-        lifted = (q * u) @ q.T
-        mahalanobis = np.einsum("in,ij,jn->n", q, np.linalg.inv(lifted), q)
-        j = int(np.argmax(mahalanobis))
-        top = mahalanobis[j]
-        step = (top - 3.0) / (3.0 * (top - 1.0))
-        if step <= tol:
+        radius = np.einsum("in,ij,jn->n", q, np.linalg.inv((q * u) @ q.T), q)
+        up = int(np.argmax(radius))
+        support = np.flatnonzero(u > 0.0)
+        down = int(support[np.argmin(radius[support])])
+        gain, loss = radius[up] / 3.0 - 1.0, 1.0 - radius[down] / 3.0
+        if max(gain, loss) <= tol:
             break
+        j = up if gain >= loss else down
+        step = (radius[j] - 3.0) / (3.0 * (radius[j] - 1.0))
+        if j == down:
+            step = max(step, -u[j] / (1.0 - u[j]))  # an away step may at most drop the point
         u *= 1.0 - step
         u[j] += step
+        u[u < 0.0] = 0.0
     centre = x.T @ u
     d = x - centre
     shape = np.linalg.inv(d.T @ (d * u[:, None]))  # (x-c)^T shape (x-c) <= 2 at the optimum; rescale exactly:

@@ -8,10 +8,23 @@ touch a wall fused into it) minus holes (the free bodies).  The field is
 with constant-strength **source** panels on every boundary, **one point vortex inside each free body** (the
 body's circulation, §2.7), and a **compensating source** of the sink's strength at ``z_s`` (the robot's
 position at the start of a leg), so that the sink's flux has somewhere to come from in the closed box and
-every streamline leaving the robot ends at the sink or at a saddle.  The strengths ``sigma`` make the normal
-velocity zero at every panel's midpoint (its control point).  Conventions are those of ALGORITHMS §0 and
-:mod:`apfcli.flow.elements`: conjugate velocities ``c = u - iv``, ``Gamma > 0`` clockwise, 2*pi absorbed, so a
-panel of strength ``sigma`` (per unit length) is the integral of point sources ``sigma ds / (z - ζ)``.
+every streamline leaving the robot ends at the sink or at a saddle.  Conventions are those of ALGORITHMS §0
+and :mod:`apfcli.flow.elements`: conjugate velocities ``c = u - iv``, ``Gamma > 0`` clockwise, 2*pi absorbed
+(the vortex is ``i Gamma/(z - a)``, i.e. ``L = 1``), so a panel of strength ``sigma`` per unit length is the
+integral of point sources ``sigma ds / (z - ζ)``.
+
+Boundary condition, one equation per panel (``collocation``):
+
+* ``"flux"`` (default): zero flux through every panel, with the panel-to-panel fluxes integrated exactly.
+  Flux compatibility of the closed box then holds exactly (the slack below is round-off), and the field
+  converges like ``h^2`` (measured on a disc: 3e-6 relative error with 512 panels, against 7e-4 for
+  midpoints, which converge like ``h``).
+* ``"midpoint"``: zero normal velocity at each panel's midpoint (the textbook choice and §6.9's prototype).
+  Its compatibility error goes into the slack: 1e-6 to 1e-5 of the flow speed in a box with a square hole
+  or discs, but ~1e-2 with a cup-shaped cavity (a uniform leak of that size through the walls).
+
+Between those points constant panels leave a normal velocity of a few per mille of the flow speed (median;
+95th percentile 2-12 %, worst at corners and fillets), within about one panel length of the wall.
 
 The linear system depends only on the geometry, so it is assembled and LU-factored once
 (:class:`PanelModel`); each body's unit-circulation solution is one back-substitution done at construction
@@ -21,9 +34,9 @@ new solve.
 
 Inside a closed outer boundary the interior Neumann problem has a one-dimensional null space (the outer
 boundary's equilibrium density, whose field vanishes inside): the constraint ``Σ sigma_p l_p = 0`` removes it
-and one slack unknown ``s``, a uniform normal velocity through the outer boundary, absorbs the
-discretisation's small violation of flux compatibility.  ``|s|`` is a consistency check
-(:attr:`PanelModel.slack`).
+and one slack unknown ``s``, a uniform normal velocity through the outer boundary, absorbs any violation of
+flux compatibility.  ``s`` is a consistency check (:meth:`PanelModel.slack`); without a compensating source
+it is the uniform inflow ``-2 pi Q / perimeter`` that feeds the sink.
 
 numpy only at import; scipy and shapely are imported inside the functions that use them (start-up time).
 """
@@ -58,6 +71,9 @@ __all__ = [
 #: Elements of the (points x panels) work arrays per chunk; about five float arrays of this size live at once.
 CHUNK_ELEMENTS = 1 << 18
 
+#: Same for the influence-matrix assembly, whose work arrays are more numerous: smaller chunks stay in cache.
+ASSEMBLY_CHUNK_ELEMENTS = 1 << 15
+
 
 @dataclass(frozen=True)
 class Boundary:
@@ -72,6 +88,17 @@ class Boundary:
     coords: FloatArray
     outer: bool = False
     vortex_point: complex | None = None
+
+
+def _wrap(angle: FloatArray) -> FloatArray:
+    return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
+
+
+def _near(angle: FloatArray, reference: FloatArray) -> FloatArray:
+    """``angle`` shifted by a multiple of 2 pi into ``(reference - pi, reference + pi]``; both principal, so a
+    single shift of ±2 pi suffices (cheaper than ``np.mod`` on the assembly's hot arrays)."""
+    delta = angle - reference
+    return angle - 2.0 * np.pi * ((delta > np.pi).astype(np.float64) - (delta <= -np.pi))
 
 
 def _ring(coords: ArrayLike) -> FloatArray:
@@ -130,11 +157,22 @@ class PanelModel:
         where no compensating source and no slack are needed).
     panel_length:
         Largest panel length ``h``; every edge is cut into equal panels no longer than that.
+    collocation:
+        ``"flux"`` (default) or ``"midpoint"``, see the module docstring.
+
+    Attributes for callers: ``z1``, ``z2`` (panel ends), ``control_points``, ``normals`` (into the fluid),
+    ``lengths``, ``is_outer``, ``vortex_points`` and ``body_rings`` (one per hole, in the order of the
+    circulations), ``outer_ring``.
 
     After construction, call :meth:`set_target` (one back-substitution), then :meth:`conjugate_velocity`.
     """
 
-    def __init__(self, boundaries: Sequence[Boundary], panel_length: float) -> None:
+    def __init__(
+        self, boundaries: Sequence[Boundary], panel_length: float, collocation: str = "flux"
+    ) -> None:
+        if collocation not in ("flux", "midpoint"):
+            raise ValueError("collocation must be 'flux' or 'midpoint'")
+        self.collocation = collocation
         outer = [b for b in boundaries if b.outer]
         if len(outer) > 1:
             raise ValueError("a free-space component has at most one outer boundary")
@@ -142,7 +180,7 @@ class PanelModel:
         self.has_outer = bool(outer)
 
         rings: list[FloatArray] = []
-        owner: list[FloatArray] = []
+        owner: list[NDArray[np.int64]] = []
         vortex_points: list[complex] = []
         self.body_rings: list[FloatArray] = []
         self.outer_ring: FloatArray | None = None
@@ -177,18 +215,20 @@ class PanelModel:
         self.normals: ComplexArray = 1j * self.tangents  # left normal = into the fluid
         self.control_points: ComplexArray = 0.5 * (self.z1 + self.z2)
         self.vortex_points: ComplexArray = np.array(vortex_points, dtype=np.complex128)
+        # index of the panel that starts where panel j ends (its end vertex), ring by ring
+        sizes = np.array([len(v) for v in rings])
+        offsets = np.repeat(np.cumsum(sizes) - sizes, sizes)
+        self._next = offsets + (np.arange(len(start)) - offsets + 1) % np.repeat(sizes, sizes)
 
         self._factor = self._factorize()
         # unit-circulation solutions: target-independent, so solved once here (one back-substitution each)
-        vortex_rhs = -self._normal_velocity_of(
-            lambda z: 1j / (z[:, None] - self.vortex_points[None, :]), self.n_bodies
-        )
-        self._circulation_solutions = self._solve(vortex_rhs)  # (P + slack, B)
+        self._circulation_solutions = self._solve(self._vortex_rhs())  # (P + slack, B)
         self._target_solution: FloatArray | None = None
+        self._target_rhs: FloatArray | None = None
         self.target: complex | None = None
         self.sink_strength = 0.0
         self.source_point: complex | None = None
-        self._coefficient_cache: tuple[tuple[float, ...], FloatArray] | None = None
+        self._coefficient_cache: tuple[Any, FloatArray, ComplexArray, ComplexArray] | None = None
 
     # --------------------------------------------------------------------------------------------------------
     # sizes
@@ -213,30 +253,88 @@ class PanelModel:
     def influence_matrix(self) -> FloatArray:
         """The ``(P+1, P+1)`` system (``(P, P)`` without an outer boundary) of §6.9, assembled vectorized.
 
-        Row ``i < P``: normal velocity at control point ``i`` due to unit-strength panels (analytic constant-
-        source panel, :meth:`_panel_terms`), plus the slack column (1 on outer-boundary rows).  The diagonal
-        is the fluid-side limit ``pi`` (half the jump ``2 pi sigma`` of a source sheet's normal velocity).
-        Last row: ``Σ sigma_p l_p = 0``.  Rows are built in chunks so memory stays ``O(P * chunk)`` beyond
-        the matrix.
+        Row ``i < P`` is panel ``i``'s boundary condition, column ``j < P`` a unit-strength panel ``j``:
+
+        * ``collocation="flux"`` (default): the flux through panel ``i`` (integral of the normal velocity over
+          the panel, exact, :meth:`_flux_block`); the diagonal is the fluid-side limit ``pi l_i`` (half the
+          ``2 pi sigma`` jump of a source sheet).  The columns then sum to zero exactly (divergence theorem),
+          so the compatibility of the closed-box problem holds exactly and the slack is round-off.
+        * ``collocation="midpoint"``: the normal velocity at the control point (the panel's midpoint);
+          diagonal ``pi``.  Compatibility then holds only to discretisation error, and the slack absorbs it
+          (measured: ~1e-5 of the flow speed around discs and squares, ~1e-2 with a cup-shaped cavity).
+
+        The slack column is the outer rows' response to a uniform normal velocity (``l_i``, resp. 1) and the
+        last row is ``Σ sigma_p l_p = 0``.  Rows are built in chunks so the work arrays stay
+        ``O(ASSEMBLY_CHUNK_ELEMENTS)``.
         """
         n, size = self.n_panels, self.n_unknowns
         matrix = np.zeros((size, size))
-        nx, ny = self.normals.real, self.normals.imag
-        tx, ty = self.tangents.real, self.tangents.imag
-        rows = max(1, CHUNK_ELEMENTS // max(n, 1))
+        rows = max(1, ASSEMBLY_CHUNK_ELEMENTS // max(n, 1))
         for lo in range(0, n, rows):
             hi = min(n, lo + rows)
-            log_ratio, angle = self._panel_terms(self.control_points[lo:hi])
-            # Re(n_i conj(t_j) (ln|d1/d2| + i angle)) with conj(t) the panel's e^{-i theta}
-            dot = nx[lo:hi, None] * tx[None, :] + ny[lo:hi, None] * ty[None, :]
-            cross = ny[lo:hi, None] * tx[None, :] - nx[lo:hi, None] * ty[None, :]
-            block = dot * log_ratio - cross * angle
-            block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi
+            block = self._flux_block(lo, hi) if self.collocation == "flux" else self._midpoint_block(lo, hi)
             matrix[lo:hi, :n] = block
         if self.has_outer:
-            matrix[:n, n] = self.is_outer
+            matrix[:n, n] = self.is_outer * (self.lengths if self.collocation == "flux" else 1.0)
             matrix[n, :n] = self.lengths
         return matrix
+
+    def _midpoint_block(self, lo: int, hi: int) -> FloatArray:
+        """Normal velocity at control points ``lo:hi`` due to every unit panel: ``Re(n_i c_j)``."""
+        nx, ny = self.normals.real[lo:hi, None], self.normals.imag[lo:hi, None]
+        tx, ty = self.tangents.real[None, :], self.tangents.imag[None, :]
+        log_ratio, angle = self._panel_terms(self.control_points[lo:hi])
+        # Re(n_i conj(t_j) (ln|d1/d2| + i angle)), conj(t_j) being the panel's e^{-i theta}
+        block = (nx * tx + ny * ty) * log_ratio - (ny * tx - nx * ty) * angle
+        block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi
+        return block
+
+    def _flux_block(self, lo: int, hi: int) -> FloatArray:
+        """Exact flux through panels ``lo:hi`` (towards the fluid) due to every unit panel.
+
+        The flux through panel ``i`` towards its left normal is ``-Im ∫_i c_j dz``, with
+        ``c_j = e^{-i theta_j} Log((z - z1_j)/(z - z2_j))`` continuous along panel ``i`` (its cut is panel
+        ``j``).  Antiderivative: ``∫ ln(z - a) dz = A(z - a) = (z - a)(ln(z - a) - 1)`` with a branch
+        continuous along panel ``i``: referenced to the principal branch at ``i``'s midpoint, since a segment
+        subtends less than pi from any point off it.  The difference of the two branches from the principal
+        ``Log`` of the ratio is a constant ``2 pi i k`` along the panel, read off at the midpoint.  ``A(0) = 0``
+        covers panels that share a vertex.  All vertices ``a`` are done at once (vertex ``k`` starts panel
+        ``k``) and panel ``j`` takes vertices ``j`` and ``next(j)``.
+        """
+        rows = np.arange(lo, hi)
+        n_rows = hi - lo
+        # vertex-to-vertex logs and angles are shared: panel i's end vertex is panel next(i)'s start vertex
+        needed, where = np.unique(np.concatenate([rows, self._next[rows]]), return_inverse=True)
+        dx = self.z1.real[needed, None] - self.z1.real[None, :]
+        dy = self.z1.imag[needed, None] - self.z1.imag[None, :]
+        square = dx * dx + dy * dy
+        # u ln u -> 0 at a shared vertex: a finite log there makes A(0) = 0 without a mask
+        log_size = 0.5 * np.log(np.where(square == 0.0, 1.0, square)) - 1.0
+        angle = np.arctan2(dy, dx)
+        mid_x = self.control_points.real[lo:hi, None] - self.z1.real[None, :]
+        mid_y = self.control_points.imag[lo:hi, None] - self.z1.imag[None, :]
+        theta_mid = np.arctan2(mid_y, mid_x)
+
+        def antiderivative(index: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+            """Real and imaginary parts of ``u (ln u - 1)`` for ``u`` = vertex ``index`` minus every vertex."""
+            branch = _near(angle[index], theta_mid)
+            x, y, log = dx[index], dy[index], log_size[index]
+            return x * log - y * branch, y * log + x * branch
+
+        end_re, end_im = antiderivative(where[n_rows:])
+        start_re, start_im = antiderivative(where[:n_rows])
+        across_re = end_re - start_re  # (rows, vertices)
+        across_im = end_im - start_im
+        nxt = self._next
+        gap = theta_mid - theta_mid[:, nxt]
+        correction = _wrap(gap) - gap  # 0 or ±2 pi
+        chord = self.z2[lo:hi, None] - self.z1[lo:hi, None]
+        integral_re = across_re - across_re[:, nxt] - correction * chord.imag
+        integral_im = across_im - across_im[:, nxt] + correction * chord.real
+        # -Im(conj(t_j) * integral)
+        block = self.tangents.imag[None, :] * integral_re - self.tangents.real[None, :] * integral_im
+        block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi * self.lengths[lo:hi]
+        return block
 
     def _factorize(self) -> Any:
         from scipy.linalg import lu_factor
@@ -248,30 +346,42 @@ class PanelModel:
 
         return lu_solve(self._factor, rhs, check_finite=False)
 
-    def _normal_velocity_of(self, element: Any, columns: int) -> FloatArray:
-        """``(P + slack, columns)`` normal velocities ``Re(c n)`` of point elements at the control points."""
-        out = np.zeros((self.n_unknowns, columns))
-        if columns:
-            out[: self.n_panels] = np.real(element(self.control_points) * self.normals[:, None])
+    def _element_rhs(self, points: ComplexArray, strengths: FloatArray, vortex: bool) -> FloatArray:
+        """``(P + slack, columns)`` right-hand sides: minus the boundary condition's value for point sources
+        (``vortex=False``, ``c = Q/(z - a)``) or point vortices (``c = i Gamma/(z - a)``), one column per point.
+
+        Flux mode, exact: a source's flux through panel ``i`` is ``-Q`` times the angle the panel subtends at
+        ``a`` (summing to ``-2 pi Q`` round a ring enclosing ``a``, 0 otherwise, exactly); a vortex's is
+        ``-Gamma ln(|z2_i - a| / |z1_i - a|)`` (telescoping to 0 round every ring).
+        """
+        out = np.zeros((self.n_unknowns, points.shape[0]))
+        if points.shape[0] == 0:
+            return out
+        if self.collocation == "flux":
+            start = self.z1[:, None] - points[None, :]
+            end = self.z2[:, None] - points[None, :]
+            ratio = end / start
+            flux = -np.log(np.abs(ratio)) if vortex else -np.angle(ratio)
+        else:
+            c = 1.0 / (self.control_points[:, None] - points[None, :])
+            flux = np.real((1j * c if vortex else c) * self.normals[:, None])
+        out[: self.n_panels] = -flux * strengths[None, :]
         return out
+
+    def _vortex_rhs(self) -> FloatArray:
+        return self._element_rhs(self.vortex_points, np.ones(self.n_bodies), vortex=True)
 
     def _panel_terms(self, z: ComplexArray) -> tuple[FloatArray, FloatArray]:
         """``ln|(z - z1)/(z - z2)|`` and ``arg((z - z1)/(z - z2))`` for points ``z`` (n,) against all panels.
 
         A unit constant-source panel from ``z1`` to ``z2`` has ``c(z) = e^{-i theta} ln((z - z1)/(z - z2))``,
-        the integral of ``ds/(z - ζ(s))``.  The principal log of the ratio has its cut exactly on the panel,
-        so real arithmetic (``atan2`` of cross and dot products) gives the same branch without complex logs,
-        which are several times slower.
+        the integral of ``ds/(z - ζ(s))``.  The principal log of the ratio has its cut exactly on the panel.
+        ``log|r|`` and ``angle(r)`` of the ratio are measured faster than a complex ``log`` and than a
+        real-arithmetic version (fewer numpy calls, which matter at one point per call).
         """
-        x = z.real[:, None]
-        y = z.imag[:, None]
-        ax = x - self.z1.real
-        ay = y - self.z1.imag
-        bx = x - self.z2.real
-        by = y - self.z2.imag
-        angle = np.arctan2(ay * bx - ax * by, ax * bx + ay * by)
-        log_ratio = 0.5 * (np.log(ax * ax + ay * ay) - np.log(bx * bx + by * by))
-        return log_ratio, angle
+        column = z[:, None]
+        ratio = (column - self.z1) / (column - self.z2)
+        return np.log(np.abs(ratio)), np.angle(ratio)
 
     # --------------------------------------------------------------------------------------------------------
     # targets and circulation
@@ -288,17 +398,11 @@ class PanelModel:
         self.target = complex(z_e)
         self.sink_strength = float(q_e)
         self.source_point = None if z_source is None else complex(z_source)
-        rhs = -self._normal_velocity_of(lambda z: self._point_elements(z, include_source=True)[:, None], 1)
-        self._target_solution = self._solve(rhs)[:, 0]
+        points = [self.target] + ([] if self.source_point is None else [self.source_point])
+        strengths = [-self.sink_strength] + ([] if self.source_point is None else [self.sink_strength])
+        self._target_rhs = self._element_rhs(np.array(points), np.array(strengths), vortex=False).sum(axis=1)
+        self._target_solution = self._solve(self._target_rhs)
         self._coefficient_cache = None
-
-    def _point_elements(self, z: ComplexArray, include_source: bool) -> ComplexArray:
-        if self.target is None:
-            raise RuntimeError("call set_target first")
-        c = -self.sink_strength / (z - self.target)
-        if include_source and self.source_point is not None:
-            c = c + self.sink_strength / (z - self.source_point)
-        return c
 
     def _gammas(self, gammas: ArrayLike | None) -> FloatArray:
         if gammas is None:
@@ -307,6 +411,13 @@ class PanelModel:
         if g.shape != (self.n_bodies,):
             raise ValueError(f"expected {self.n_bodies} circulations, got {g.shape[0]}")
         return g
+
+    def right_hand_side(self, gammas: ArrayLike | None = None) -> FloatArray:
+        """The system's right-hand side for the current target and circulations ``gammas`` (for checks: the
+        model itself never solves with it, it superposes the stored solutions)."""
+        if self._target_rhs is None:
+            raise RuntimeError("call set_target first")
+        return self._target_rhs + self._vortex_rhs() @ self._gammas(gammas)
 
     def solution(self, gammas: ArrayLike | None = None) -> FloatArray:
         """Unknowns ``[sigma_1..sigma_P, (slack)]`` for circulations ``gammas`` (superposed, no solve)."""
@@ -322,13 +433,29 @@ class PanelModel:
         """The slack unknown: the uniform normal velocity left on the outer boundary (0 without one)."""
         return float(self.solution(gammas)[self.n_panels]) if self.has_outer else 0.0
 
-    def _coefficients(self, gammas: FloatArray) -> FloatArray:
-        """``(P, 2)`` real and imaginary parts of ``sigma_j e^{-i theta_j}``, cached per circulations."""
-        key = tuple(gammas.tolist())
+    def _coefficients(
+        self, gammas: ArrayLike | None, include_source: bool
+    ) -> tuple[FloatArray, ComplexArray, ComplexArray]:
+        """Kernel coefficients for circulations ``gammas``, cached (the simulator asks with the same Γ each step).
+
+        ``(P, 2)`` real and imaginary parts of ``sigma_j e^{-i theta_j}``, and the point singularities (sink,
+        compensating source, vortices) as positions and complex strengths ``s_k`` with ``c = s_k/(z - a_k)``.
+        """
+        g = self._gammas(gammas)
+        key = (tuple(g.tolist()), include_source)
         if self._coefficient_cache is None or self._coefficient_cache[0] != key:
-            panel = self.strengths(gammas) * np.conj(self.tangents)
-            self._coefficient_cache = (key, np.column_stack([panel.real, panel.imag]))
-        return self._coefficient_cache[1]
+            if self.target is None:
+                raise RuntimeError("call set_target first")
+            panel = self.strengths(g) * np.conj(self.tangents)
+            points = [self.target]
+            weights = [-self.sink_strength + 0j]
+            if include_source and self.source_point is not None:
+                points.append(self.source_point)
+                weights.append(self.sink_strength + 0j)
+            positions = np.concatenate([np.array(points), self.vortex_points])
+            strengths = np.concatenate([np.array(weights), 1j * g])
+            self._coefficient_cache = (key, np.column_stack([panel.real, panel.imag]), positions, strengths)
+        return self._coefficient_cache[1:]
 
     # --------------------------------------------------------------------------------------------------------
     # evaluation
@@ -347,8 +474,7 @@ class PanelModel:
         """
         z = np.asarray(z, dtype=np.complex128)
         flat = z.reshape(-1)
-        g = self._gammas(gammas)
-        coefficients = self._coefficients(g)
+        coefficients, positions, strengths = self._coefficients(gammas, include_source)
         out = np.empty(flat.shape, dtype=np.complex128)
         rows = max(1, CHUNK_ELEMENTS // max(self.n_panels, 1))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -358,9 +484,7 @@ class PanelModel:
                 a = log_ratio @ coefficients
                 b = angle @ coefficients
                 c = (a[:, 0] - b[:, 1]) + 1j * (a[:, 1] + b[:, 0])  # (a0 + i a1) + i (b0 + i b1)
-                c += self._point_elements(chunk, include_source)
-                if self.n_bodies:
-                    c += (1j / (chunk[:, None] - self.vortex_points[None, :])) @ g
+                c += (1.0 / (chunk[:, None] - positions)) @ strengths
                 out[lo : lo + rows] = c
         return out.reshape(z.shape)
 

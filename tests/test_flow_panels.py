@@ -1,0 +1,394 @@
+"""Numbers for apfcli.flow.panels: the `panels` obstacle model of ALGORITHMS.md §6.3 and §6.9."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point, Polygon, box
+
+from apfcli.flow import elements as fe
+from apfcli.flow.panels import (
+    Boundary,
+    PanelModel,
+    boundaries_from_polygon,
+    chord_sag,
+    free_space,
+    refine_ring,
+    round_concave_corners,
+    suggest_circulations,
+)
+
+BOX = (0.0, 0.0, 20.0, 12.0)
+BOX_RING = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 12.0], [0.0, 12.0]])
+SQUARE_HOLE = np.array([[8.0, 5.0], [12.0, 5.0], [12.0, 8.0], [8.0, 8.0]])
+# a cup opening to the west (-x), the target behind its back wall (east): a deep potential-flow trap
+CUP = Polygon([(7, 3), (13, 3), (13, 9), (7, 9), (7, 8), (12, 8), (12, 4), (7, 4)])
+H = 0.1
+
+
+def disc_ring(centre: complex, radius: float, n: int) -> np.ndarray:
+    angles = np.linspace(0.0, 2.0 * np.pi, n + 1)[:-1]
+    return np.column_stack([centre.real + radius * np.cos(angles), centre.imag + radius * np.sin(angles)])
+
+
+def cup_space() -> object:
+    space = free_space(BOX, [CUP], inflation=0.3, panel_length=H)
+    rounded, used = round_concave_corners(space, 0.4, keep_points=[9 + 6j, 18 + 6j], panel_length=H)
+    assert used == 0.4
+    return rounded
+
+
+def discs_space() -> object:
+    circles = [(6, 4, 1.0), (10, 8, 1.2), (14, 5, 0.8)]
+    space = free_space(BOX, [], inflation=0.3, circles=circles, panel_length=H)
+    return round_concave_corners(space, 0.4, panel_length=H)[0]  # the box corners
+
+
+# (boundaries, start = compensating source, target, panel length)
+SCENES = {
+    "square-hole": (lambda: [Boundary(BOX_RING, outer=True), Boundary(SQUARE_HOLE)], 2 + 3j, 18 + 9j, 0.1),
+    "cup": (lambda: boundaries_from_polygon(cup_space()), 9 + 6j, 18 + 6j, H),
+    "three-bodies": (lambda: boundaries_from_polygon(discs_space()), 1 + 6j, 19 + 6j, H),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(SCENES))
+def scene(request: pytest.FixtureRequest) -> tuple[str, list[Boundary], complex, complex, float]:
+    make, start, target, h = SCENES[request.param]
+    return request.param, make(), start, target, h
+
+
+@pytest.fixture(scope="module")
+def flux_models(scene) -> tuple[str, PanelModel, np.ndarray]:
+    name, boundaries, start, target, h = scene
+    model = PanelModel(boundaries, h)
+    model.set_target(target, 1.0, start)
+    gammas = suggest_circulations(model, start, target) + 0.1  # some circulation on every body
+    return name, model, gammas
+
+
+def speed_scale(model: PanelModel, gammas: np.ndarray) -> float:
+    """Median flow speed just off the control points: the scale the boundary errors are measured against."""
+    near = model.control_points + 1e-6 * model.panel_length * model.normals
+    return float(np.median(np.abs(model.conjugate_velocity(near, gammas))))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# geometry
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_refine_ring_keeps_the_polygon_and_bounds_the_panel_length() -> None:
+    ring = np.array([[0.0, 0.0], [3.0, 0.0], [3.0, 1.0], [0.0, 0.7], [0.0, 0.0]])
+    vertices = refine_ring(ring, 0.25)
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    assert lengths.max() <= 0.25 + 1e-12
+    assert Polygon(vertices).area == pytest.approx(Polygon(ring).area, rel=1e-12)
+    assert Polygon(ring).exterior.distance(Point(*vertices[7])) < 1e-12
+    assert len(vertices) == 12 + 4 + 13 + 3  # ceil(3/.25), ceil(1/.25), ceil(3.015/.25), ceil(.7/.25)
+
+
+def test_panels_are_oriented_with_the_fluid_on_the_left(flux_models) -> None:
+    _, model, _ = flux_models
+    probe = model.control_points + 1e-4 * model.normals
+    assert np.all(model.contains(probe))
+    assert not np.any(model.contains(model.control_points - 1e-4 * model.normals))
+
+
+def test_contains_matches_shapely() -> None:
+    space = cup_space()
+    model = PanelModel(boundaries_from_polygon(space), 0.5)
+    rng = np.random.default_rng(5)
+    z = rng.uniform(0, 20, 3000) + 1j * rng.uniform(0, 12, 3000)
+    expected = np.array([space.contains(Point(p.real, p.imag)) for p in z])
+    assert np.array_equal(model.contains(z), expected)
+
+
+def test_free_space_merges_overlaps_and_fuses_obstacles_with_walls() -> None:
+    touching_wall = box(0.0, 5.0, 3.0, 6.0)  # reaches the west wall: part of the outer boundary
+    overlapping = [box(8.0, 4.0, 10.0, 6.0), box(9.5, 5.5, 11.0, 7.0)]  # one body after the union
+    space = free_space(BOX, [touching_wall, *overlapping], inflation=0.2)
+    boundaries = boundaries_from_polygon(space)
+    assert [b.outer for b in boundaries] == [True, False]
+    model = PanelModel(boundaries, 0.25)
+    assert model.n_bodies == 1
+    body = Polygon(model.body_rings[0])
+    assert body.contains(Point(model.vortex_points[0].real, model.vortex_points[0].imag))
+    assert body.exterior.distance(Point(model.vortex_points[0].real, model.vortex_points[0].imag)) > 0.5
+    # the chord sag is added to the inflation when a panel length is given
+    plain = free_space(BOX, [box(8, 4, 10, 6)], inflation=0.3)
+    sagged = free_space(BOX, [box(8, 4, 10, 6)], inflation=0.3, panel_length=0.2)
+    perimeter = box(8, 4, 10, 6).buffer(0.3).length
+    assert plain.area - sagged.area == pytest.approx(perimeter * chord_sag(0.2, 0.3), rel=0.1)
+
+
+def test_rounding_keeps_the_topology_and_refuses_to_close_passages() -> None:
+    space = cup_space()
+    original = free_space(BOX, [CUP], inflation=0.3, panel_length=H)
+    assert space.area < original.area  # fillets took the inner corners
+    assert len(space.interiors) == len(original.interiors) == 1
+    # a 0.6 m gap between two blocks would close with radius 0.4: the radius is halved until it stays open
+    blocks = free_space(BOX, [box(5, 0.2, 9, 6.0), box(5, 6.6, 9, 11.8)], inflation=0.0)
+    rounded, used = round_concave_corners(blocks, 0.4)
+    assert 0 < used < 0.3
+    assert rounded.geom_type == "Polygon" and len(rounded.interiors) == len(blocks.interiors)
+    _, none = round_concave_corners(blocks, 0.4, keep_points=[7 + 6.3j + 0.29j], min_radius=0.39)
+    assert none == 0.0
+
+
+def test_boundaries_from_polygon_picks_the_robots_component() -> None:
+    split = free_space(BOX, [box(9, -1, 11, 13)], inflation=0.1)  # a wall across the box: two rooms
+    with pytest.raises(ValueError):
+        boundaries_from_polygon(split)
+    west = boundaries_from_polygon(split, point=2 + 6j)
+    assert Polygon(west[0].coords).bounds[2] < 9.0
+    with pytest.raises(ValueError):
+        boundaries_from_polygon(split, point=10 + 6j)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# accuracy against exact solutions
+# ----------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("collocation, order", [("flux", 2.0), ("midpoint", 1.0)])
+def test_unbounded_disc_converges_to_the_circle_theorem(collocation: str, order: float) -> None:
+    """A disc in unbounded fluid (no outer boundary, no source) vs §2.1 + §2.7, as the polygon is refined."""
+    z_c, r, z_e, gamma = 10.0 + 0.0j, 1.2, 20.0 + 0.0j, 1.5
+    points = np.array([5.0 + 0j, 8.0 + 2.0j, 10.0 + 2.0j, 12.0 - 1.5j, 0.0j, 30.0 + 5.0j])
+    exact = fe.cylinder_velocity(points, z_c, r, z_e, 1.0) + fe.vortex_velocity(points, z_c, gamma)
+    errors = []
+    for n in (128, 256, 512):
+        model = PanelModel([Boundary(disc_ring(z_c, r, n), vortex_point=z_c)], 1.0, collocation=collocation)
+        model.set_target(z_e, 1.0)
+        assert model.slack([gamma]) == 0.0
+        errors.append(np.max(np.abs(model.conjugate_velocity(points, [gamma]) - exact) / np.abs(exact)))
+    rates = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all(rates > order - 0.2)
+    assert errors[-1] < (1e-5 if collocation == "flux" else 1e-3)
+
+
+def test_interior_disc_domain_matches_the_image_solution() -> None:
+    """Source and sink inside a circular wall: images at R^2/conj(a); the closed-domain machinery."""
+    radius, source, sink = 5.0, 1.0 + 1.0j, -2.0 + 0.5j
+
+    def exact(z: np.ndarray) -> np.ndarray:
+        return (
+            1.0 / (z - source)
+            - 1.0 / (z - sink)
+            + 1.0 / (z - radius**2 / np.conj(source))
+            - 1.0 / (z - radius**2 / np.conj(sink))
+        )
+
+    model = PanelModel([Boundary(disc_ring(0j, radius, 512), outer=True)], 1.0)
+    model.set_target(sink, 1.0, source)
+    z = np.array([0.0j, 3.0 + 1.0j, -4.0 + 0.5j, -4.5j, 4.8 * np.exp(0.3j)])
+    assert np.max(np.abs(model.conjugate_velocity(z) - exact(z)) / np.abs(exact(z))) < 1e-4
+    assert abs(model.slack()) < 1e-14
+
+
+# ----------------------------------------------------------------------------------------------------------
+# boundary conditions
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_midpoint_collocation_zero_normal_velocity_at_control_points(scene) -> None:
+    name, boundaries, start, target, h = scene
+    model = PanelModel(boundaries, h, collocation="midpoint")
+    model.set_target(target, 1.0, start)
+    gammas = suggest_circulations(model, start, target) + 0.1
+    scale = speed_scale(model, gammas)
+    # evaluated independently of the matrix: the field just (1e-11 h) inside the fluid
+    near = model.control_points + 1e-11 * h * model.normals
+    normal = np.real(model.conjugate_velocity(near, gammas) * model.normals)
+    slack = model.slack(gammas)
+    # holes: zero; outer boundary: the uniform slack velocity -s, nothing else
+    residual = normal + slack * model.is_outer
+    assert np.max(np.abs(residual)) < 1e-9 * scale
+    # the slack absorbs the collocation's compatibility error: small, but not round-off (measured:
+    # square hole 1e-6, three bodies 1e-5, the cup ~1e-2 of the median speed)
+    assert abs(slack) < {"square-hole": 1e-4, "three-bodies": 1e-3, "cup": 5e-2}[name] * scale
+
+
+def panel_mean_normal_velocity(model: PanelModel, panels: np.ndarray, gammas, nodes: int = 96) -> np.ndarray:
+    """Mean normal velocity over each panel by Gauss-Legendre after ``s = sin^2(pi tau / 2)``, which clusters
+    the nodes at the ends where the velocity has its log singularities (independent of the matrix)."""
+    tau, weight = np.polynomial.legendre.leggauss(nodes)
+    tau = 0.5 * (tau + 1.0)
+    s = np.sin(0.5 * np.pi * tau) ** 2
+    ds = 0.5 * np.pi * np.sin(np.pi * tau) * 0.5 * weight  # ds/dtau times the [0, 1] weights
+    z1, z2, n = (a[panels, None] for a in (model.z1, model.z2, model.normals))
+    z = z1 + s * (z2 - z1) + 1e-12 * n  # a hair inside the fluid, so each panel is seen from its side
+    normal = np.real(model.conjugate_velocity(z, gammas) * n)
+    return normal @ ds
+
+
+def test_flux_collocation_zero_flux_through_every_panel(flux_models) -> None:
+    name, model, gammas = flux_models
+    scale = speed_scale(model, gammas)
+    assert abs(model.slack(gammas)) < 1e-12 * scale  # exactly compatible: the slack is round-off
+    panels = np.random.default_rng(11).choice(model.n_panels, 200, replace=False)
+    mean = np.abs(panel_mean_normal_velocity(model, panels, gammas)) / scale
+    # zero to the quadrature's precision (measured: median 4e-13, worst 8e-8 next to corners)
+    assert np.median(mean) < 1e-10
+    assert np.max(mean) < 1e-6
+    # whereas midpoint collocation leaves a net flux through the panels (zero normal velocity at midpoints;
+    # measured median 2e-5 to 2e-2 of the speed, worst 0.04 to 0.8)
+    midpoint = PanelModel(SCENES[name][0](), model.panel_length, collocation="midpoint")
+    midpoint.set_target(model.target, 1.0, model.source_point)
+    assert np.max(np.abs(panel_mean_normal_velocity(midpoint, panels, gammas))) > 1e-3 * scale
+
+
+def test_flux_through_panels_from_the_matrix_and_gamma_superposition_equal_a_fresh_solve(flux_models) -> None:
+    _, model, gammas = flux_models
+    matrix = model.influence_matrix()
+    fresh = np.linalg.solve(matrix, model.right_hand_side(gammas))
+    assert np.allclose(model.solution(gammas), fresh, rtol=0, atol=1e-10 * np.max(np.abs(fresh)))
+    # a change of circulation reuses the factorisation and the stored unit solutions
+    other = -2.0 * gammas
+    fresh_other = np.linalg.solve(matrix, model.right_hand_side(other))
+    assert np.allclose(model.solution(other), fresh_other, rtol=0, atol=1e-10 * np.max(np.abs(fresh_other)))
+    z = model.control_points[::37] + 0.3 * model.normals[::37]
+    direct = model.conjugate_velocity(z, other)
+    sigma = fresh_other[: model.n_panels]
+    log_ratio, angle = model._panel_terms(z)
+    by_hand = (log_ratio + 1j * angle) @ (sigma * np.conj(model.tangents))
+    by_hand += -1.0 / (z - model.target) + 1.0 / (z - model.source_point)
+    by_hand += (1j / (z[:, None] - model.vortex_points)) @ other
+    assert np.allclose(direct, by_hand, rtol=1e-10)
+    assert np.max(np.abs(matrix[: model.n_panels, : model.n_panels].sum(axis=0))) < 1e-10  # columns: 0 flux
+
+
+def test_between_control_points_the_normal_velocity_is_small(flux_models) -> None:
+    """Quarter points of every panel, 1e-6 h inside: constant panels leave a normal velocity there."""
+    name, model, gammas = flux_models
+    scale = speed_scale(model, gammas)
+    quarter = np.concatenate([model.z1 + f * (model.z2 - model.z1) for f in (0.25, 0.75)])
+    normals = np.concatenate([model.normals, model.normals])
+    normal = np.abs(np.real(model.conjugate_velocity(quarter + 1e-6 * H * normals, gammas) * normals))
+    median, p95, worst = np.percentile(normal, [50, 95, 100]) / scale
+    # measured (h = 0.1): median 0.3-0.6 %, 95th percentile 2.5 % (smooth bodies) to 12 % (fillets
+    # of the cup's inner corners, where the fictitious flow inside the thin wall bends), max at sharp corners
+    assert median < 0.01
+    assert p95 < {"three-bodies": 0.04, "square-hole": 0.08, "cup": 0.2}[name]
+    if name == "three-bodies":  # smooth boundaries: no corner singularities
+        assert worst < 0.1
+
+
+def test_circulation_round_each_body_is_its_gamma(flux_models) -> None:
+    """∮ c dz = -2 pi Gamma round a body (the vortex of §2.7, Γ > 0 clockwise), and no net flux out of it."""
+    _, model, gammas = flux_models
+    t = np.linspace(0.0, 2.0 * np.pi, 2001)[:-1]
+    for k, ring in enumerate(model.body_rings):
+        body = Polygon(ring)
+        centre = model.vortex_points[k]
+        radius = math.dist((centre.real, centre.imag), (body.bounds[0], body.bounds[1])) + 0.05
+        contour = centre + radius * np.exp(1j * t)
+        contour_ok = all(
+            not Polygon(other).intersects(LineString(np.column_stack([contour.real, contour.imag])))
+            for j, other in enumerate(model.body_rings)
+            if j != k
+        )
+        if not contour_ok or not np.all(model.contains(contour)):
+            continue  # the circle would cross another boundary
+        integral = np.sum(model.conjugate_velocity(contour, gammas) * 1j * radius * np.exp(1j * t)) * (
+            t[1] - t[0]
+        )
+        assert integral.real == pytest.approx(-2.0 * np.pi * gammas[k], abs=1e-8)
+        assert abs(integral.imag) < 1e-8
+
+
+def test_without_compensating_source_the_slack_is_the_uniform_inflow() -> None:
+    model = PanelModel([Boundary(BOX_RING, outer=True), Boundary(SQUARE_HOLE)], 0.25)
+    model.set_target(18 + 9j, 2.0)
+    assert model.slack() == pytest.approx(-2.0 * np.pi * 2.0 / 64.0, rel=1e-12)
+
+
+def test_regular_part_at_the_compensating_source_gives_the_departure_direction() -> None:
+    model = PanelModel([Boundary(BOX_RING, outer=True), Boundary(SQUARE_HOLE)], 0.25)
+    model.set_target(18 + 9j, 1.0, 2 + 3j)
+    regular = model.conjugate_velocity(np.array([2 + 3j]), include_source=False)[0]
+    assert np.isfinite(regular) and abs(regular) > 0
+    near = 2 + 3j + 1e-6 * np.exp(1j * np.linspace(0, 2 * np.pi, 9)[:-1])
+    around = model.conjugate_velocity(near) - 1.0 / (near - (2 + 3j))  # the source's own term, as rounded
+    assert np.allclose(around, regular, rtol=1e-4)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# circulation choice and streamlines
+# ----------------------------------------------------------------------------------------------------------
+
+
+def streamline(
+    model: PanelModel, start: complex, target: complex, gammas, step: float = 0.05, steps: int = 3000
+):
+    """Constant-step RK4 along the flow heading from the compensating source, as a robot would go."""
+
+    def heading(z: complex, regular: bool = False) -> complex:
+        v = np.conj(model.conjugate_velocity(np.array([z]), gammas, include_source=not regular)[0])
+        return v / abs(v)
+
+    z = start + step * heading(start, regular=True)  # leave the source along the regular part
+    path = [start, z]
+    for _ in range(steps):
+        k1 = heading(z)
+        k2 = heading(z + 0.5 * step * k1)
+        k3 = heading(z + 0.5 * step * k2)
+        k4 = heading(z + step * k3)
+        direction = k1 + 2 * k2 + 2 * k3 + k4
+        z = z + step * direction / abs(direction)
+        path.append(z)
+        if abs(z - target) < 0.15:
+            break
+    return np.array(path)
+
+
+def test_streamline_from_inside_a_cup_reaches_the_target_without_crossing_a_boundary() -> None:
+    space = cup_space()
+    model = PanelModel(boundaries_from_polygon(space), H)
+    start, target = 9 + 6j, 18 + 6j
+    model.set_target(target, 1.0, start)
+    gammas = suggest_circulations(model, start, target)
+    assert gammas[0] > 0  # symmetric cup, symmetric room: the tie-break sends it north (left)
+    path = streamline(model, start, target, gammas)
+    assert abs(path[-1] - target) < 0.15
+    line = LineString(np.column_stack([path.real, path.imag]))
+    assert space.contains(line)
+    assert space.boundary.distance(line) > 0.15  # clearance from the inflated boundary
+    assert np.max(path.imag) > 9.3  # over the top of the cup
+    assert path.real.min() < 7.0  # out through the mouth first
+
+
+@pytest.mark.parametrize("gamma, side", [(0.4, 1.0), (-0.4, -1.0)])
+def test_panel_vortex_sign_passes_north_for_positive_gamma(gamma: float, side: float) -> None:
+    model = PanelModel([Boundary(BOX_RING, outer=True), Boundary(disc_ring(10 + 6j, 1.5, 64))], 0.25)
+    start, target = 2 + 6j, 18 + 6j
+    model.set_target(target, 1.0, start)
+    path = streamline(model, start, target, [gamma])
+    assert abs(path[-1] - target) < 0.15
+    passing = path[np.argmin(np.abs(path.real - 10.0))]
+    assert side * (passing.imag - 6.0) > 1.5
+
+
+def test_suggested_circulations_only_for_blocking_bodies_towards_the_open_side() -> None:
+    near_north_wall = disc_ring(10 + 8.5j, 1.0, 48)  # blocks the line; the south side is the open one
+    aside = disc_ring(5 + 2j, 0.7, 32)  # off the line: no circulation
+    model = PanelModel(
+        [Boundary(BOX_RING, outer=True), Boundary(near_north_wall), Boundary(aside)],
+        0.3,
+        collocation="midpoint",
+    )
+    start, target = 2 + 8.5j, 18 + 8.5j
+    gammas = suggest_circulations(model, start, target, q_e=1.0, fraction=0.5)
+    assert gammas[1] == 0.0
+    assert gammas[0] < 0.0  # Γ < 0 passes on the right of the travel, i.e. south here
+    half_width = 1.0  # the 48-gon's extent across the line
+    speed = 1.0 / abs(model.vortex_points[0] - target)
+    assert abs(gammas[0]) == pytest.approx(0.5 * 2.0 * speed * half_width, rel=1e-3)
+    # a symmetric scene is a tie: deterministic, Γ > 0 (north, the left of the travel)
+    centred = PanelModel([Boundary(BOX_RING, outer=True), Boundary(disc_ring(10 + 6j, 1.0, 48))], 0.3)
+    assert suggest_circulations(centred, 2 + 6j, 18 + 6j)[0] > 0
+    assert suggest_circulations(centred, 18 + 6j, 2 + 6j)[0] > 0  # reversed travel: its left is south
