@@ -742,3 +742,63 @@ def generate(
     console.print(
         f"wrote {len(paths)} {kind} scenario(s) to [bold]{_escape(str(out))}[/bold]", soft_wrap=True
     )
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf field
+
+
+@app.command()
+@handle_errors
+def field(
+    scenario: Path = typer.Argument(..., help="Scenario YAML file.", show_default=False),
+    planner: str | None = typer.Option(
+        None, "--planner", "-p", help="Planner whose field to draw (default: the file's)."
+    ),
+    t: float = typer.Option(0.0, "--t", help="Time (s): where the moving discs are."),
+    target: int = typer.Option(1, "--target", help="Active target, numbered from 1 as in the plots."),
+    arrows: bool = typer.Option(False, "--arrows", help="Overlay unit arrows of the flow direction."),
+    resolution: int = typer.Option(160, "--resolution", help="Grid points across the workspace."),
+    overrides: list[str] | None = typer.Option(
+        None, "--set", "-s", help="Override a field (repeatable).", metavar="PATH=VALUE"
+    ),
+    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+) -> None:
+    """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1).
+
+    Writes OUT/<scenario>/<planner>/field.png and field.svg; the path of an earlier `apf run` into the same
+    folder (its trajectory.csv) is drawn on top.
+    """
+    _check_planner_name(planner)
+    loaded = load(scenario, overrides, planner)
+    if not 1 <= target <= len(loaded.targets):
+        raise UserError(f"--target: the scenario has targets 1 to {len(loaded.targets)}, not {target}")
+    if resolution < 10 or resolution > 1000:
+        raise UserError("--resolution must be between 10 and 1000")
+    if t < 0:
+        raise UserError("--t must be >= 0")
+    from apfcli.outputs import run_folder
+    from apfcli.plotting import field_figure, save_figure
+    from apfcli.sim import make_planner
+    from apfcli.world import World
+
+    spec = loaded.planner_spec
+    instance = make_planner(loaded, World(loaded), spec)
+    folder = run_folder(out, loaded.name, spec.name)
+    path = _previous_path(folder / "trajectory.csv")
+    figure = field_figure(loaded, instance, t, target - 1, resolution=resolution, arrows=arrows, path=path)
+    written = save_figure(figure, folder / "field")
+    console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold] and .svg", soft_wrap=True)
+
+
+def _previous_path(csv_path: Path):
+    """The x, y columns of an earlier run's trajectory.csv, or None."""
+    if not csv_path.is_file():
+        return None
+    import numpy as np
+
+    try:
+        data = np.genfromtxt(csv_path, delimiter=",", names=True, usecols=("x", "y"), encoding="utf-8")
+    except (OSError, ValueError):
+        return None
+    return np.column_stack([np.atleast_1d(data["x"]), np.atleast_1d(data["y"])])

@@ -473,3 +473,100 @@ def animate(
         Path(temporary).unlink(missing_ok=True)
         raise
     return path
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf field: a planner's velocity field as streamlines (the paper's Fig. 1)
+
+
+def field_figure(
+    scenario: Scenario,
+    planner,
+    t: float = 0.0,
+    target_index: int = 0,
+    *,
+    resolution: int = 160,
+    arrows: bool = False,
+    path: np.ndarray | None = None,
+) -> Figure:
+    """Streamlines of ``planner.field`` over the scene at time ``t`` for target ``target_index``, coloured by
+    log10 of the speed, obstacles masked; the robot's path on top when given."""
+    from apfcli.world import World
+
+    world = World(scenario)
+    xmin, ymin, xmax, ymax = scenario.workspace.bounds
+    nx = resolution
+    ny = max(int(round(resolution * (ymax - ymin) / (xmax - xmin))), 20)
+    xs, ys = np.linspace(xmin, xmax, nx), np.linspace(ymin, ymax, ny)
+    grid_x, grid_y = np.meshgrid(xs, ys)
+    points = np.column_stack([grid_x.ravel(), grid_y.ravel()])
+    # Masked: where the planner's own inflated obstacles are (the robot centre never goes there by design).
+    inflation = getattr(planner, "inflation", world.robot_radius)
+    inside = world.clearance(points, t) + world.robot_radius - inflation <= 0
+    velocity = np.full_like(points, np.nan)
+    free = ~inside
+    velocity[free] = planner.field(points[free], t, target_index)
+    u = np.ma.masked_invalid(velocity[:, 0].reshape(ny, nx))
+    v = np.ma.masked_invalid(velocity[:, 1].reshape(ny, nx))
+    speed = np.hypot(u, v)
+    log_speed = np.ma.log10(np.ma.maximum(speed, 1e-6))
+
+    figure, axes = new_figure(scenario)
+    # Speeds near obstacles can be orders of magnitude above the rest (classic repulsion): clip the colour
+    # scale to the bulk of the field so that its structure stays readable.
+    from matplotlib.colors import Normalize
+
+    finite = log_speed.compressed()
+    low, high = np.percentile(finite, [5, 90]) if finite.size else (0.0, 1.0)
+    lines = axes.streamplot(
+        xs,
+        ys,
+        u,
+        v,
+        color=log_speed,
+        cmap="plasma",
+        norm=Normalize(float(low), float(max(high, low + 1e-6))),
+        density=1.8,
+        linewidth=0.7,
+        arrowsize=0.8,
+        broken_streamlines=True,
+    )
+    colorbar = figure.colorbar(lines.lines, ax=axes, shrink=0.8, pad=0.01)
+    colorbar.set_label("log10 speed (m/s)")
+    if arrows:
+        step = max(nx // 28, 1)
+        norm = np.ma.maximum(speed, 1e-12)
+        axes.quiver(
+            grid_x[::step, ::step],
+            grid_y[::step, ::step],
+            (u / norm)[::step, ::step],
+            (v / norm)[::step, ::step],
+            color="#202124",
+            alpha=0.55,
+            scale=45,
+            width=0.0022,
+        )
+    draw_scene(axes, scenario, (t,), moving_labels=False)
+    target = scenario.targets[target_index].position
+    axes.plot(*target, marker="*", color="#188038", ms=18, mec="black", ls="none", zorder=6)
+    handles = scene_legend_handles(scenario)
+    handles.append(
+        Line2D(
+            [],
+            [],
+            marker="*",
+            color="#188038",
+            mec="black",
+            ms=12,
+            ls="none",
+            label=f"active target T{target_index + 1}",
+        )
+    )
+    if path is not None and len(path) > 1:
+        axes.plot(path[:, 0], path[:, 1], color="black", lw=1.6)
+        handles.append(Line2D([], [], color="black", lw=1.6, label="robot path (from the last run)"))
+    axes.set_title(f"{scenario.name} — {planner.name} velocity field at t = {t:g} s", fontsize=10)
+    axes.legend(
+        handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=3, fontsize=8, frameon=False
+    )
+    return figure

@@ -224,3 +224,26 @@ def test_run_and_compare_animate_write_gifs(tmp_path: Path) -> None:
     )
     assert result.exit_code == 0, result.output
     assert (out / "crossing-disc" / "compare.gif").read_bytes()[:6] == b"GIF89a"
+
+
+def test_field_draws_streamlines_with_the_last_run_on_top(tmp_path: Path) -> None:
+    scenario = str(ROOT / "scenarios" / "u-cup.yaml")
+    out = tmp_path / "out"
+    assert runner.invoke(app, ["run", scenario, "--no-plot", "--out", str(out)]).exit_code == 0
+    result = runner.invoke(app, ["field", scenario, "--out", str(out), "--arrows", "--resolution", "60"])
+    assert result.exit_code == 0, result.output
+    folder = out / "u-cup" / "classic"
+    assert (folder / "field.png").stat().st_size > 10_000
+    svg = (folder / "field.svg").read_text()
+    assert svg.count("<path") > 100  # streamlines, not an empty axes
+    again = tmp_path / "again"
+    assert (
+        runner.invoke(
+            app, ["field", scenario, "--out", str(again), "--resolution", "60", "--arrows"]
+        ).exit_code
+        == 0
+    )
+    # Without the earlier run there is no path on top; otherwise the same figure.
+    assert (again / "u-cup" / "classic" / "field.svg").read_text() != svg
+    assert runner.invoke(app, ["field", scenario, "--target", "2", "--out", str(out)]).exit_code == 2
+    assert runner.invoke(app, ["field", scenario, "--planner", "nope", "--out", str(out)]).exit_code == 2
