@@ -261,7 +261,8 @@ def simulate(
         position = new_position
         ts[n], xy[n], headings[n], speeds[n] = t, position, heading, math.hypot(velocity[0], velocity[1])
         target_idx[n] = min(target, len(targets) - 1)
-        clearances[n] = world.clearance(position[None], t)[0]
+        # The sweep measured the end point on the way; after a contact, measure it properly (it may be inside).
+        clearances[n] = sweep.end_clearance if collision is None else world.clearance(position[None], t)[0]
         swept_static[n - 1], swept_moving[n - 1] = sweep.static_clearance, sweep.moving_clearance
 
         if not status and stuck_window is not None and n >= stuck_window and n % 5 == 0:

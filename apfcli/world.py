@@ -40,20 +40,28 @@ def point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> 
 
 
 def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance (E,) between the segment p0-p1 and each segment a-b (E, 2); 0 where they cross.
+    """Distance (E,) between the segment p0-p1 and each segment a-b (E, 2); 0 where they cross."""
+    return _segment_segment_parts(p0, p1, a, b)[0]
+
+
+def _segment_segment_parts(
+    p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Segment-to-edge distances (E,) and, computed on the way, the end point p1's distances to the edges.
 
     Two segments that do not cross are closest at an end point of one of them, so the distance is the
     least of four point-segment distances, all computed in two vectorized passes.
     """
     if len(a) == 0:
-        return np.empty(0)
+        return np.empty(0), np.empty(0)
     edge = b - a
     edge_length2 = np.maximum(np.einsum("ij,ij->i", edge, edge), _EPS)
     # The robot segment's two end points against every edge: (2, E).
     ap = np.stack([p0, p1])[:, None, :] - a[None]
     s = np.minimum(np.maximum(np.einsum("kej,ej->ke", ap, edge) / edge_length2, 0.0), 1.0)
     gap = ap - s[..., None] * edge
-    ends_to_edges = np.sqrt(np.einsum("kej,kej->ke", gap, gap)).min(axis=0)
+    ends = np.sqrt(np.einsum("kej,kej->ke", gap, gap))
+    ends_to_edges = ends.min(axis=0)
     # Every edge's two end points against the robot segment: (2E,).
     direction = p1 - p0
     length2 = max(float(direction @ direction), _EPS)
@@ -67,7 +75,7 @@ def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: n
     side_ab = direction[0] * rel[:, 1] - direction[1] * rel[:, 0]
     n = len(a)
     crossing = (side_p0 * side_p1 < 0) & (side_ab[:n] * side_ab[n:] < 0)
-    return np.where(crossing, 0.0, np.minimum(ends_to_edges, edges_to_segment))
+    return np.where(crossing, 0.0, np.minimum(ends_to_edges, edges_to_segment)), ends[1]
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -170,7 +178,13 @@ class StaticGeometry:
         return nearest
 
     def sweep(self, p0: np.ndarray, p1: np.ndarray) -> tuple[float, int]:
-        """Minimum distance from the segment p0-p1 to the static geometry, and the column that attains it.
+        """Minimum distance from the segment p0-p1 to the static geometry, and the column that attains it."""
+        best, column, _ = self.sweep_with_end(p0, p1)
+        return best, column
+
+    def sweep_with_end(self, p0: np.ndarray, p1: np.ndarray) -> tuple[float, int, float]:
+        """Minimum distance from the segment p0-p1 to the static geometry, the column that attains it, and
+        the distance at the end point p1 (computed on the way; exact when the segment is collision-free).
 
         The segment starts outside every obstacle (the previous step was collision-free), so it can only
         get inside a polygon by crossing an edge, which the segment-edge distance sees as 0.
@@ -181,17 +195,23 @@ class StaticGeometry:
         walls = (min(x0, x1) - xmin, xmax - max(x0, x1), min(y0, y1) - ymin, ymax - max(y0, y1))
         best_wall = min(range(4), key=walls.__getitem__)
         best, column = float(walls[best_wall]), self.n_circles + self.n_polygons + best_wall
+        end = min(x1 - xmin, xmax - x1, y1 - ymin, ymax - y1)
         if self.n_circles:
             gaps = _segment_point_distance(p0, p1, self.circle_centers) - self.circle_radii
             k = int(gaps.argmin())
             if gaps[k] < best:
                 best, column = float(gaps[k]), k
+            end_gaps = (
+                np.hypot(self.circle_centers[:, 0] - x1, self.circle_centers[:, 1] - y1) - self.circle_radii
+            )
+            end = min(end, float(end_gaps.min()))
         if self.n_polygons:
-            d_edges = segment_segment_distance(p0, p1, self.edge_start, self.edge_end)
+            d_edges, end_edges = _segment_segment_parts(p0, p1, self.edge_start, self.edge_end)
             k = int(d_edges.argmin())
             if d_edges[k] < best:
                 best, column = float(d_edges[k]), self.n_circles + int(self.edge_polygon[k])
-        return best, column
+            end = min(end, float(end_edges.min()))
+        return best, column, end
 
 
 def _segment_point_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -260,6 +280,8 @@ class MovingDiscs:
         self.bounce_velocity_b = self.linear_velocity[bounce]
         self.bounce_offset_b = self.linear_start[bounce] - self.bounce_low[bounce]
         self.has_kinks = bool(len(timed) or bounce.any())
+        self.bounce_mask = bounce[:, None]
+        self.safe_span = np.maximum(self.bounce_span, 1e-9)
         self._cache: dict[float, tuple[np.ndarray, np.ndarray]] = {}
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -275,6 +297,10 @@ class MovingDiscs:
         return cached
 
     def _state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        if len(self.linear) == self.count:  # the common case: no scatter into file order needed
+            return self._linear_state(t)
+        if len(self.timed) == self.count:
+            return self._timed_state(t)
         positions = np.zeros((self.count, 2))
         velocities = np.zeros((self.count, 2))
         if len(self.linear):
@@ -290,15 +316,15 @@ class MovingDiscs:
 
     def _linear_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         positions = self.linear_start + self.linear_velocity * t
-        velocities = self.linear_velocity.copy()
-        if self.linear_bounce.any():
-            b = self.linear_bounce
-            span = self.bounce_span[b]
-            unfolded = positions[b] - self.bounce_low[b]
-            phase = np.mod(unfolded, 2 * span)
-            folded = span - np.abs(phase - span)
-            positions[b] = self.bounce_low[b] + folded
-            velocities[b] = np.where(phase < span, 1.0, -1.0) * self.linear_velocity[b]
+        if not self.bounce_index.size:
+            return positions, self.linear_velocity.copy()
+        # Bouncing discs: the unfolded coordinate folded into [0, span] as a triangle wave (computed for
+        # every linear disc with a safe span, then kept only for the bouncing ones: fewer numpy calls).
+        span = self.safe_span
+        phase = np.mod(positions - self.bounce_low, 2 * span)
+        folded = self.bounce_low + span - np.abs(phase - span)
+        positions = np.where(self.bounce_mask, folded, positions)
+        velocities = np.where(self.bounce_mask & (phase >= span), -self.linear_velocity, self.linear_velocity)
         return positions, velocities
 
     def _timed_state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -354,6 +380,7 @@ class Sweep:
     static_column: int
     moving_clearance: float  # +inf without moving discs
     moving_index: int  # -1 without moving discs
+    end_clearance: float  # clearance at the step's end point; exact when the step is collision-free
 
     @property
     def clearance(self) -> float:
@@ -415,13 +442,22 @@ class World:
 
     def sweep(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float) -> Sweep:
         """Exact minimum clearances of the robot moving in a straight line p0 -> p1 during [t0, t1]."""
-        static_distance, column = self.static.sweep(p0, p1)
+        static_distance, column, end_distance = self.static.sweep_with_end(p0, p1)
         moving_clearance, moving_index = np.inf, -1
         if self.moving.count:
             gaps = self._closest_approach(p0, p1, t0, t1)
             moving_index = int(gaps.argmin())
             moving_clearance = float(gaps[moving_index]) - self.robot_radius
-        return Sweep(static_distance - self.robot_radius, column, moving_clearance, moving_index)
+            centres = self.moving.positions(t1)
+            end_gaps = np.hypot(centres[:, 0] - p1[0], centres[:, 1] - p1[1]) - self.moving.radii
+            end_distance = min(end_distance, float(end_gaps.min()))
+        return Sweep(
+            static_distance - self.robot_radius,
+            column,
+            moving_clearance,
+            moving_index,
+            end_distance - self.robot_radius,
+        )
 
     def _closest_approach(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float) -> np.ndarray:
         """Minimum surface gap (M,) between the moving robot centre and each disc over [t0, t1].
