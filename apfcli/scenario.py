@@ -24,7 +24,15 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 FORMAT_VERSIONS = (1,)
@@ -205,7 +213,19 @@ class Expectation(_Model):
     min_clearance: FiniteFloat | None = None
 
 
+# Optional sections that may be left empty in a file (`obstacles:` with every obstacle commented out reads
+# as null): null means "not given", i.e. the default.
+NULLABLE_SECTIONS = ("description", "obstacles", "planner", "compare", "sim", "expect")
+
+
 class Scenario(_Model):
+    @model_validator(mode="before")
+    @classmethod
+    def _empty_sections_are_defaults(cls, data: Any) -> Any:
+        if isinstance(data, dict):
+            return {k: v for k, v in data.items() if not (v is None and k in NULLABLE_SECTIONS)}
+        return data
+
     version: int = Field(description="Format version; this build reads 1.", json_schema_extra={"enum": [1]})
     name: str = Field(
         description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.",
@@ -967,6 +987,13 @@ def json_schema() -> dict[str, Any]:
         "items": entry,
     }
     definitions.pop("PlannerSpec", None)
+    for key in NULLABLE_SECTIONS:
+        section = properties[key]
+        description = section.pop("description", None)
+        properties[key] = {
+            "anyOf": [section, {"type": "null"}],
+            **({"description": description} if description else {}),
+        }
     schema = {
         "$schema": "http://json-schema.org/draft-07/schema#",
         "$id": "https://apf.invalid/scenario.schema.json",

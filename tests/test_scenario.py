@@ -398,3 +398,20 @@ def test_scenario_from_dict_validates_plain_data():
         scenario_from_dict({**yaml.safe_load(MINIMAL), "nme": "x"}, source="<worker>")
     [problem] = caught.value.problems
     assert (problem.source, problem.field, problem.line) == ("<worker>", "nme", None)
+
+
+def test_empty_optional_sections_read_as_their_defaults(tmp_path: Path) -> None:
+    """`obstacles:` with every obstacle commented out is YAML null: it means no obstacles, not an error."""
+    path = tmp_path / "empty.yaml"
+    path.write_text(
+        "version: 1\nname: empty\nworkspace: {bounds: [0, 0, 10, 10]}\nrobot: {start: [1, 1], max_speed: 1}\n"
+        "targets: [[9, 9]]\nobstacles:\n#  - {type: circle, center: [5, 5], radius: 1}\nexpect:\nsim:\n"
+    )
+    scenario = load_scenario(path)
+    assert scenario.obstacles == [] and scenario.expect == {} and scenario.sim.dt == 0.05
+    import jsonschema
+    import yaml
+
+    from apfcli.scenario import json_schema
+
+    jsonschema.Draft7Validator(json_schema()).validate(yaml.safe_load(path.read_text()))
