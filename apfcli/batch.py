@@ -33,6 +33,7 @@ class Job:
     scenario_hash: str
     planner: dict[str, Any]  # {"name": ..., "params": {...}}
     plot: bool = False
+    straighten: bool | None = None  # None: the planner's default (on for boot-point)
 
     @property
     def scenario_name(self) -> str:
@@ -82,14 +83,22 @@ def planner_specs_for(scenario: Scenario, selection: str) -> list[PlannerSpec]:
     return [scenario.planner_spec_for(name) for name in names]
 
 
-def job_for(index: int, source: str, scenario: Scenario, spec: PlannerSpec, plot: bool = False) -> Job:
+def job_for(
+    index: int,
+    source: str,
+    scenario: Scenario,
+    spec: PlannerSpec,
+    plot: bool = False,
+    straighten: bool | None = None,
+) -> Job:
     data = scenario.model_dump(mode="json")
-    return Job(
-        index, source, data, scenario_hash(scenario), {"name": spec.name, "params": dict(spec.params)}, plot
-    )
+    planner = {"name": spec.name, "params": dict(spec.params)}
+    return Job(index, source, data, scenario_hash(scenario), planner, plot, straighten)
 
 
-def plan_jobs(files: Sequence[Path], selection: str = "scenario", plot: bool = False) -> JobPlan:
+def plan_jobs(
+    files: Sequence[Path], selection: str = "scenario", plot: bool = False, straighten: bool | None = None
+) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner)."""
     plan = JobPlan()
     seen_names: dict[str, str] = {}
@@ -112,7 +121,7 @@ def plan_jobs(files: Sequence[Path], selection: str = "scenario", plot: bool = F
             continue
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot))
+            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten))
     return plan
 
 
@@ -123,6 +132,11 @@ def write_result(out: Path, job: Job, result: dict[str, Any]) -> Path:
     folder = run_folder(out, job.scenario_name, job.planner_name)
     run = run_from_plain(Scenario.model_validate(job.scenario), result["run"])
     write_run(folder, run, result["metrics"], result["timing"], result["plots"])
+    if result.get("straightened") is not None:
+        from apfcli.outputs import write_polyline_csv
+        from apfcli.straighten import STRAIGHTENED_FILE
+
+        write_polyline_csv(folder / STRAIGHTENED_FILE, result["straightened"])
     return folder
 
 
@@ -172,6 +186,7 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     """Run one job and return plain results (in a worker process, or in the parent when sequential)."""
     from apfcli.expectations import check_expectations
     from apfcli.metrics import compute_metrics, reference_path, timing_metrics
+    from apfcli.planners import load_planner_class
     from apfcli.sim import simulate
 
     scenario = Scenario.model_validate(job.scenario)
@@ -180,6 +195,13 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     reference = reference_path(scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash
+    straightened = None
+    if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
+        from apfcli.straighten import straighten_run
+
+        straight = straighten_run(run)
+        straightened = straight.points
+        metrics["path_length_straightened"] = straight.length
     failures = check_expectations(scenario, spec.name, metrics)
     result: dict[str, Any] = {
         "index": job.index,
@@ -190,11 +212,12 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         ],
         "run": run_to_plain(run),
         "plots": None,
+        "straightened": straightened,
     }
     if job.plot:
         from apfcli.plotting import render_path
 
-        result["plots"] = render_path(run, metrics, reference.points)
+        result["plots"] = render_path(run, metrics, reference.points, straightened)
     return result
 
 

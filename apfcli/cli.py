@@ -158,6 +158,12 @@ def run(
     animate: bool = typer.Option(
         False, "--animate", help="Also write run.gif: the robot, its trail and the discs."
     ),
+    straighten: bool | None = typer.Option(
+        None,
+        "--straighten/--no-straighten",
+        help="Shortcut the path by line of sight (trajectory_straightened.csv); default: on for boot-point.",
+        show_default=False,
+    ),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -166,7 +172,7 @@ def run(
     """
     _check_planner_name(planner)
     loaded = load(scenario, overrides, planner)
-    result = _run_one(loaded, out, plot=not no_plot, quiet=as_json, animate=animate)
+    result = _run_one(loaded, out, plot=not no_plot, quiet=as_json, animate=animate, straighten=straighten)
     if as_json:
         typer.echo(json.dumps(_json_result(result), indent=2))
     else:
@@ -174,12 +180,14 @@ def run(
     raise typer.Exit(EXIT_EXPECTATION if result["failures"] else EXIT_OK)
 
 
-def _run_one(scenario, out: Path, *, plot: bool, quiet: bool, animate: bool = False) -> dict[str, Any]:
+def _run_one(
+    scenario, out: Path, *, plot: bool, quiet: bool, animate: bool = False, straighten: bool | None = None
+) -> dict[str, Any]:
     """Run the scenario's planner in this process, through the same job code as compare and batch."""
     from apfcli.batch import execute, job_for, run_from_plain, write_result
     from apfcli.expectations import Failure
 
-    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot)
+    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot, straighten)
     with _sim_progress(scenario, job.planner_name, quiet) as progress:
         result = execute(job, progress=progress)
     folder = write_result(out, job, result)
@@ -281,6 +289,8 @@ def _print_run_summary(result: dict[str, Any]) -> None:
     table.add_row("targets reached", f"{m['targets_reached']} / {m['targets_total']}")
     table.add_row("time", _fmt(m["time"], 2, " s"))
     table.add_row("path length", _fmt(m["path_length"], 2, " m"))
+    if "path_length_straightened" in m:
+        table.add_row("  straightened", _fmt(m["path_length_straightened"], 2, " m"))
     table.add_row("shortest path", _fmt(m["shortest_path_length"], 2, " m"))
     table.add_row("path length ratio", _fmt(m["path_length_ratio"], 3))
     table.add_row("min clearance", _fmt(m["min_clearance"], 3, " m"))
@@ -491,6 +501,9 @@ def compare(
     as_json: bool = typer.Option(False, "--json", help="Print the rows (and aggregate) as JSON on stdout."),
     no_plot: bool = typer.Option(False, "--no-plot", help="Skip the per-run and overlay figures."),
     animate: bool = typer.Option(False, "--animate", help="Also write compare.gif per scenario."),
+    straighten: bool = typer.Option(
+        False, "--straighten", help="Straighten every path (boot-point's always is)."
+    ),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
@@ -510,7 +523,8 @@ def compare(
     plan = []
     for path, scenario in zip(scenarios, loaded, strict=True):
         specs = scenario.compare_specs() if selection is None else planner_specs_for(scenario, selection)
-        plan.extend(job_for(len(plan), str(path), scenario, spec, plot=not no_plot) for spec in specs)
+        forced = True if straighten else None
+        plan.extend(job_for(len(plan), str(path), scenario, spec, not no_plot, forced) for spec in specs)
     results = _execute_all(
         plan,
         n_jobs=jobs,
@@ -594,6 +608,9 @@ def batch(
         False, "--resume", help="Skip runs already in OUT with the same scenario and parameters."
     ),
     plots: bool = typer.Option(False, "--plots", help="Also write path.png/svg for every run."),
+    straighten: bool = typer.Option(
+        False, "--straighten", help="Straighten every path (boot-point's always is)."
+    ),
     as_json: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout (no progress bar)."
     ),
@@ -626,7 +643,7 @@ def batch(
     files = discover(paths)
     if not files:
         raise UserError(f"no *.yaml or *.yml files under {', '.join(str(p) for p in paths)}")
-    plan = plan_jobs(files, selection, plot=plots)
+    plan = plan_jobs(files, selection, plot=plots, straighten=True if straighten else None)
     for bad in plan.invalid:
         for problem in bad.problems:
             _print_problem(problem)

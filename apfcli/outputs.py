@@ -125,7 +125,9 @@ def run_folder(root: Path, scenario_name: str, planner_name: str) -> Path:
     return root / scenario_name / planner_name
 
 
-def write_run(folder: Path, run: Run, metrics: dict, timing: dict, plots: dict[str, bytes] | None = None) -> list[Path]:
+def write_run(
+    folder: Path, run: Run, metrics: dict, timing: dict, plots: dict[str, bytes] | None = None
+) -> list[Path]:
     """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, and path.png/svg
     when ``plots`` (from ``apfcli.plotting.render_path``) are given."""
     written = [folder / "trajectory.csv", folder / "metrics.json", folder / "timing.json"]

@@ -225,10 +225,8 @@ def path_figure(
     )
 
     if straightened is not None and len(straightened) > 1:
-        axes.plot(straightened[:, 0], straightened[:, 1], color="black", lw=1.4, ls="--", marker="o", ms=3)
-        handles.append(
-            Line2D([], [], color="black", lw=1.4, ls="--", marker="o", ms=3, label="straightened path")
-        )
+        axes.plot(straightened[:, 0], straightened[:, 1], color="black", lw=1.4, ls="--")
+        handles.append(Line2D([], [], color="black", lw=1.4, ls="--", label="straightened path"))
 
     end = positions[-1]
     axes.add_patch(CirclePatch(end, scenario.robot.radius, fc="#188038", ec="black", lw=0.8, alpha=0.8))

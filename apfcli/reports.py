@@ -43,7 +43,7 @@ SUMMARY_COLUMNS = (
     ("file", "scenario", "planner", "scenario_hash")
     + METRIC_COLUMNS
     + TIMING_COLUMNS
-    + ("collision_obstacle", "expectations_failed", "planner_params")
+    + ("path_length_straightened", "collision_obstacle", "expectations_failed", "planner_params")
 )
 
 
@@ -58,6 +58,7 @@ def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
     }
     row.update({key: metrics[key] for key in METRIC_COLUMNS})
     row.update({key: timing[key] for key in TIMING_COLUMNS})
+    row["path_length_straightened"] = metrics.get("path_length_straightened")
     row["collision_obstacle"] = metrics["collision"]["obstacle"] if metrics["collision"] else None
     row["expectations_failed"] = [failure_text(f) for f in result["failures"]]
     row["planner_params"] = metrics["planner_params"]

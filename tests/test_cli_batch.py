@@ -247,3 +247,37 @@ def test_field_draws_streamlines_with_the_last_run_on_top(tmp_path: Path) -> Non
     assert (again / "u-cup" / "classic" / "field.svg").read_text() != svg
     assert runner.invoke(app, ["field", scenario, "--target", "2", "--out", str(out)]).exit_code == 2
     assert runner.invoke(app, ["field", scenario, "--planner", "nope", "--out", str(out)]).exit_code == 2
+
+
+def test_straightening_is_on_for_boot_point_and_on_request_for_others(tmp_path: Path) -> None:
+    scenario, out = str(ROOT / "scenarios" / "u-cup.yaml"), tmp_path / "out"
+    result = runner.invoke(
+        app, ["run", scenario, "--planner", "boot-point", "--no-plot", "--json", "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    metrics = json.loads(result.stdout)
+    assert metrics["reached"] and metrics["path_length_straightened"] <= metrics["path_length"]
+    folder = out / "u-cup" / "boot-point"
+    rows = read_csv(folder / "trajectory_straightened.csv")
+    assert len(rows) >= 2 and list(rows[0]) == ["x", "y"]
+    straight_length = sum(
+        ((float(b["x"]) - float(a["x"])) ** 2 + (float(b["y"]) - float(a["y"])) ** 2) ** 0.5
+        for a, b in zip(rows, rows[1:], strict=False)
+    )
+    assert abs(straight_length - metrics["path_length_straightened"]) < 1e-4
+    # --no-straighten turns it off (and removes the stale file); --straighten works for any planner.
+    args = [
+        "run",
+        scenario,
+        "--planner",
+        "boot-point",
+        "--no-plot",
+        "--json",
+        "--no-straighten",
+        "--out",
+        str(out),
+    ]
+    assert "path_length_straightened" not in json.loads(runner.invoke(app, args).stdout)
+    assert not (folder / "trajectory_straightened.csv").exists()
+    args = ["run", scenario, "--planner", "classic", "--no-plot", "--json", "--straighten", "--out", str(out)]
+    assert json.loads(runner.invoke(app, args).stdout)["path_length_straightened"] > 0

@@ -334,9 +334,10 @@ def test_override_takes_effect(tmp_path, override, read):
 
 @pytest.mark.parametrize("planner_line", ["planner: classic\n", ""], ids=["short-form", "no-planner"])
 def test_override_of_planner_params_without_a_planner_mapping(tmp_path, planner_line):
-    """`--set planner.params.k=2` works on `planner: classic` and on a file that names no planner."""
-    scenario = load_text(tmp_path, MINIMAL + planner_line, overrides=["planner.params.k=2"])
-    assert scenario.planner.params == {"k": 2}
+    """`--set planner.params.X=...` works on `planner: classic` and on a file that names no planner (the
+    default planner's parameters; safety_margin is one every planner has)."""
+    scenario = load_text(tmp_path, MINIMAL + planner_line, overrides=["planner.params.safety_margin=0.2"])
+    assert scenario.planner.params == {"safety_margin": 0.2}
     assert scenario.planner.name == ("classic" if planner_line else default_planner_name())
 
 

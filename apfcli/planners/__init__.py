@@ -18,6 +18,8 @@ ENTRY_POINT_GROUP = "apfcli.planners"
 
 BUILTIN_PLANNERS: dict[str, str] = {
     "classic": "apfcli.planners.classic:ClassicPlanner",
+    "follow-wall": "apfcli.planners.follow_wall:FollowWallPlanner",
+    "boot-point": "apfcli.planners.boot_point:BootPointPlanner",
 }
 
 # The format's default planner is `potential-flow`; until it is registered, `classic` stands in.

@@ -66,6 +66,8 @@ class Planner(ABC):
     escape_modes: ClassVar[frozenset[str]] = ESCAPE_MODES
     # Column names for Command.readings in trajectory.csv, or () when the planner uses no sensors.
     reading_names: tuple[str, ...] = ()
+    # Whether `apf run` straightens this planner's path unless told otherwise (boot-point, as in its paper).
+    straighten_by_default: ClassVar[bool] = False
 
     def __init__(self, world: World, scenario: Scenario, params: PlannerParams):
         self.world = world

@@ -1,0 +1,560 @@
+"""`boot-point`: Ge & Cui's goal-aware repulsion, trap detection and boot points (seed 002; ALGORITHMS.md §4).
+
+**Field.** With ``ρ_o`` the clearance to an obstacle (inflated by robot radius + safety margin, §6.1),
+``ρ_g = ||q − q_goal||`` and ``η' = η / ρ_ref^n``::
+
+    U_att = ½ ξ ρ_g²                                  F_att = −ξ (q − q_goal)
+    U_rep = ½ η' (1/ρ_o − 1/ρ_0)² ρ_g^n   (ρ_o ≤ ρ_0)  F_rep = F_rep1 n_OR + F_rep2 n_RG
+    F_rep1 = η' (1/ρ_o − 1/ρ_0) ρ_g^n / ρ_o²           F_rep2 = (n/2) η' (1/ρ_o − 1/ρ_0)² ρ_g^{n−1}
+
+(the corrected forms: seed 002's printed ones have 1/r for 1/ρ_0, ρ_g² for ρ_o² and ρ_g^n for ρ_g^{n−1}).
+``F = −∇U`` exactly; the repulsion vanishes at the goal for n > 1, so a goal beside an obstacle (GNRON) is
+the potential's global minimum. The walls repel like obstacles. ``ρ_ref`` defaults to each leg's length
+(at least ρ_0), so along a leg the goal-aware repulsion never exceeds Khatib's (with a fixed ``ρ_ref`` it
+grows like ρ_g^n far from the target and shuts the robot out of corridors that Khatib's field passes).
+Moving discs, at their present positions, keep Khatib's plain repulsion: a disc near the goal does not
+make the goal unreachable, and scaling its repulsion down near a target would let a fast disc run the
+robot down.
+
+**Motion.** The paper's discrete APF ``q_{k+1} = q_k + s_k F/|F|``, the step ``s_k`` (one planner call;
+the robot asks for speed ``s_k/dt``, at most ``max_speed``) adapted as in §4: it grows with the clearance
+from ``s_min`` to ``s_max = max_speed·dt``, never exceeds half the true clearance (no tunnelling), halves
+after a turn of more than 90° (oscillation) and grows back by 1.2 per call otherwise.
+
+**Traps.** Each leg (towards the goal or a boot point) counts its calls; it is trapped after more than
+``trap_factor`` (the paper's 3) times the straight-line count ``⌈|q_0 − T|/s_max⌉`` while still more than a
+step from T. Beyond the paper, stagnation (over a window, net displacement and progress towards T both
+below 30 % of the distance travelled) detects a trap earlier, before the simulator's own stuck timer ends
+the run. At a trap the planner takes the boot points listed for the current target (the paper's M, N), or
+else finds some: an A* search over tangent points of the inflated obstacle clusters that block the way
+(§4: tangent points pushed outward by ρ_0 + margin, and the clusters' hull vertices), every hop free in a
+straight line with clearance, every point outside the tabu discs (radius ρ_0) left round earlier traps;
+if that finds nothing, rings of radius 2^k ρ_0 round the trap (16 angles). A hop through a passage
+narrower than 2ρ_0 (a door) gets the passage's middle as an extra boot point: both sides repel, but aimed
+at the middle the goal-aware repulsion vanishes there. When nothing is left the planner stops, in mode
+``failed``, and the simulator ends the run ``stuck``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from apfcli.planners.base import Command, Observation, Planner, PlannerParams
+from apfcli.scenario import Point
+from apfcli.world import segment_segment_distance
+
+_RHO_FLOOR = 1e-3  # clearance (m) below which the repulsion is evaluated as if at this clearance
+_TINY = 1e-9
+_RING_ANGLES = 16
+_MAX_EXPANSIONS = 200
+
+
+class BootPointParams(PlannerParams):
+    k: float = Field(1.0, gt=0, description="Attractive gain ξ (1/s): F_att = -ξ (q - q_goal).")
+    eta: float = Field(
+        1.0,
+        gt=0,
+        description="Repulsive gain η (divided by rho_ref^n): scales U_rep = ½η(1/ρ - 1/ρ0)² ρ_g^n.",
+    )
+    rho0: float = Field(
+        2.0, gt=0, description="Influence distance ρ0 (m): obstacles further away do not repel."
+    )
+    n: float = Field(
+        2.0,
+        gt=0,
+        description="Ge & Cui's exponent n on the goal distance; n > 1: the repulsion vanishes at the goal.",
+    )
+    rho_ref: float | None = Field(
+        None,
+        gt=0,
+        description="Reference goal distance (m): η is divided by rho_ref^n, so the repulsion at this goal "
+        "distance equals Khatib's (it grows like ρ_g^n further out). Default: each leg's length (from where "
+        "the leg starts to its target) but at least rho0, so that along a leg it never exceeds Khatib's.",
+    )
+    adaptive_step: bool = Field(
+        True, description="Adapt the step to the clearance and to oscillation (§4); off: always s_max."
+    )
+    min_step_fraction: float = Field(
+        0.2, gt=0, le=1, description="s_min as a fraction of s_max = max_speed*dt."
+    )
+    boot_points: list[Point] | list[list[Point]] = Field(
+        default_factory=list,
+        description="Manual boot points (the paper's M, N), taken in order when the robot is trapped: a list "
+        "of points for the first target, or one list of points per target index.",
+    )
+    auto_boot: bool = Field(
+        True, description="Find boot points automatically at a trap when no manual ones are left."
+    )
+    boot_tolerance: float | None = Field(
+        None,
+        gt=0,
+        description="A boot point is reached within this distance (m); default max(2*s_max, robot radius).",
+    )
+    trap_factor: float = Field(
+        3.0,
+        gt=1,
+        description="A leg is trapped after more than this many times its straight-line step count (the "
+        "paper's 3).",
+    )
+    stagnation_window: int | None = Field(
+        40,
+        ge=5,
+        description="Calls over which stagnation (net displacement and progress both under 30 % of the "
+        "distance travelled) also declares a trap; null: the paper's count rule only.",
+    )
+    tabu_radius: float | None = Field(
+        None, gt=0, description="Radius (m) of the tabu disc left round each trap; default rho0."
+    )
+    max_traps: int = Field(10, ge=1, description="After this many traps on one target the planner gives up.")
+
+    @field_validator("boot_points")
+    @classmethod
+    def _per_target(cls, value: list) -> list:
+        """Store one list per target: a flat list of points is the first target's."""
+        flat = bool(value) and all(len(p) == 2 and all(isinstance(v, (int, float)) for v in p) for p in value)
+        return [value] if flat else value
+
+
+@dataclass(frozen=True)
+class _Cluster:
+    """A connected union of inflated static obstacles, as rings seen by the tangent search."""
+
+    ring: np.ndarray  # (V, 2) exterior ring, not closed
+    hull: np.ndarray  # (H, 2) convex hull vertices, not closed
+    centroid: np.ndarray  # (2,)
+
+
+class BootPointPlanner(Planner):
+    """Seed 002: a goal-aware APF that leaves traps through boot points, given or found."""
+
+    name = "boot-point"
+    straighten_by_default = True  # the paper's "line theory" straightening is part of the method
+    summary = (
+        "Ge & Cui goal-aware repulsion with trap detection and boot points (seed 002), manual or automatic."
+    )
+    Params = BootPointParams
+    params: BootPointParams
+    escape_modes = frozenset({"boot_point"})
+
+    def __init__(self, world, scenario, params: BootPointParams):
+        super().__init__(world, scenario, params)
+        self.dt = scenario.sim.dt
+        self.robot_radius = scenario.robot.radius
+        self.step_max = self.max_speed * self.dt
+        self.step_min = params.min_step_fraction * self.step_max
+        self.boot_tolerance = params.boot_tolerance or max(2 * self.step_max, self.robot_radius)
+        self.tabu_radius = params.tabu_radius or params.rho0
+        self.push = params.rho0 + params.safety_margin
+        self.manual = [[np.array(p, dtype=float) for p in points] for points in params.boot_points]
+        self._clusters: list[_Cluster] | None = None
+        self._cluster_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.tabu: list[np.ndarray] = []
+        self.failed = False
+        self.target_index = -1
+        self.step = self.step_max
+        self.last_direction: np.ndarray | None = None
+        self._new_target(0, None)
+
+    # -- the potential and its force ----------------------------------------------------------------------
+
+    def scaled_eta(self, leg_length: float) -> float:
+        """η' = η / ρ_ref^n, ρ_ref the parameter or else the leg's length, at least ρ0.
+
+        At least ρ0: a short leg (a boot point just beyond a door) would otherwise start at Khatib's full
+        repulsion from both jambs, a few decimetres from them, which is exactly what stalls an APF there.
+        """
+        reference = self.params.rho_ref or max(leg_length, self.params.rho0)
+        return self.params.eta / reference**self.params.n
+
+    def _terms(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float):
+        """Per obstacle column: clearance ρ_o, unit n_OR, (1/ρ_o − 1/ρ_0)₊ and the gain on U_rep's square.
+
+        Static obstacles and walls carry Ge & Cui's goal-aware gain η' ρ_g^n. Moving discs keep Khatib's
+        plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
+        as the robot nears a target would let a fast disc run the robot down.
+        """
+        distance, gradient = self.world.distances(points, t)
+        rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
+        offset = goal[None] - points  # (N, 2) robot -> goal
+        rho_goal = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), _TINY)
+        excess = np.where(rho <= self.params.rho0, 1.0 / rho - 1.0 / self.params.rho0, 0.0)  # (N, K)
+        goal_aware = np.arange(distance.shape[1]) < self.world.n_static  # (K,)
+        gain = np.where(goal_aware[None], eta * rho_goal[:, None] ** self.params.n, self.params.eta)
+        return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain
+
+    def potential(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
+        """U_att + Σ U_rep (N,) at many points, for the goal ``goal`` and the scaled gain ``eta`` (η')."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        _, _, _, _, rho_goal, excess, _, gain = self._terms(points, t, np.asarray(goal, dtype=float), eta)
+        return 0.5 * self.params.k * rho_goal**2 + 0.5 * (gain * excess**2).sum(axis=1)
+
+    def force(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
+        """F = F_att + Σ (F_rep1 n_OR + F_rep2 n_RG) (N, 2), which is −∇ of ``potential``."""
+        return self._force_and_nearest(points, t, goal, eta)[0]
+
+    def _force_and_nearest(
+        self, points: np.ndarray, t: float, goal: np.ndarray, eta: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The force (N, 2) and the distance (N,) to the nearest static obstacle or wall surface."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        goal = np.asarray(goal, dtype=float)
+        distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain = self._terms(
+            points, t, goal, eta
+        )
+        along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, K)
+        # Σ F_rep2 = (n/2) η' ρ_g^{n-1} Σ (1/ρ_o − 1/ρ_0)², over the goal-aware columns, along n_RG.
+        towards_goal = 0.5 * self.params.n * (gain * excess**2)[:, goal_aware].sum(axis=1) / rho_goal
+        repulsion = np.einsum("nk,nkj->nj", along_normal, gradient)
+        repulsion += (towards_goal / rho_goal)[:, None] * offset
+        nearest_static = distance[:, : self.world.n_static].min(axis=1)
+        return self.params.k * offset + repulsion, nearest_static
+
+    def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
+        """The velocity the planner asks for at each point on a leg to target ``target_index``: the force's
+        direction at the clearance-limited step (without the oscillation state of one robot)."""
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        goal = self.targets[target_index]
+        leg_start = (
+            self.targets[target_index - 1] if target_index > 0 else np.array(self.scenario.robot.start)
+        )
+        eta = self.scaled_eta(float(np.hypot(*(goal - leg_start))))
+        force, nearest = self._force_and_nearest(points, t, goal, eta)
+        norm = np.hypot(force[:, 0], force[:, 1])
+        steps = self._clearance_steps(nearest, np.hypot(*(goal[None] - points).T))
+        unit = np.where(norm[:, None] > _TINY, force / np.maximum(norm, _TINY)[:, None], 0.0)
+        return unit * (steps / self.dt)[:, None]
+
+    def _clearance_steps(self, nearest: np.ndarray, goal_distance: np.ndarray) -> np.ndarray:
+        """Step lengths allowed by the static clearance (§4's s_k without the oscillation halving).
+
+        Moving discs do not shorten the step: slowing down beside a disc that is coming at the robot is
+        the wrong answer, and the repulsion already turns the robot away from it.
+        """
+        if not self.params.adaptive_step:
+            return np.minimum(self.step_max, goal_distance)
+        planning = nearest - self.inflation
+        grown = self.step_min + (self.step_max - self.step_min) * planning / self.params.rho0
+        steps = np.clip(grown, self.step_min, self.step_max)
+        steps = np.minimum(steps, np.maximum(0.5 * (nearest - self.robot_radius), 0.0))  # no tunnelling
+        return np.minimum(steps, goal_distance)
+
+    # -- legs and traps -----------------------------------------------------------------------------------
+
+    def _new_target(self, index: int, position: np.ndarray | None) -> None:
+        """The simulator moved on to target ``index``: no boot points yet, fresh trap count."""
+        self.target_index = index
+        self.queue: deque[np.ndarray] = deque()
+        self.manual_used = False
+        self.traps = 0
+        self.leg_start: np.ndarray | None = None
+        if position is not None:
+            self._start_leg(position)
+
+    @property
+    def leg_target(self) -> np.ndarray:
+        """What the robot is driving to: the next boot point, else the simulator's active target."""
+        return self.queue[0] if self.queue else self.targets[self.target_index]
+
+    def _start_leg(self, position: np.ndarray) -> None:
+        """A new leg from ``position`` to ``leg_target``: its own step count and straight-line count."""
+        self.leg_start = position.copy()
+        self.leg_length = float(np.hypot(*(self.leg_target - position)))
+        self.line_steps = max(math.ceil(self.leg_length / self.step_max), 1)  # the paper's N_line
+        self.leg_steps = 0
+        self.history: deque[np.ndarray] = deque(maxlen=(self.params.stagnation_window or 1) + 1)
+        self.recent: deque[np.ndarray] = deque(maxlen=self.line_steps)  # the trap location averages these
+
+    def _trapped(self, position: np.ndarray, leg_target: np.ndarray) -> bool:
+        to_target = float(np.hypot(*(leg_target - position)))
+        if to_target <= self.step_max:
+            return False
+        if self.leg_steps > self.params.trap_factor * self.line_steps:
+            self.trap_location = np.mean(self.recent, axis=0)  # the paper's: the last N_line positions
+            return True
+        window = self.params.stagnation_window
+        if window is None or len(self.history) <= window:
+            return False
+        points = np.array(self.history)
+        travelled = float(np.hypot(*np.diff(points, axis=0).T).sum())
+        displacement = float(np.hypot(*(points[-1] - points[0])))
+        progress = float(np.hypot(*(leg_target - points[0]))) - to_target
+        if displacement <= 0.3 * travelled + _TINY and progress <= 0.3 * travelled + _TINY:
+            self.trap_location = points.mean(axis=0)  # where it stagnated, not the whole approach
+            return True
+        return False
+
+    def _on_trap(self, position: np.ndarray, goal: np.ndarray) -> None:
+        """Leave a tabu disc at the trap and queue the next boot points, or fail."""
+        self.traps += 1
+        self.tabu.append(self.trap_location)
+        if self.traps > self.params.max_traps:
+            self.failed = True
+            return
+        manual = self.manual[self.target_index] if self.target_index < len(self.manual) else []
+        if manual and not self.manual_used:
+            self.manual_used = True
+            self.queue = deque(p.copy() for p in manual)
+        elif self.params.auto_boot:
+            self.queue = deque(self.find_boot_points(position, goal))
+            if not self.queue:
+                self.failed = True
+        else:
+            self.failed = True
+        self._start_leg(position)
+
+    # -- one step -----------------------------------------------------------------------------------------
+
+    def command(self, obs: Observation) -> Command:
+        position = obs.position
+        if obs.target_index != self.target_index:
+            self._new_target(obs.target_index, position)
+        if self.leg_start is None:
+            self._start_leg(position)
+        if self.failed:
+            return Command(np.zeros(2), "failed")
+        goal = obs.target
+        while self.queue and np.hypot(*(self.queue[0] - position)) < self.boot_tolerance:
+            self.queue.popleft()  # boot point reached: the next leg starts here
+            self._start_leg(position)
+
+        self.leg_steps += 1
+        self.history.append(position.copy())
+        self.recent.append(position.copy())
+        if self._trapped(position, self.leg_target):
+            self._on_trap(position, goal)
+            if self.failed:
+                return Command(np.zeros(2), "failed")
+        leg_target = self.leg_target
+
+        eta = self.scaled_eta(self.leg_length)
+        forces, nearest = self._force_and_nearest(position[None], obs.t, leg_target, eta)
+        force = forces[0]
+        norm = math.hypot(force[0], force[1])
+        mode = "boot_point" if self.queue else "attract"
+        if norm <= _TINY:
+            return Command(np.zeros(2), mode)
+        direction = force / norm
+        to_target = float(np.hypot(*(leg_target - position)))
+        allowed = float(self._clearance_steps(nearest, np.array([to_target]))[0])
+        if self.params.adaptive_step:
+            turned_back = self.last_direction is not None and float(direction @ self.last_direction) < 0
+            self.step = (
+                max(self.step_min, 0.5 * self.step) if turned_back else min(1.2 * self.step, self.step_max)
+            )
+            step = min(self.step, allowed)
+        else:
+            step = allowed
+        self.last_direction = direction
+        return Command(direction * (step / self.dt), mode)
+
+    # -- automatic boot points ----------------------------------------------------------------------------
+
+    def _ensure_clusters(self) -> None:
+        """Union the inflated static obstacles once (shapely, off the hot path: only at the first trap)."""
+        if self._clusters is not None:
+            return
+        import shapely
+        from shapely.geometry import Point as ShapelyPoint
+        from shapely.geometry import Polygon as ShapelyPolygon
+
+        shapes = [
+            ShapelyPoint(c.center).buffer(c.radius + self.inflation, quad_segs=8)
+            for _, c in self.scenario.static_circles()
+        ]
+        shapes += [
+            ShapelyPolygon(points).buffer(self.inflation, quad_segs=8)
+            for _, points in self.scenario.static_polygons()
+        ]
+        clusters: list[_Cluster] = []
+        if shapes:
+            union = shapely.union_all(shapes)
+            for polygon in getattr(union, "geoms", [union]):
+                if polygon.geom_type != "Polygon" or polygon.is_empty:
+                    continue
+                ring = np.asarray(polygon.exterior.coords)[:-1]
+                hull = np.asarray(polygon.convex_hull.simplify(0.25 * self.inflation).exterior.coords)[:-1]
+                centroid = np.asarray(polygon.centroid.coords)[0]
+                clusters.append(_Cluster(ring, hull, centroid))
+        self._clusters = clusters
+        if clusters:
+            starts = np.concatenate([c.ring for c in clusters])
+            ends = np.concatenate([np.roll(c.ring, -1, axis=0) for c in clusters])
+            owner = np.concatenate([np.full(len(c.ring), i) for i, c in enumerate(clusters)])
+            self._cluster_edges = (starts, ends, owner)
+
+    def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """The straight hop a -> b keeps the robot centre outside every inflated static obstacle."""
+        clearance, _ = self.world.static.sweep(a, b)
+        return clearance - self.inflation >= -_TINY
+
+    def _blocking(self, a: np.ndarray, b: np.ndarray) -> list[int]:
+        """Clusters whose inflated boundary the segment a -> b crosses."""
+        if self._cluster_edges is None:
+            return []
+        starts, ends, owner = self._cluster_edges
+        crossing = segment_segment_distance(a, b, starts, ends) <= _TINY
+        return sorted({int(i) for i in owner[crossing]})
+
+    def _free(self, points: np.ndarray) -> np.ndarray:
+        """Points inside the walls with a planning clearance of at least the safety margin, off tabu discs."""
+        if len(points) == 0:
+            return np.zeros(0, dtype=bool)
+        clearance = self.world.static.min_distance(points) - self.inflation
+        ok = clearance >= self.params.safety_margin
+        for centre in self.tabu:
+            # The disc is open: a point on its edge (the first fallback ring) is outside.
+            ok &= np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1]) >= self.tabu_radius - _TINY
+        return ok
+
+    @staticmethod
+    def _turns(ring: np.ndarray, origin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Bearings of the ring's vertices from ``origin`` and the signed angle each edge subtends."""
+        relative = ring - origin
+        angles = np.arctan2(relative[:, 1], relative[:, 0])
+        return angles, (np.diff(np.append(angles, angles[0])) + math.pi) % (2 * math.pi) - math.pi
+
+    def _enclosed(self, point: np.ndarray, cluster: _Cluster) -> bool:
+        """Whether the cluster's outer ring winds round ``point`` (a free point: then it is in a hole)."""
+        return abs(self._turns(cluster.ring, point)[1].sum()) > math.pi
+
+    def _tangent_candidates(self, origin: np.ndarray, cluster: _Cluster) -> np.ndarray:
+        """The cluster's extreme tangent points seen from ``origin``, pushed outward; its hull vertices."""
+        angles, turns = self._turns(cluster.ring, origin)
+        if abs(turns.sum()) > math.pi:
+            return np.empty((0, 2))  # the cluster winds round the origin: no tangent leaves it
+        unwrapped = angles[0] + np.concatenate([[0.0], np.cumsum(turns[:-1])])
+        extremes = ((int(unwrapped.argmax()), 1.0), (int(unwrapped.argmin()), -1.0))
+        # Between the two tangent points: the middle of a cup's mouth or of a door, where a goal-aware
+        # repulsion (n > 1) lets the robot in although both sides repel (Ge & Cui's GNRON property).
+        out = [0.5 * (cluster.ring[extremes[0][0]] + cluster.ring[extremes[1][0]])]
+        for index, side in extremes:
+            tangent_point = cluster.ring[index]
+            ray = tangent_point - origin
+            ray /= max(float(np.hypot(*ray)), _TINY)
+            outward = side * np.array([-ray[1], ray[0]])  # away from the cluster's side of the tangent ray
+            for along, across in ((0.0, 1.0), (1.0, 1.0), (0.5, 0.5), (0.0, 0.5)):
+                out.append(tangent_point + self.push * (across * outward + along * ray))
+        away = cluster.hull - cluster.centroid
+        away /= np.maximum(np.hypot(away[:, 0], away[:, 1]), _TINY)[:, None]
+        out.extend(cluster.hull + self.push * away)
+        return np.array(out)
+
+    def find_boot_points(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+        """Boot points leading from ``start`` to a place that sees ``goal``: A* over tangent points of the
+        clusters in the way (§4 steps 1-4), else the ring fallback (step 6); [] when nothing qualifies."""
+        self._ensure_clusters()
+        start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+        if any(self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters):
+            return []  # a wall ring separates the robot from the goal: no boot point can help
+        counter = 0
+        frontier: list[tuple[float, int, float, np.ndarray, tuple]] = [
+            (float(np.hypot(*(goal - start))), counter, 0.0, start, ())
+        ]
+        expanded: list[np.ndarray] = []
+        while frontier and len(expanded) < _MAX_EXPANSIONS:
+            _, _, cost, point, chain = heapq.heappop(frontier)
+            if any(np.hypot(*(point - seen)) < 0.25 * self.push for seen in expanded):
+                continue
+            expanded.append(point)
+            if chain and self._visible(point, goal):
+                return self._through_gaps(self._pruned([np.array(p) for p in chain], start), start, goal)
+            blocking = self._blocking(point, goal)
+            if not blocking:
+                continue  # no cluster in the way, yet not visible: a wall or a grazing segment
+            candidates = np.concatenate(
+                [self._tangent_candidates(point, self._clusters[i]) for i in blocking]
+            )
+            candidates = candidates[self._free(candidates)]
+            for candidate in candidates:
+                if not self._visible(point, candidate):
+                    continue
+                hop = float(np.hypot(*(candidate - point)))
+                counter += 1
+                total = cost + hop
+                heapq.heappush(
+                    frontier,
+                    (
+                        total + float(np.hypot(*(goal - candidate))),
+                        counter,
+                        total,
+                        candidate,
+                        (*chain, tuple(candidate)),
+                    ),
+                )
+        return self._ring_fallback(start, goal)
+
+    def _pruned(self, chain: list[np.ndarray], start: np.ndarray) -> list[np.ndarray]:
+        """Drop boot points that lie within half a push of the previous one: they add a leg, not a way."""
+        out: list[np.ndarray] = []
+        previous = start
+        for point in chain:
+            if np.hypot(*(point - previous)) >= 0.5 * self.push or point is chain[-1]:
+                out.append(point)
+                previous = point
+        return out
+
+    def _through_gaps(self, chain: list[np.ndarray], start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+        """Add the middle of every passage narrower than 2ρ0 that a hop goes through as a boot point.
+
+        Both sides of a door repel the robot, and with the target beyond the door the repulsion grows with
+        the distance to it (ρ_g^n): an APF stalls in front of a door that a straight hop passes. Aimed at
+        the door's middle, the goal-aware repulsion vanishes there (n > 1) and the robot goes through.
+        """
+        out: list[np.ndarray] = []
+        previous = start
+        for point in [*chain, goal]:
+            middle = self._gap_middle(previous, point)
+            if middle is not None:
+                out.append(middle)
+            if point is not goal:
+                out.append(point)
+            previous = point
+        return out
+
+    def _gap_middle(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+        """The middle of the narrowest passage on the hop a -> b, if both its sides lie within ρ0."""
+        hop = b - a
+        length = float(np.hypot(*hop))
+        if length <= 2 * self.boot_tolerance:
+            return None
+        fractions = np.linspace(0.0, 1.0, max(int(length / (0.5 * self.inflation)), 2) + 1)
+        samples = a[None] + fractions[:, None] * hop
+        clearance = self.world.static.min_distance(samples) - self.inflation
+        narrowest = int(clearance.argmin())
+        if clearance[narrowest] >= self.params.rho0:
+            return None
+        across = np.array([-hop[1], hop[0]]) / length
+        offsets = np.linspace(0.0, self.params.rho0, 33)
+        ends = []
+        for side in (1.0, -1.0):
+            line = samples[narrowest][None] + side * offsets[:, None] * across
+            blocked = np.flatnonzero(self.world.static.min_distance(line) - self.inflation <= 0)
+            if len(blocked) == 0:
+                return None  # open on this side: not a passage
+            ends.append(side * offsets[blocked[0]])
+        middle = samples[narrowest] + 0.5 * (ends[0] + ends[1]) * across
+        near_end = min(np.hypot(*(middle - a)), np.hypot(*(middle - b))) < 2 * self.boot_tolerance
+        return None if near_end else middle
+
+    def _ring_fallback(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+        centre = self.tabu[-1] if self.tabu else start
+        angles = np.linspace(0.0, 2 * math.pi, _RING_ANGLES, endpoint=False)
+        unit = np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        xmin, ymin, xmax, ymax = self.world.bounds
+        largest = max(xmax - xmin, ymax - ymin)
+        radius = self.params.rho0
+        while radius <= largest:
+            ring = centre[None] + radius * unit
+            ring = ring[self._free(ring)]
+            visible = [p for p in ring if self._visible(start, p)]
+            if visible:
+                scores = [float(np.hypot(*(p - start)) + np.hypot(*(goal - p))) for p in visible]
+                return [visible[int(np.argmin(scores))]]
+            radius *= 2
+        return []

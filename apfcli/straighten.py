@@ -1,0 +1,210 @@
+"""Path straightening, seed 002's "line theory" (ALGORITHMS.md §4, §6.7): a post-process for any path.
+
+Greedy line of sight: from the current vertex ``P_i`` of the input path, jump to the furthest later vertex
+``P_j`` that the straight segment ``P_i P_j`` reaches with a clearance of at least robot radius + margin from
+every static obstacle and wall (the paper's "longer than that the car can be passed"); repeat from ``P_j``.
+Where the input itself comes closer than that, no shortcut is taken: the input's own step ``P_i P_{i+1}``
+is kept, which the simulator has already checked collision-free. So the result
+
+* starts and ends where the input does, and its fold points are input vertices;
+* is never longer than the input (each shortcut replaces a sub-path by its chord);
+* keeps a clearance of at least radius + margin on every shortcut, and never less than the input's own.
+
+Only static geometry is considered: moving discs are not on a path that is replayed later.
+Long segments are then cut into pieces no longer than ``max_segment_length`` for a path tracker (the paper's
+"cutting the long route into short ones"), which adds points on the straight segments, not folds.
+
+Every clearance test is vectorized over the candidate segments and the obstacles at once (exact
+segment-segment and segment-point distances, the same primitives as ``apfcli.world``), in chunks that
+bound the memory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from apfcli.world import StaticGeometry
+
+if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.scenario import Scenario
+    from apfcli.sim import Run
+
+STRAIGHTENED_FILE = "trajectory_straightened.csv"
+_EPS = 1e-12
+_CHUNK_ELEMENTS = 2_000_000  # segments x obstacle elements per vectorized block
+_DUPLICATE = 1e-9  # consecutive input points closer than this (m) are one point (the robot stood still)
+
+
+@dataclass(frozen=True)
+class StraightenedPath:
+    """A straightened path: its fold points (input vertices) and the polyline cut for tracking."""
+
+    points: np.ndarray  # (K, 2) the polyline: folds plus the cut points on long segments
+    folds: np.ndarray  # (F, 2) the fold points: A, B, C, ..., G of the paper's Fig. 4
+    fold_indices: np.ndarray  # (F,) index of each fold point in the input path
+    length: float
+    input_length: float
+
+
+def _segment_edge_distances(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (M, E) between segments p0-p1 (M, 2) and segments a-b (E, 2); 0 where they cross.
+
+    Two segments that do not cross are closest at an end point of one of them (as in
+    ``apfcli.world.segment_segment_distance``, here for many robot segments at once).
+    """
+
+    def point_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+        # points (M, E, 2) or broadcastable; start/end (M or 1, E or 1, 2)
+        direction = end - start
+        length2 = np.maximum(np.einsum("...j,...j->...", direction, direction), _EPS)
+        rel = points - start
+        s = np.clip(np.einsum("...j,...j->...", rel, direction) / length2, 0.0, 1.0)
+        gap = rel - s[..., None] * direction
+        return np.sqrt(np.einsum("...j,...j->...", gap, gap))
+
+    P0, P1 = p0[:, None, :], p1[:, None, :]
+    A, B = a[None, :, :], b[None, :, :]
+    ends = np.minimum(point_to_segments(P0, A, B), point_to_segments(P1, A, B))
+    edge_ends = np.minimum(point_to_segments(A, P0, P1), point_to_segments(B, P0, P1))
+
+    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+    edge = B - A
+    robot = P1 - P0
+    crossing = (cross(edge, P0 - A) * cross(edge, P1 - A) < 0) & (
+        cross(robot, A - P0) * cross(robot, B - P0) < 0
+    )
+    return np.where(crossing, 0.0, np.minimum(ends, edge_ends))
+
+
+def segments_clearance(p0: np.ndarray, p1: np.ndarray, static: StaticGeometry) -> np.ndarray:
+    """Distance (M,) from each segment p0-p1 to the nearest static obstacle surface or wall.
+
+    The segments' end points lie outside every obstacle, so a segment can only enter a polygon by
+    crossing an edge, which the segment-edge distance sees as 0.
+    """
+    p0 = np.atleast_2d(np.asarray(p0, dtype=float))
+    p1 = np.atleast_2d(np.asarray(p1, dtype=float))
+    xmin, ymin, xmax, ymax = static.bounds
+    # The box is convex: a segment's distance to each wall is attained at an end point.
+    best = np.minimum.reduce(
+        [
+            np.minimum(p0[:, 0], p1[:, 0]) - xmin,
+            xmax - np.maximum(p0[:, 0], p1[:, 0]),
+            np.minimum(p0[:, 1], p1[:, 1]) - ymin,
+            ymax - np.maximum(p0[:, 1], p1[:, 1]),
+        ]
+    )
+    elements = max(static.n_circles + len(static.edge_start), 1)
+    chunk = max(1, _CHUNK_ELEMENTS // elements)
+    for first in range(0, len(p0), chunk):
+        rows = slice(first, first + chunk)
+        a, b = p0[rows], p1[rows]
+        if static.n_circles:
+            direction = b - a
+            length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), _EPS)
+            rel = static.circle_centers[None] - a[:, None]  # (m, C, 2)
+            s = np.clip(np.einsum("mcj,mj->mc", rel, direction) / length2[:, None], 0.0, 1.0)
+            gap = rel - s[..., None] * direction[:, None]
+            circles = np.sqrt(np.einsum("mcj,mcj->mc", gap, gap)) - static.circle_radii
+            best[rows] = np.minimum(best[rows], circles.min(axis=1))
+        if len(static.edge_start):
+            edges = _segment_edge_distances(a, b, static.edge_start, static.edge_end)
+            best[rows] = np.minimum(best[rows], edges.min(axis=1))
+    return best
+
+
+def straighten_path(
+    points: np.ndarray,
+    scenario: Scenario,
+    *,
+    margin: float = 0.1,
+    max_segment_length: float | None = None,
+) -> StraightenedPath:
+    """Straighten a path (N, 2) among the scenario's static obstacles (see the module docstring).
+
+    ``margin`` is the clearance kept beyond the robot radius on shortcuts; ``max_segment_length`` (m)
+    cuts longer segments for tracking (default: 5 robot radii; ``inf`` keeps only the folds).
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    steps = np.hypot(*np.diff(points, axis=0).T) if len(points) > 1 else np.empty(0)
+    input_length = float(steps.sum())
+    # One index per place the robot actually was: standing still adds nothing to straighten.
+    keep = np.concatenate([[0], np.flatnonzero(steps > _DUPLICATE) + 1]) if len(points) else np.empty(0, int)
+    if len(points) > 1 and keep[-1] != len(points) - 1:
+        keep = np.append(keep, len(points) - 1)
+    path = points[keep]
+    static = StaticGeometry(scenario)
+    needed = scenario.robot.radius + margin
+
+    folds = [0]
+    i = 0
+    while i < len(path) - 1:
+        j = _furthest_visible(path, i, static, needed)
+        folds.append(j)
+        i = j
+    fold_indices = keep[np.array(folds, dtype=int)] if len(path) else np.empty(0, dtype=int)
+    fold_points = points[fold_indices] if len(points) else np.empty((0, 2))
+    if max_segment_length is None:
+        max_segment_length = 5.0 * scenario.robot.radius
+    polyline = _cut(fold_points, max_segment_length)
+    length = float(np.hypot(*np.diff(fold_points, axis=0).T).sum()) if len(fold_points) > 1 else 0.0
+    return StraightenedPath(polyline, fold_points, fold_indices, length, input_length)
+
+
+def _furthest_visible(path: np.ndarray, i: int, static: StaticGeometry, needed: float) -> int:
+    """The largest j > i with a clear chord path[i] -> path[j]; i + 1 when there is none (the input step)."""
+    block = 512
+    end = len(path)
+    while end > i + 1:
+        start = max(i + 1, end - block)
+        candidates = np.arange(start, end)
+        clearance = segments_clearance(
+            np.broadcast_to(path[i], (len(candidates), 2)), path[candidates], static
+        )
+        clear = np.flatnonzero(clearance >= needed - 1e-9)
+        if len(clear):
+            return int(candidates[clear[-1]])
+        end = start
+    return i + 1
+
+
+def _cut(points: np.ndarray, max_length: float) -> np.ndarray:
+    """Insert evenly spaced points so that no segment is longer than ``max_length``."""
+    if len(points) < 2 or not np.isfinite(max_length):
+        return points.copy()
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:], strict=False):
+        pieces = max(1, int(np.ceil(float(np.hypot(*(b - a))) / max_length - 1e-9)))
+        fractions = np.arange(1, pieces + 1) / pieces
+        out.append(a[None] + fractions[:, None] * (b - a)[None])
+    return np.concatenate(out)
+
+
+def straighten_run(
+    run: Run, *, margin: float | None = None, max_segment_length: float | None = None
+) -> StraightenedPath:
+    """Straighten a run's trajectory; ``margin`` defaults to the planner's own safety margin (0.1)."""
+    if margin is None:
+        margin = float(run.planner_params.get("safety_margin", 0.1))
+    return straighten_path(run.positions, run.scenario, margin=margin, max_segment_length=max_segment_length)
+
+
+def straighten_outputs(
+    folder: Path, run: Run, *, margin: float | None = None, max_segment_length: float | None = None
+) -> StraightenedPath:
+    """Straighten ``run``, write ``folder/trajectory_straightened.csv`` (x,y) and return the result.
+
+    For metrics.json: ``path_length_straightened = result.length`` (``result.input_length`` is the run's
+    ``path_length``); for the plot: ``path_figure(..., straightened=result.points)``.
+    """
+    from apfcli.outputs import write_polyline_csv
+
+    result = straighten_run(run, margin=margin, max_segment_length=max_segment_length)
+    write_polyline_csv(Path(folder) / STRAIGHTENED_FILE, result.points)
+    return result

@@ -1,0 +1,225 @@
+"""`boot-point`: Ge & Cui's potential, the GNRON case, manual and automatic boot points (seed 002)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from apfcli.metrics import escapes
+from apfcli.planners import load_planner_class
+from apfcli.scenario import PlannerSpec, load_scenario, scenario_from_dict
+from apfcli.sim import make_planner, simulate
+from apfcli.world import World
+
+SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
+
+FIELD_SCENE = {
+    "version": 1,
+    "name": "field-check",
+    "workspace": {"bounds": [0, 0, 20, 12]},
+    "robot": {"start": [1, 1], "max_speed": 1.0, "radius": 0.2},
+    "targets": [[15, 6]],
+    "obstacles": [
+        {"type": "circle", "center": [8, 6], "radius": 1.0},
+        {"type": "polygon", "points": [[12, 2], [15, 3], [13, 4.5]]},
+        {"type": "moving_disc", "radius": 0.5, "start": [11, 9], "velocity": [0.3, -0.2]},
+    ],
+}
+
+
+def boot_planner(data: dict, **params):
+    scenario = scenario_from_dict(data)
+    return make_planner(scenario, World(scenario), PlannerSpec(name="boot-point", params=params))
+
+
+@pytest.mark.parametrize("n", [0.5, 1.0, 2.0, 3.0])
+def test_the_force_is_minus_the_gradient_of_the_potential(n: float) -> None:
+    planner = boot_planner(FIELD_SCENE, n=n, rho0=2.5, eta=3.0, k=0.7)
+    goal, eta, t = np.array([15.0, 6.0]), planner.scaled_eta(10.0), 1.5
+    rng = np.random.default_rng(3)
+    points = rng.uniform([0.5, 0.5], [19.5, 11.5], size=(4000, 2))
+    # Inside every obstacle's influence region but clear of the clearance floor, and not on a polygon's
+    # medial axis (where the nearest edge switches and the distance has a kink).
+    distance, _ = planner.world.distances(points, t)
+    rho = distance - planner.inflation
+    influenced = ((rho > 0.05) & (rho < 2.5)).any(axis=1) & (rho.min(axis=1) > 0.05)
+    points = points[influenced][:300]
+    assert len(points) == 300
+    h = 1e-6
+    gradient = np.stack(
+        [
+            (
+                planner.potential(points + [h, 0], t, goal, eta)
+                - planner.potential(points - [h, 0], t, goal, eta)
+            )
+            / (2 * h),
+            (
+                planner.potential(points + [0, h], t, goal, eta)
+                - planner.potential(points - [0, h], t, goal, eta)
+            )
+            / (2 * h),
+        ],
+        axis=1,
+    )
+    force = planner.force(points, t, goal, eta)
+    scale = np.maximum(np.hypot(force[:, 0], force[:, 1]), 1.0)
+    kink = np.hypot(*(force + gradient).T) / scale
+    # A handful of points may sit within h of a polygon's medial axis; everywhere else they agree to 1e-6.
+    assert np.quantile(kink, 0.98) < 1e-6
+
+
+def test_the_repulsion_has_ge_and_cuis_two_components_for_one_disc() -> None:
+    """One disc, walls out of reach: F_rep = F_rep1 n_OR + F_rep2 n_RG with the corrected formulas."""
+    data = {**FIELD_SCENE, "obstacles": [{"type": "circle", "center": [10, 6], "radius": 1.0}]}
+    planner = boot_planner(data, n=2.0, rho0=3.0, eta=5.0, k=1.0, rho_ref=2.0)
+    eta = planner.scaled_eta(123.0)  # rho_ref is fixed: the leg length does not matter
+    assert eta == pytest.approx(5.0 / 2.0**2)
+    q, goal = np.array([10.0, 8.0]), np.array([13.0, 9.0])
+    rho_o = 2.0 - 1.0 - 0.3  # centre distance - radius - (robot radius + safety margin)
+    rho_g = math.hypot(3.0, 1.0)
+    excess = 1 / rho_o - 1 / 3.0
+    f_rep1 = eta * excess * rho_g**2 / rho_o**2
+    f_rep2 = 0.5 * 2.0 * eta * excess**2 * rho_g
+    expected = 1.0 * (goal - q) + f_rep1 * np.array([0.0, 1.0]) + f_rep2 * (goal - q) / rho_g
+    np.testing.assert_allclose(planner.force(q[None], 0.0, goal, eta)[0], expected, rtol=1e-12)
+    # n > 1: at the goal itself both repulsive components vanish.
+    near_goal = np.array([[10.0, 7.4]])
+    np.testing.assert_allclose(planner.force(near_goal, 0.0, near_goal[0], eta)[0], 0.0, atol=1e-12)
+
+
+def test_gnron_classic_stops_short_and_boot_point_arrives() -> None:
+    scenario = load_scenario(SCENARIOS / "papers" / "boot-point-gnron.yaml")
+    goal = np.array(scenario.targets[0].position)
+    tolerance = scenario.target_tolerance(0)
+    classic = simulate(scenario, "classic")
+    assert classic.status == "stuck"
+    short = math.dist(classic.positions[-1], goal)
+    assert 0.5 < short < 1.0  # it settles where the repulsion at the goal is balanced by attraction
+    assert classic.y[-1] > goal[1]  # on the far side from the obstacle
+    ge_cui = simulate(scenario, "boot-point")
+    assert ge_cui.status == "reached"
+    assert math.dist(ge_cui.positions[-1], goal) <= tolerance + 1e-9
+    assert escapes(ge_cui.mode, ge_cui.escape_modes) == 0  # no boot point needed: the field itself works
+    assert min(ge_cui.swept_static.min(), classic.swept_static.min()) > 0.5
+
+
+def test_manual_boot_points_m_and_n_lead_out_of_the_papers_trap() -> None:
+    scenario = load_scenario(SCENARIOS / "papers" / "boot-point-trap.yaml")
+    spec = scenario.planner_spec_for("boot-point")
+    boot_m, boot_n = (np.array(p) for p in spec.params["boot_points"])
+    run = simulate(scenario, spec)
+    assert run.status == "reached" and run.collision is None
+    assert escapes(run.mode, run.escape_modes) == 1
+    tolerance = make_planner(scenario, World(scenario), spec).boot_tolerance
+    positions = run.positions
+    first_boot = run.mode.index("boot_point")
+    # Trapped in the cup first (its inside spans x 13..18, y 6..14), then through M, then N, then G.
+    assert 13.0 < positions[first_boot, 0] < 18.0 and 6.0 < positions[first_boot, 1] < 14.0
+    at_m = int(np.argmax(np.hypot(*(positions - boot_m).T) < tolerance))
+    at_n = int(np.argmax(np.hypot(*(positions - boot_n).T) < tolerance))
+    assert first_boot < at_m < at_n
+    assert all(mode == "boot_point" for mode in run.mode[first_boot:at_n])
+    assert run.mode[-1] == "attract"
+    # Without them, and without the automatic search, the robot stays trapped.
+    stuck = simulate(scenario, PlannerSpec(name="boot-point", params={"auto_boot": False}))
+    assert stuck.status == "stuck" and stuck.mode[-1] == "failed"
+
+
+def test_the_trap_rule_fires_after_three_times_the_straight_line_steps() -> None:
+    """The paper's rule alone (no stagnation test): trapped after more than 3 ⌈|q0 - T| / s⌉ calls."""
+    data = load_scenario(SCENARIOS / "u-cup.yaml").model_dump(mode="json", exclude_none=True)
+    data["sim"] = {"dt": 0.05, "max_time": 150, "stuck_time": None}
+    scenario = scenario_from_dict(data)
+    run = simulate(scenario, PlannerSpec(name="boot-point", params={"stagnation_window": None}))
+    line_steps = math.ceil(math.dist(scenario.robot.start, scenario.targets[0].position) / 0.05)
+    # Call number 3 N_line + 1 (0-based state index 3 N_line) is the first with more than 3 N_line calls.
+    assert run.mode.index("boot_point") == 3 * line_steps
+    assert run.status == "reached"
+
+
+@pytest.mark.parametrize("name", ["u-cup", "room-door-away", "comb-dead-ends"])
+def test_automatic_boot_points_escape_the_trap(name: str) -> None:
+    scenario = load_scenario(SCENARIOS / f"{name}.yaml")
+    run = simulate(scenario, "boot-point")
+    assert run.status == "reached"
+    assert run.collision is None
+    assert run.swept_static.min() > 0.1  # the planning inflation (safety margin) is kept
+    assert 1 <= escapes(run.mode, run.escape_modes) <= 2
+    assert "failed" not in run.mode
+
+
+def test_automatic_boot_points_avoid_tabu_discs_and_see_the_goal_at_the_end() -> None:
+    scenario = load_scenario(SCENARIOS / "room-door-away.yaml")
+    planner = make_planner(scenario, World(scenario), scenario.planner_spec_for("boot-point"))
+    trap = np.array([15.3, 10.0])  # against the east wall, inside
+    planner.tabu.append(trap)
+    chain = planner.find_boot_points(trap, np.array(scenario.targets[0].position))
+    assert len(chain) >= 3
+    points = np.array(chain)
+    assert np.all(np.hypot(*(points - trap).T) >= planner.tabu_radius - 1e-9)
+    # Every hop is straight and clear of the inflated walls, and the last point sees the goal.
+    hops = [trap, *chain, np.array(scenario.targets[0].position)]
+    for a, b in zip(hops[:-1], hops[1:], strict=False):
+        assert planner.world.static.sweep(a, b)[0] - planner.inflation >= -1e-9
+    # The first boot point is the door's middle (x = 6, y 9.2..10.8): the way out of the room.
+    assert abs(points[0, 1] - 10.0) < 0.3 and abs(points[0, 0] - 6.0) < 0.5
+
+
+def test_the_ring_fallback_picks_a_free_visible_point_off_the_tabu_discs() -> None:
+    scenario = load_scenario(SCENARIOS / "u-cup.yaml")
+    planner = make_planner(scenario, World(scenario), scenario.planner_spec_for("boot-point"))
+    trap, goal = np.array([12.4, 7.0]), np.array(scenario.targets[0].position)
+    planner.tabu.append(trap)
+    (point,) = planner._ring_fallback(trap, goal)
+    # Rings of radius 2^k ρ0 round the trap: the first one (on the tabu disc's edge) has free visible points.
+    assert math.dist(point, trap) == pytest.approx(planner.params.rho0)
+    # Among the 16 of that ring that are free and visible, the one with the least |q - B| + |B - goal|.
+    angles = np.linspace(0, 2 * math.pi, 16, endpoint=False)
+    ring = trap + planner.params.rho0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    usable = [b for b in ring[planner._free(ring)] if planner._visible(trap, b)]
+    scores = [math.dist(trap, b) + math.dist(b, goal) for b in usable]
+    assert len(usable) >= 3
+    assert math.dist(trap, point) + math.dist(point, goal) == pytest.approx(min(scores))
+    assert planner.world.static.sweep(trap, point)[0] - planner.inflation >= 0
+    assert (
+        planner.world.static.min_distance(point[None])[0] - planner.inflation >= planner.params.safety_margin
+    )
+
+
+def test_a_goal_walled_in_fails_at_the_first_trap_and_the_robot_stops() -> None:
+    walls = [
+        {"type": "rectangle", "center": [14, 4], "size": [6.3, 0.3]},
+        {"type": "rectangle", "center": [14, 10], "size": [6.3, 0.3]},
+        {"type": "rectangle", "center": [11, 7], "size": [0.3, 6.3]},
+        {"type": "rectangle", "center": [17, 7], "size": [0.3, 6.3]},
+    ]
+    data = {
+        **FIELD_SCENE,
+        "workspace": {"bounds": [0, 0, 24, 14]},
+        "robot": {"start": [3, 7], "max_speed": 1.0},
+    }
+    data = {**data, "targets": [[14, 7]], "obstacles": walls, "sim": {"max_time": 100, "stuck_time": 5}}
+    run = simulate(scenario_from_dict(data), "boot-point")
+    assert run.status == "stuck" and run.collision is None
+    assert "boot_point" not in run.mode  # no boot point was set: none could lead into the box
+    first_failed = run.mode.index("failed")
+    assert run.t[first_failed] < 20.0
+    assert np.allclose(run.positions[first_failed + 1 :], run.positions[first_failed + 1])
+
+
+def test_boot_point_parameters() -> None:
+    params_class = load_planner_class("boot-point").Params
+    assert params_class().n == 2.0
+    flat = params_class(boot_points=[[1, 2], [3, 4]])
+    assert flat.boot_points == [[[1, 2], [3, 4]]]  # a flat list is the first target's
+    per_target = params_class(boot_points=[[[1, 2]], [[3, 4], [5, 6]]])
+    assert len(per_target.boot_points) == 2
+    for bad in ({"n": 0}, {"boot_points": [[1, 2, 3]]}, {"trap_factor": 1.0}, {"unknown": 1}):
+        with pytest.raises(ValidationError):
+            params_class(**bad)
+    for field in params_class.model_fields.values():
+        assert field.description
