@@ -14,10 +14,11 @@ import os
 import signal
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from apfcli import __version__
 from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
 
 BACKENDS = ("loky", "dask", "sequential")
@@ -160,18 +161,24 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
         timing = json.loads(files[2].read_text())
     except (OSError, ValueError):
         return None
-    params = load_planner_class(job.planner_name).Params.model_validate(job.planner["params"])
+    planner_class = load_planner_class(job.planner_name)
+    params = planner_class.Params.model_validate(job.planner["params"])
     same_params = metrics.get("planner_params") == params.model_dump(mode="json")
-    if metrics.get("scenario_hash") != job.scenario_hash or not same_params:
+    same_version = metrics.get("apf_version") == __version__
+    if metrics.get("scenario_hash") != job.scenario_hash or not same_params or not same_version:
+        return None
+    # The same outputs must be there too: straightened path and plots when this batch asks for them.
+    straighten = job.straighten if job.straighten is not None else planner_class.straighten_by_default
+    if straighten != ("path_length_straightened" in metrics) or (
+        job.plot and not (folder / "path.png").is_file()
+    ):
         return None
     failures = check_expectations(Scenario.model_validate(job.scenario), job.planner_name, metrics)
     return {
         "index": job.index,
         "metrics": metrics,
         "timing": timing,
-        "failures": [
-            {"condition": f.condition, "expected": f.expected, "measured": f.measured} for f in failures
-        ],
+        "failures": [asdict(f) for f in failures],
         "run": None,
         "plots": None,
         "resumed": True,
@@ -195,6 +202,7 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     reference = reference_path(scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash
+    metrics["apf_version"] = __version__
     straightened = None
     if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
         from apfcli.straighten import straighten_run
@@ -207,9 +215,7 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         "index": job.index,
         "metrics": metrics,
         "timing": timing_metrics(run),
-        "failures": [
-            {"condition": f.condition, "expected": f.expected, "measured": f.measured} for f in failures
-        ],
+        "failures": [asdict(f) for f in failures],
         "run": run_to_plain(run),
         "plots": None,
         "straightened": straightened,

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -82,6 +83,10 @@ def handle_errors(command: F) -> F:
         except KeyboardInterrupt:
             console.print("[yellow]interrupted[/yellow]")
             raise typer.Exit(130) from None
+        except OSError as error:  # an output (or input) path that cannot be used: the user's to fix
+            where = f"{error.filename}: " if error.filename else ""
+            _print_problem(f"{where}{error.strerror or error}")
+            raise typer.Exit(EXIT_USAGE) from None
         except Exception as error:
             if _state["debug"]:
                 raise
@@ -123,6 +128,20 @@ def load(scenario_path: Path | None, overrides: list[str] | None = None, planner
         text = resources.files("apfcli.data").joinpath(SHOWCASE).read_text(encoding="utf-8")
         return load_scenario(f"{SHOWCASE} (bundled)", overrides or (), planner, text=text)
     return load_scenario(scenario_path, overrides or (), planner)
+
+
+def _writable_folder(folder: Path) -> None:
+    """Check an output folder up front (without creating it), so that an unusable path fails before the
+    work rather than after it: the folder, or its nearest existing ancestor, must be a writable folder."""
+    import os
+
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise UserError(f"{folder}: {existing} is not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise UserError(f"{folder}: {existing} is not writable")
 
 
 def _check_planner_name(name: str | None) -> None:
@@ -172,6 +191,7 @@ def run(
     """
     _check_planner_name(planner)
     loaded = load(scenario, overrides, planner)
+    _writable_folder(out)
     result = _run_one(loaded, out, plot=not no_plot, quiet=as_json, animate=animate, straighten=straighten)
     if as_json:
         typer.echo(json.dumps(_json_result(result), indent=2))
@@ -512,11 +532,12 @@ def compare(
     the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
     """
     from apfcli.batch import job_for, planner_specs_for, run_from_plain, write_result
-    from apfcli.reports import rows_csv, summary_row
+    from apfcli.reports import TIMING_FILE_COLUMNS, rows_csv, summary_row
 
     selection = _planner_selection(planners)
     _check_jobs(jobs)
     loaded = [load(path) for path in scenarios]  # bad input stops here, before anything runs or is written
+    _writable_folder(out)
     names = [s.name for s in loaded]
     if len(set(names)) != len(names):
         raise UserError("two scenarios share a name; their output folders would collide")
@@ -545,6 +566,7 @@ def compare(
         from apfcli.outputs import write_text
 
         write_text(folder / "compare.csv", rows_csv([row for _, _, row in mine]))
+        write_text(folder / "compare_timing.csv", rows_csv([row for _, _, row in mine], TIMING_FILE_COLUMNS))
         runs = [run_from_plain(scenario, result["run"]) for _, result, _ in mine]
         if not no_plot:
             from apfcli.metrics import reference_path
@@ -643,6 +665,11 @@ def batch(
     files = discover(paths)
     if not files:
         raise UserError(f"no *.yaml or *.yml files under {', '.join(str(p) for p in paths)}")
+    _writable_folder(out)
+    if junit is not None:
+        if junit.is_dir():
+            raise UserError(f"--junit {junit}: is a folder; give a file name such as report.xml")
+        _writable_folder(junit.parent)
     plan = plan_jobs(files, selection, plot=plots, straighten=True if straighten else None)
     for bad in plan.invalid:
         for problem in bad.problems:
@@ -661,13 +688,18 @@ def batch(
     if resume and not as_json:
         console.print(f"resuming: {len(results)} run(s) already done, {len(to_run)} to run")
 
-    import os
+    from apfcli.batch import default_workers
 
-    workers = jobs or os.cpu_count() or 1
-    database = ResultsDatabase(db, " ".join(["apf", *sys.argv[1:]]), backend, workers) if db else None
-    if database is not None:
-        for index in sorted(results):
-            database.add(summary_row(plan.jobs[index].source, results[index]))
+    workers = jobs or default_workers()
+    database = None
+    if db is not None:
+        import sqlite3
+
+        try:
+            database = ResultsDatabase(db, " ".join(["apf", *sys.argv[1:]]), backend, workers)
+        except sqlite3.DatabaseError as error:
+            raise UserError(f"--db {db}: {error}") from None
+    # Resumed runs are not added again: the database records runs when they are executed.
 
     def on_each(job, result) -> None:
         write_result(out, job, result)
@@ -792,8 +824,8 @@ def field(
         raise UserError(f"--target: the scenario has targets 1 to {len(loaded.targets)}, not {target}")
     if resolution < 10 or resolution > 1000:
         raise UserError("--resolution must be between 10 and 1000")
-    if t < 0:
-        raise UserError("--t must be >= 0")
+    if not math.isfinite(t) or t < 0:
+        raise UserError("--t must be a finite time >= 0")
     from apfcli.outputs import run_folder
     from apfcli.plotting import field_figure, save_figure
     from apfcli.sim import make_planner

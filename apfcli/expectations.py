@@ -15,9 +15,11 @@ class Failure:
     condition: str
     expected: Any
     measured: Any
+    note: str = ""  # e.g. "goal not reached" when a max_* condition fails because the run did not arrive
 
     def __str__(self) -> str:
-        return f"{self.condition}: expected {_describe(self.condition, self.expected)}, measured {self.measured!r}"
+        note = f" ({self.note})" if self.note else ""
+        return f"{self.condition}: expected {_describe(self.condition, self.expected)}, measured {self.measured!r}{note}"
 
 
 def _describe(condition: str, expected: Any) -> str:
@@ -38,22 +40,25 @@ def check_expectations(scenario: Scenario, planner_name: str, metrics: dict[str,
         if condition in ("reached", "collision_free", "status"):
             measured = metrics[condition]
             ok = measured == expected
+        # The max_* conditions describe a successful run: a run that did not reach the goal breaks them,
+        # however short it was (a robot stuck after 5 s is not "fast").
         elif condition == "max_time":
             measured = metrics["time"]
-            ok = measured <= expected
+            ok = metrics["reached"] and measured <= expected
         elif condition == "max_path_length":
             measured = metrics["path_length"]
-            ok = measured <= expected
+            ok = metrics["reached"] and measured <= expected
         elif condition == "max_path_length_ratio":
             measured = metrics["path_length_ratio"]
-            ok = measured is not None and measured <= expected
+            ok = metrics["reached"] and measured is not None and measured <= expected
         elif condition == "min_clearance":
             measured = metrics["min_clearance"]
             ok = measured >= expected
         else:  # pragma: no cover - the Expectation model forbids other keys
             raise KeyError(condition)
         if not ok:
-            failures.append(Failure(condition, expected, _rounded(measured)))
+            note = "goal not reached" if condition.startswith("max_") and not metrics["reached"] else ""
+            failures.append(Failure(condition, expected, _rounded(measured), note))
     return failures
 
 

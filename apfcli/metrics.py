@@ -28,10 +28,17 @@ _COVER_TOLERANCE = 1e-7
 
 @dataclass(frozen=True)
 class ReferencePath:
-    """The shortest collision-free path through the targets in order among inflated static obstacles."""
+    """The shortest collision-free path through the targets in order among inflated static obstacles.
+
+    ``points`` goes through each target point; ``length`` is a lower bound on the length of any path that
+    counts as visiting them, i.e. that comes within each target's tolerance: the through-points length
+    minus twice each intermediate tolerance and once the goal's (entering a target's disc and coming back
+    out cannot save more than that), never below zero.
+    """
 
     length: float | None  # None when some leg has no collision-free path
     points: np.ndarray  # (K, 2) polyline; empty when there is no path
+    through_points_length: float | None = None
 
 
 def reference_path(scenario: Scenario) -> ReferencePath:
@@ -78,16 +85,20 @@ def _compute_reference_path(scenario: Scenario) -> ReferencePath:
 
     free = free_space(scenario)
     waypoints = [np.array(scenario.robot.start, dtype=float)]
+    slack = []  # how much of each target's tolerance a path can still save around the waypoint used
     for index, target in enumerate(scenario.targets):
         point = Point(target.position)
+        tolerance = scenario.target_tolerance(index)
         if free.covers(point):
             waypoints.append(np.array(target.position, dtype=float))
+            slack.append(tolerance)
             continue
         # A target closer to an obstacle than the robot radius: the centre can only get within tolerance.
         _, nearest = nearest_points(point, free)
-        if point.distance(nearest) > scenario.target_tolerance(index):
+        if point.distance(nearest) > tolerance:
             return ReferencePath(None, np.empty((0, 2)))
         waypoints.append(np.array([nearest.x, nearest.y]))
+        slack.append(tolerance - point.distance(nearest))
 
     corners, neighbours = _reflex_corners(free)
     nodes = np.concatenate([np.array(waypoints), corners]) if len(corners) else np.array(waypoints)
@@ -116,7 +127,8 @@ def _compute_reference_path(scenario: Scenario) -> ReferencePath:
         while chain[-1] != leg:
             chain.append(int(predecessors[leg, chain[-1]]))
         polyline.extend(nodes[k] for k in reversed(chain[:-1]))
-    return ReferencePath(total, np.array(polyline))
+    bound = max(total - 2.0 * sum(slack[:-1]) - slack[-1], 0.0)
+    return ReferencePath(bound, np.array(polyline), total)
 
 
 def _reflex_corners(free) -> tuple[np.ndarray, np.ndarray]:
@@ -180,14 +192,6 @@ def _tangent_at(
 # Run metrics
 
 
-def _moving_steps(run: Run) -> tuple[np.ndarray, np.ndarray]:
-    """Step vectors and lengths of the steps in which the robot moved."""
-    steps = np.diff(run.positions, axis=0)
-    lengths = np.hypot(steps[:, 0], steps[:, 1])
-    moved = lengths > 1e-9
-    return steps[moved], lengths[moved]
-
-
 def path_length(positions: np.ndarray) -> float:
     steps = np.diff(positions, axis=0)
     return float(np.hypot(steps[:, 0], steps[:, 1]).sum())
@@ -238,8 +242,9 @@ def compute_metrics(run: Run, reference: ReferencePath | None = None) -> dict[st
     moving_min = float(run.swept_moving.min()) if run.swept_moving.size else math.inf
     static_min = float(run.swept_static.min()) if run.swept_static.size else float(run.clearance[0])
     min_clearance = min(static_min, moving_min)
+    # Only a complete path compares with the shortest one: a stuck run's short path is not "efficient".
     ratio = None
-    if reference.length is not None and reference.length > 0:
+    if run.reached and reference.length is not None and reference.length > 0:
         ratio = length / reference.length
     collision = None
     if run.collision is not None:

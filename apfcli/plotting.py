@@ -13,19 +13,18 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.collections import LineCollection
+from matplotlib.figure import (
+    Figure,
+)  # figures are drawn by the Agg canvas; pyplot and its backend are not used
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle as CirclePatch
+from matplotlib.patches import Patch, Rectangle
+from matplotlib.patches import Polygon as PolygonPatch
 
-matplotlib.use("Agg")
-
-import numpy as np  # noqa: E402
-from matplotlib.collections import LineCollection  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Circle as CirclePatch  # noqa: E402
-from matplotlib.patches import Patch, Rectangle  # noqa: E402
-from matplotlib.patches import Polygon as PolygonPatch  # noqa: E402
-
-from apfcli.outputs import atomic_write  # noqa: E402
-from apfcli.scenario import Scenario  # noqa: E402
+from apfcli.outputs import atomic_write
+from apfcli.scenario import Scenario
 
 OBSTACLE_FACE = "#9aa0a6"
 OBSTACLE_EDGE = "#3c4043"
@@ -342,14 +341,13 @@ AGGREGATE_METRICS = (
     ("time", "time (s)", True),
     ("min_clearance", "min clearance (m)", False),
     ("smoothness", "smoothness (deg/m)", True),
-    ("step_time_us", "step cost (µs)", False),
-)
+)  # wall-clock costs are left out: the figure depends only on the runs, so reruns give the same SVG
 
 
 def aggregate_figure(rows: Sequence[dict]) -> Figure:
     """Planner Arena style: success rate bars, then box plots of the numeric metrics per planner.
 
-    Path-length ratio, time and smoothness are over successful runs; clearance and step cost over all runs.
+    Path-length ratio, time and smoothness are over successful runs; clearance over all runs.
     """
     planners = list(dict.fromkeys(row["planner"] for row in rows))
     figure = Figure(figsize=(3.0 * (len(AGGREGATE_METRICS) + 1), 4.2), layout="constrained")

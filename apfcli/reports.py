@@ -39,12 +39,16 @@ METRIC_COLUMNS = (
     "steps",
 )
 TIMING_COLUMNS = ("wall_time", "step_time_us", "planner_step_us", "sim_step_us")
+RUN_KEY_COLUMNS = ("file", "scenario", "planner")
+# Summary files hold only what the same input reproduces exactly (so that two result folders can be
+# diffed); wall-clock costs go to timing.csv beside them.
 SUMMARY_COLUMNS = (
-    ("file", "scenario", "planner", "scenario_hash")
+    RUN_KEY_COLUMNS
+    + ("scenario_hash",)
     + METRIC_COLUMNS
-    + TIMING_COLUMNS
     + ("path_length_straightened", "collision_obstacle", "expectations_failed", "planner_params")
 )
+TIMING_FILE_COLUMNS = RUN_KEY_COLUMNS + TIMING_COLUMNS
 
 
 def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
@@ -66,9 +70,9 @@ def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
 
 
 def failure_text(failure: dict[str, Any]) -> str:
-    condition, expected, measured = failure["condition"], failure["expected"], failure["measured"]
-    relation = "<= " if condition.startswith("max_") else ">= " if condition.startswith("min_") else ""
-    return f"{condition}: expected {relation}{expected!r}, measured {measured!r}"
+    from apfcli.expectations import Failure
+
+    return str(Failure(**failure))
 
 
 def _csv_value(value: Any) -> str:
@@ -97,17 +101,24 @@ def rows_csv(rows: Sequence[dict[str, Any]], columns: Sequence[str] = SUMMARY_CO
 def write_summary(
     folder: Path, rows: Sequence[dict[str, Any]], invalid: Sequence[Any], extra: dict | None = None
 ) -> None:
-    """summary.csv and summary.json (one row per run, plus the files that did not validate)."""
+    """summary.csv and summary.json (one row per run, every deterministic metric, plus the files that did
+    not validate), and timing.csv (the wall-clock costs of the same runs)."""
     write_text(folder / "summary.csv", rows_csv(rows))
+    write_text(folder / "timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
     write_json(
         folder / "summary.json",
         {
             "apf_version": __version__,
             **(extra or {}),
-            "runs": list(rows),
+            "runs": [deterministic(row) for row in rows],
             "invalid_files": [{"file": f.source, "problems": f.problems} for f in invalid],
         },
     )
+
+
+def deterministic(row: dict[str, Any]) -> dict[str, Any]:
+    """A summary row without its wall-clock costs."""
+    return {key: value for key, value in row.items() if key not in TIMING_COLUMNS}
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -37,7 +37,6 @@ from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 FORMAT_VERSIONS = (1,)
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9._-]+$")
-STATUSES = ("reached", "collision", "timeout", "stuck")
 MAX_FILE_BYTES = 5_000_000
 MAX_EXPANDED_NODES = 200_000
 
@@ -118,12 +117,20 @@ class Robot(_Model):
     )
 
 
+def _integer_as_text(value: Any) -> Any:
+    """`name: 2024` is a name, not a number (YAML reads it as an int)."""
+    return str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+
+
+Name = Annotated[str, BeforeValidator(_integer_as_text)]
+
+
 class Target(_Model):
     position: Point = Field(description="Target position [x, y].")
     tolerance: PositiveFloat | None = Field(
         None, description="Reached when the robot centre is this close (m); default: goal_tolerance."
     )
-    name: str | None = Field(None, description="A label for plots and reports.")
+    name: Name | None = Field(None, description="A label for plots and reports.")
 
 
 def _target_short_form(value: Any) -> Any:
@@ -227,9 +234,9 @@ class Scenario(_Model):
         return data
 
     version: int = Field(description="Format version; this build reads 1.", json_schema_extra={"enum": [1]})
-    name: str = Field(
+    name: Name = Field(
         description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.",
-        json_schema_extra={"pattern": "^[A-Za-z0-9._-]+$"},
+        json_schema_extra={"pattern": "^(?!.*\\.\\.)[A-Za-z0-9._-]+$"},
     )
     description: str = ""
     workspace: Workspace
@@ -576,6 +583,10 @@ def _set_path(data: Any, path: Path_, value: Any) -> None:
         # `planner: classic` is short for `{name: classic}`; expand it so that `planner.params.k` can be set.
         if _is_planner_entry(prefix) and isinstance(node[key], str):
             node[key] = {"name": node[key]}
+        # `[x, y]` is short for `{position: [x, y]}`; expand it so that `targets[0].tolerance` can be set.
+        is_target = len(prefix) == 2 and prefix[0] == "targets"
+        if is_target and isinstance(node[key], list) and isinstance(following, str):
+            node[key] = {"position": node[key]}
         node = node[key]
     last = path[-1]
     if isinstance(last, int):
@@ -757,11 +768,15 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
     xmin, ymin, xmax, ymax = scenario.workspace.bounds
     radius = scenario.robot.radius
 
-    static_shapes: list[tuple[int, Any]] = []
+    # (file index, distance from a point to the obstacle: 0 inside or on it); circles exactly, not as polygons.
+    static_shapes: list[tuple[int, Callable[[float, float], float]]] = []
     for index, obstacle in enumerate(scenario.obstacles):
         where = ("obstacles", index)
         if isinstance(obstacle, Circle):
-            static_shapes.append((index, ShapelyPoint(obstacle.center).buffer(obstacle.radius, quad_segs=64)))
+            (cx, cy), r = obstacle.center, obstacle.radius
+            static_shapes.append(
+                (index, lambda x, y, cx=cx, cy=cy, r=r: max(math.hypot(x - cx, y - cy) - r, 0.0))
+            )
         elif isinstance(obstacle, (Polygon, Rectangle)):
             vertices = obstacle.points if isinstance(obstacle, Polygon) else obstacle.vertices()
             polygon = ShapelyPolygon(vertices)
@@ -775,13 +790,14 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
                     locator.problem((*where, field), f"not a simple polygon: {explain_validity(polygon)}")
                 )
             else:
-                static_shapes.append((index, polygon))
+                static_shapes.append(
+                    (index, lambda x, y, polygon=polygon: shapely.distance(ShapelyPoint(x, y), polygon))
+                )
         elif isinstance(obstacle, MovingDisc):
             problems.extend(_moving_disc_problems(obstacle, where, scenario.workspace.bounds, locator))
 
     # Start: inside the walls and clear of every obstacle (moving discs at t = 0 included).
     sx, sy = scenario.robot.start
-    start_point = ShapelyPoint(sx, sy)
     wall_clearance = min(sx - xmin, xmax - sx, sy - ymin, ymax - sy) - radius
     if wall_clearance < 0:
         problems.append(
@@ -790,8 +806,8 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
                 f"the robot disc (radius {radius:g}) at {_fmt_point((sx, sy))} is not inside the workspace bounds",
             )
         )
-    for index, shape in static_shapes:
-        if shapely.distance(start_point, shape) <= radius:
+    for index, distance_to in static_shapes:
+        if distance_to(sx, sy) <= radius:
             problems.append(
                 locator.problem(
                     ("robot", "start"),
@@ -819,12 +835,22 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
                 locator.problem(where, f"target {_fmt_point((tx, ty))} is outside the workspace bounds")
             )
             continue
-        point = ShapelyPoint(tx, ty)
-        for index, shape in static_shapes:
-            if shape.intersects(point):
+        for index, distance_to in static_shapes:
+            if distance_to(tx, ty) == 0.0:
                 problems.append(
                     locator.problem(where, f"target {_fmt_point((tx, ty))} lies inside obstacles[{index}]")
                 )
+
+    # A robot at full speed needs 2 r / v to cross the stuck circle: a shorter stuck_time calls it stuck.
+    crossing = 2 * scenario.stuck_radius / scenario.robot.max_speed
+    if scenario.sim.stuck_time is not None and scenario.sim.stuck_time <= crossing:
+        problems.append(
+            locator.problem(
+                ("sim", "stuck_time"),
+                f"must be longer than 2·stuck_radius/max_speed = {crossing:g} s, the time a robot at full "
+                "speed takes to cross the stuck circle (or null to disable the check)",
+            )
+        )
 
     problems.extend(_planner_problems(scenario, locator))
     return problems

@@ -11,16 +11,14 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from apfcli.planners import load_planner_class
-from apfcli.planners.base import Observation, Planner
+from apfcli.planners.base import Observation, Planner, wrap_angle
 from apfcli.scenario import PlannerSpec, Scenario
 from apfcli.world import World
-
-STATUSES = ("reached", "collision", "timeout", "stuck")
 
 
 class PlannerFailure(RuntimeError):
@@ -60,7 +58,6 @@ class Run:
     escape_modes: frozenset[str]
     readings: np.ndarray | None = None  # (states, sensors) when the planner used range sensors
     reading_names: tuple[str, ...] = ()
-    extras: dict = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -73,11 +70,6 @@ class Run:
     @property
     def positions(self) -> np.ndarray:
         return np.stack([self.x, self.y], axis=1)
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def apply_limits(
@@ -123,11 +115,39 @@ def apply_limits(
     return velocity, new_heading
 
 
-def _point_segment_distance(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    ab = b - a
-    length2 = float(ab @ ab)
-    s = 0.0 if length2 == 0 else min(max(float((point - a) @ ab) / length2, 0.0), 1.0)
-    return float(np.linalg.norm(point - (a + s * ab)))
+def _first_within(
+    p0: np.ndarray, p1: np.ndarray, target: np.ndarray, tolerance: float, s_min: float, s_max: float
+) -> float | None:
+    """The least s in [s_min, s_max] at which p0 + s (p1 - p0) is within ``tolerance`` of ``target``."""
+    start = p0 - target
+    direction = p1 - p0
+
+    def distance2(s: float) -> float:
+        point = start + s * direction
+        return float(point @ point)
+
+    if distance2(s_min) <= tolerance**2:
+        return s_min
+    a = float(direction @ direction)
+    if a == 0.0:
+        return None
+    b = 2.0 * float(start @ direction)
+    c = float(start @ start) - tolerance**2
+    discriminant = b * b - 4 * a * c
+    if discriminant < 0:
+        return None
+    entry = (-b - math.sqrt(discriminant)) / (2 * a)  # where the segment's line enters the disc
+    return entry if s_min <= entry <= s_max else None
+
+
+def _within_circle(points: np.ndarray, radius: float) -> bool:
+    """Whether the points fit in a circle of ``radius``: tried about their mean and their bounding-box
+    centre (exact enclosing circles need not be computed: either centre fitting proves the points fit)."""
+    for centre in (points.mean(axis=0), 0.5 * (points.min(axis=0) + points.max(axis=0))):
+        gaps = points - centre
+        if float(np.einsum("ij,ij->i", gaps, gaps).max()) <= radius * radius:
+            return True
+    return False
 
 
 def make_planner(scenario: Scenario, world: World, spec: PlannerSpec | None = None) -> Planner:
@@ -156,7 +176,7 @@ def simulate(
     max_turn = math.radians(robot.max_turn_rate) if robot.max_turn_rate is not None else None
     targets = np.array([t.position for t in scenario.targets], dtype=float)
     tolerances = [scenario.target_tolerance(i) for i in range(len(targets))]
-    stuck_window = int(round(sim.stuck_time / dt)) if sim.stuck_time is not None else None
+    stuck_window = max(1, int(math.ceil(sim.stuck_time / dt - 1e-9))) if sim.stuck_time is not None else None
     stuck_radius = scenario.stuck_radius
 
     size = max_steps + 1
@@ -227,8 +247,27 @@ def simulate(
         new_position = position + velocity * dt
         sweep = world.sweep(position, new_position, t, t + dt)
         step_t = dt
-        if sweep.clearance < 0:
-            fraction = world.first_contact(position, new_position, t, t + dt)
+        contact = world.first_contact(position, new_position, t, t + dt) if sweep.clearance < 0 else None
+
+        # Targets count as reached when the centre comes within their tolerance during the step, in order,
+        # several in one step if need be, and only before a contact.
+        fraction = 0.0
+        while target < len(targets):
+            reached_at = _first_within(
+                position, new_position, targets[target], tolerances[target], fraction, contact or 1.0
+            )
+            if reached_at is None:
+                break
+            fraction = reached_at
+            target += 1
+        if target >= len(targets):
+            # The run ends where the goal was reached (before any contact later in the step).
+            status = "reached"
+            new_position = position + fraction * (new_position - position)
+            step_t = fraction * dt
+            sweep = world.sweep(position, new_position, t, t + step_t)
+        elif contact is not None:
+            fraction = contact
             new_position = position + fraction * (new_position - position)
             step_t = fraction * dt
             sweep_to_contact = world.sweep(position, new_position, t, t + step_t)
@@ -247,15 +286,6 @@ def simulate(
                 sweep_to_contact  # the run ends at the contact: record what happened, not the planned step
             )
 
-        # A target counts as reached if the centre passed within its tolerance during the step.
-        if (
-            not status
-            and _point_segment_distance(targets[target], position, new_position) <= tolerances[target]
-        ):
-            target += 1
-            if target >= len(targets):
-                status = "reached"
-
         n += 1
         t = t + step_t
         position = new_position
@@ -265,11 +295,9 @@ def simulate(
         clearances[n] = sweep.end_clearance if collision is None else world.clearance(position[None], t)[0]
         swept_static[n - 1], swept_moving[n - 1] = sweep.static_clearance, sweep.moving_clearance
 
-        if not status and stuck_window is not None and n >= stuck_window and n % 5 == 0:
-            window = xy[n - stuck_window : n + 1]
-            spread = np.linalg.norm(window - window.mean(axis=0), axis=1).max()
-            if spread <= stuck_radius:
-                status = "stuck"
+        stuck_check = not status and stuck_window is not None and n >= stuck_window and n % 5 == 0
+        if stuck_check and _within_circle(xy[n - stuck_window : n + 1], stuck_radius):
+            status = "stuck"
         if not status and n >= max_steps:
             status = "timeout"
         sim_time += time.perf_counter() - clock

@@ -22,7 +22,6 @@ bound the memory.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -182,7 +181,9 @@ def _cut(points: np.ndarray, max_length: float) -> np.ndarray:
     for a, b in zip(points[:-1], points[1:], strict=False):
         pieces = max(1, int(np.ceil(float(np.hypot(*(b - a))) / max_length - 1e-9)))
         fractions = np.arange(1, pieces + 1) / pieces
-        out.append(a[None] + fractions[:, None] * (b - a)[None])
+        piece = a[None] + fractions[:, None] * (b - a)[None]
+        piece[-1] = b  # exactly b: a + 1.0 (b - a) can differ from b in the last bit
+        out.append(piece)
     return np.concatenate(out)
 
 
@@ -193,18 +194,3 @@ def straighten_run(
     if margin is None:
         margin = float(run.planner_params.get("safety_margin", 0.1))
     return straighten_path(run.positions, run.scenario, margin=margin, max_segment_length=max_segment_length)
-
-
-def straighten_outputs(
-    folder: Path, run: Run, *, margin: float | None = None, max_segment_length: float | None = None
-) -> StraightenedPath:
-    """Straighten ``run``, write ``folder/trajectory_straightened.csv`` (x,y) and return the result.
-
-    For metrics.json: ``path_length_straightened = result.length`` (``result.input_length`` is the run's
-    ``path_length``); for the plot: ``path_figure(..., straightened=result.points)``.
-    """
-    from apfcli.outputs import write_polyline_csv
-
-    result = straighten_run(run, margin=margin, max_segment_length=max_segment_length)
-    write_polyline_csv(Path(folder) / STRAIGHTENED_FILE, result.points)
-    return result

@@ -281,3 +281,47 @@ def test_straightening_is_on_for_boot_point_and_on_request_for_others(tmp_path: 
     assert not (folder / "trajectory_straightened.csv").exists()
     args = ["run", scenario, "--planner", "classic", "--no-plot", "--json", "--straighten", "--out", str(out)]
     assert json.loads(runner.invoke(app, args).stdout)["path_length_straightened"] > 0
+
+
+def test_compare_and_batch_summaries_are_byte_identical_on_rerun(tmp_path: Path) -> None:
+    files = [str(p) for p in copy_scenarios(tmp_path / "in", ["open-field", "crossing-disc"])]
+    for attempt in ("a", "b"):
+        out = str(tmp_path / attempt)
+        assert (
+            runner.invoke(
+                app, ["compare", *files, "--planners", "classic", "--out", out, "-j", "1"]
+            ).exit_code
+            == 0
+        )
+        assert runner.invoke(app, ["batch", str(tmp_path / "in"), "--out", out, "-j", "1"]).exit_code == 0
+    for name in (
+        "open-field/compare.csv",
+        "open-field/compare.svg",
+        "compare/aggregate.csv",
+        "compare/aggregate.svg",
+        "batch/summary.csv",
+        "batch/summary.json",
+        "crossing-disc/classic/metrics.json",
+        "crossing-disc/classic/trajectory.csv",
+    ):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
+    timing = read_csv(tmp_path / "a" / "batch" / "timing.csv")
+    assert [r["scenario"] for r in timing] == ["crossing-disc", "open-field"]
+    assert all(float(r["step_time_us"]) > 0 for r in timing)
+
+
+def test_unusable_output_paths_exit_2_before_any_work(tmp_path: Path) -> None:
+    scenario = str(ROOT / "scenarios" / "open-field.yaml")
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    for args in (
+        ["run", scenario, "--out", str(blocker / "out")],
+        ["compare", scenario, "--out", str(blocker)],
+        ["batch", scenario, "--out", str(tmp_path / "ok"), "--junit", str(blocker / "report.xml")],
+        ["batch", scenario, "--out", str(tmp_path / "ok"), "--junit", str(tmp_path)],
+        ["batch", scenario, "--out", str(tmp_path / "ok"), "--db", str(blocker)],
+    ):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2, (args, result.output)
+        assert "Traceback" not in result.output and "internal error" not in result.stderr
+    assert not (tmp_path / "ok" / "open-field").exists()  # nothing ran

@@ -143,9 +143,10 @@ def test_compute_metrics_of_a_hand_made_run() -> None:
     leg = math.hypot(9.0, 3.0)
     assert metrics["status"] == "reached" and metrics["reached"] is True
     assert metrics["collision_free"] is True and metrics["collision"] is None
-    assert metrics["shortest_path_length"] == pytest.approx(18.0, abs=1e-9)
+    # 18 m to the goal point, less its 0.2 m tolerance: no path that gets within tolerance is shorter.
+    assert metrics["shortest_path_length"] == pytest.approx(18.0 - 0.2, abs=1e-9)
     assert metrics["path_length"] == pytest.approx(2 * leg, abs=1e-12)
-    assert metrics["path_length_ratio"] == pytest.approx(2 * leg / 18.0, abs=1e-9)
+    assert metrics["path_length_ratio"] == pytest.approx(2 * leg / 17.8, abs=1e-9)
     assert metrics["min_clearance"] == pytest.approx(0.35)
     assert metrics["min_clearance_static"] == pytest.approx(0.35)
     assert metrics["min_clearance_moving"] is None  # no moving discs
@@ -171,14 +172,17 @@ def test_compute_metrics_of_a_hand_made_run() -> None:
 def test_reference_without_obstacles_is_the_straight_line() -> None:
     scenario = make_scenario(robot={"start": [1.0, 1.0]}, targets=[[9.0, 4.0]])
     reference = reference_path(scenario)
-    assert reference.length == pytest.approx(math.hypot(8.0, 3.0), abs=1e-9)
+    assert reference.through_points_length == pytest.approx(math.hypot(8.0, 3.0), abs=1e-9)
+    assert reference.length == pytest.approx(math.hypot(8.0, 3.0) - 0.2, abs=1e-9)
     np.testing.assert_allclose(reference.points, [[1.0, 1.0], [9.0, 4.0]], atol=1e-12)
 
 
 def test_reference_through_several_targets_is_the_sum_of_legs() -> None:
     scenario = make_scenario(robot={"start": [1.0, 1.0]}, targets=[[5.0, 1.0], [5.0, 4.0], [1.0, 4.0]])
     reference = reference_path(scenario)
-    assert reference.length == pytest.approx(4.0 + 3.0 + 4.0, abs=1e-9)
+    assert reference.through_points_length == pytest.approx(4.0 + 3.0 + 4.0, abs=1e-9)
+    # Each intermediate target can be cut by twice its tolerance, the goal by once.
+    assert reference.length == pytest.approx(11.0 - 2 * 0.2 * (len(scenario.targets) - 1) - 0.2, abs=1e-9)
     np.testing.assert_allclose(reference.points, [[1, 1], [5, 1], [5, 4], [1, 4]], atol=1e-12)
 
 
@@ -214,16 +218,17 @@ def test_reference_through_a_gap_bends_round_the_inflated_corners() -> None:
     )
     reference = reference_path(scenario)
     exact = round_the_gap_length(ROBOT_RADIUS)
-    assert round_the_gap_length(INSCRIBED) - 1e-6 <= reference.length <= exact + 1e-9
-    assert exact - reference.length < 2e-3  # the bounds are close, and so is the reference
-    assert reference.length > math.dist((2, 8), (18, 8)) + 0.5  # it did go down through the gap
+    through = reference.through_points_length
+    assert round_the_gap_length(INSCRIBED) - 1e-6 <= through <= exact + 1e-9
+    assert exact - through < 2e-3  # the bounds are close, and so is the reference
+    assert through > math.dist((2, 8), (18, 8)) + 0.5  # it did go down through the gap
     # The polyline runs from start to goal, below y = 6 - r cos(π/32) only between the blocks' corners.
     assert reference.points[0] == pytest.approx([2.0, 8.0]) and reference.points[-1] == pytest.approx(
         [18.0, 8.0]
     )
     assert reference.points[:, 1].min() >= 6.0 - ROBOT_RADIUS - 1e-9
     lengths = np.hypot(*np.diff(reference.points, axis=0).T)
-    assert lengths.sum() == pytest.approx(reference.length, abs=1e-9)
+    assert lengths.sum() == pytest.approx(reference.through_points_length, abs=1e-9)
 
 
 def test_reference_through_the_gap_and_back_is_two_legs() -> None:
@@ -233,8 +238,8 @@ def test_reference_through_the_gap_and_back_is_two_legs() -> None:
         obstacles=GAP_WALL,
     )
     reference = reference_path(scenario)
-    assert 2 * round_the_gap_length(INSCRIBED) - 1e-6 <= reference.length
-    assert reference.length <= 2 * round_the_gap_length(ROBOT_RADIUS) + 1e-9
+    assert 2 * round_the_gap_length(INSCRIBED) - 1e-6 <= reference.through_points_length
+    assert reference.through_points_length <= 2 * round_the_gap_length(ROBOT_RADIUS) + 1e-9
 
 
 @pytest.mark.parametrize(
@@ -274,7 +279,11 @@ def test_reference_to_a_target_closer_to_an_obstacle_than_the_robot_radius() -> 
         obstacles=[{"type": "circle", "center": [10.0, 5.0], "radius": 1.0}],
     )
     reference = reference_path(scenario)
-    assert 6.7 - 1e-9 <= reference.length <= 6.7035
+    assert 6.7 - 1e-9 <= reference.through_points_length <= 6.7035
+    # The waypoint used is about 0.1 from the target: what is left of its 0.2 tolerance can still be saved.
+    used = math.dist(reference.points[-1], (11.2, 5.0))
+    assert used == pytest.approx(0.1, abs=1e-3)
+    assert reference.length == pytest.approx(reference.through_points_length - (0.2 - used), abs=1e-9)
     end = reference.points[-1]
     assert math.dist(end, (11.2, 5.0)) <= 0.1 + 1e-9
     assert math.dist(end, (10.0, 5.0)) >= 1.3 * math.cos(math.pi / 32) - 1e-9

@@ -288,3 +288,60 @@ def test_classic_is_stuck_in_a_cup_facing_the_goal() -> None:
     arrived = run.t[np.flatnonzero(far)[-1] + 1]
     assert stuck_time - 0.5 <= run.t[-1] - arrived <= stuck_time + 0.5
     assert run.t[-1] < 0.5 * max_time
+
+
+def test_reaching_the_goal_before_hitting_something_in_the_same_step_is_reached(register_planner) -> None:
+    """A long step (dt = 0.5 s at 1 m/s) enters the goal's tolerance at x = 9.5, then would touch the wall at
+    x = 9.8: the run ends reached, at the tolerance boundary, not as a collision."""
+    register_planner("constant", ConstantVelocityPlanner)
+    scenario = make_scenario(
+        workspace={"bounds": [0.0, 0.0, 10.0, 10.0]},
+        robot={"start": [9.2, 5.0], "radius": 0.2},
+        targets=[{"position": [9.6, 5.0], "tolerance": 0.1}],
+        planner={"name": "constant", "params": {"velocity": [1.0, 0.0]}},
+        sim={"dt": 0.5},
+    )
+    run = simulate(scenario)
+    assert run.status == "reached" and run.collision is None
+    assert run.x[-1] == pytest.approx(9.5, abs=1e-9)
+    assert run.t[-1] == pytest.approx(0.3, abs=1e-9)
+
+
+def test_two_targets_passed_in_one_step_both_count(register_planner) -> None:
+    register_planner("constant", ConstantVelocityPlanner)
+    scenario = make_scenario(
+        robot={"start": [2.0, 5.0]},
+        targets=[[2.3, 5.0], [2.6, 5.0], [18.0, 5.0]],
+        planner={"name": "constant", "params": {"velocity": [1.0, 0.0]}},
+        sim={"dt": 1.0, "max_time": 3.0},
+    )
+    run = simulate(scenario)
+    assert run.targets_reached == 2
+    assert list(run.target[:2]) == [0, 2]  # after the first step the third target is active
+
+
+class TwoPointsPlanner(ConstantVelocityPlanner):
+    """Rests at the start, drives 0.45 m at t = 13.5 s, then rests again."""
+
+    def command(self, obs):
+        from apfcli.planners.base import Command
+
+        if 13.5 <= obs.t < 13.95 - 1e-9:
+            return Command(np.array([1.0, 0.0]))
+        return Command(np.zeros(2))
+
+
+def test_a_robot_resting_at_two_close_points_is_stuck(register_planner) -> None:
+    """13.5 s at A, then 1.5 s at B, 0.45 m away: all within a circle of radius 0.225 < stuck_radius."""
+    register_planner("two-points", TwoPointsPlanner)
+    scenario = make_scenario(planner={"name": "two-points"}, sim={"stuck_time": 15.0, "stuck_radius": 0.25})
+    run = simulate(scenario)
+    assert run.status == "stuck"
+    assert run.t[-1] <= 15.3  # declared as soon as the 15 s window fits, not later
+
+
+def test_stuck_time_shorter_than_crossing_the_stuck_circle_is_refused() -> None:
+    from apfcli.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="stuck_time"):
+        make_scenario(sim={"stuck_time": 0.02})

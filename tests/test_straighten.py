@@ -19,7 +19,6 @@ from apfcli.straighten import (
     STRAIGHTENED_FILE,
     StraightenedPath,
     segments_clearance,
-    straighten_outputs,
     straighten_path,
     straighten_run,
 )
@@ -172,10 +171,13 @@ def test_the_batched_segment_distance_matches_the_worlds_single_segment_primitiv
         assert batched[k] == pytest.approx(min(single, walls), abs=1e-12)
 
 
-def test_straighten_outputs_writes_the_csv_and_returns_both_lengths(tmp_path: Path) -> None:
+def test_straighten_run_returns_both_lengths_and_the_csv_has_the_points(tmp_path: Path) -> None:
+    from apfcli.outputs import write_polyline_csv
+
     scenario = load_scenario(SCENARIOS / "u-cup.yaml")
     run = simulate(scenario, "boot-point")
-    result = straighten_outputs(tmp_path, run)
+    result = straighten_run(run)
+    write_polyline_csv(tmp_path / STRAIGHTENED_FILE, result.points)
     lines = (tmp_path / STRAIGHTENED_FILE).read_text().splitlines()
     assert lines[0] == "x,y"
     assert len(lines) == len(result.points) + 1

@@ -6,6 +6,7 @@ a validated Scenario and its own validated Params) and never draws (plots call `
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar
@@ -19,6 +20,11 @@ if TYPE_CHECKING:  # pragma: no cover
 
 # Modes in which a planner has left plain attraction to get out of a trap; `escapes` counts entries.
 ESCAPE_MODES = frozenset({"vortex", "follow_wall", "boot_point"})
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class PlannerParams(BaseModel):

@@ -42,18 +42,13 @@ from collections import deque
 from typing import Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
-from apfcli.planners.base import Command, Observation
+from apfcli.planners.base import Command, Observation, wrap_angle
 from apfcli.planners.classic import ClassicParams, ClassicPlanner
 from apfcli.sensors import DEFAULT_BEARINGS_DEG, DEFAULT_HALF_WIDTH_DEG, SonarRing, SonarScan
 
 _TINY = 1e-9
-
-
-def wrap(angle: float) -> float:
-    """Angle wrapped to [-π, π)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class FollowWallParams(ClassicParams):
@@ -124,6 +119,14 @@ class FollowWallParams(ClassicParams):
         if any(abs(b) > 180 for b in bearings):
             raise ValueError("sonar bearings must lie within [-180, 180] degrees")
         return bearings
+
+    @model_validator(mode="after")
+    def _fan_has_sideways_candidates(self) -> FollowWallParams:
+        if self.fan_step_deg > self.fan_half_angle_deg:
+            raise ValueError(
+                "fan_step_deg must not exceed fan_half_angle_deg (the fan would be straight ahead only)"
+            )
+        return self
 
 
 class FollowWallPlanner(ClassicPlanner):
@@ -236,7 +239,7 @@ class FollowWallPlanner(ClassicPlanner):
         self._gaps = np.hypot(memory[:, 0] - position[0], memory[:, 1] - position[1])
         goal_distance = float(np.hypot(*(goal - position)))
         self.history.append((position.copy(), goal_distance))
-        delta = wrap(math.atan2(goal[1] - position[1], goal[0] - position[0]) - heading)
+        delta = wrap_angle(math.atan2(goal[1] - position[1], goal[0] - position[0]) - heading)
 
         if self.mode == "attract":
             side = self._activation(scan, delta)
@@ -386,7 +389,7 @@ class FollowWallPlanner(ClassicPlanner):
                 self.mode = "failed"
                 return None
             freer = 1.0 if clearance[self.fan > 0].mean() >= clearance[self.fan < 0].mean() else -1.0
-            self._heading = wrap(heading + freer * math.radians(20.0))
+            self._heading = wrap_angle(heading + freer * math.radians(20.0))
             return None
         self.turned_in_place = 0
         desired = self._wall_heading(position, heading)
