@@ -42,6 +42,11 @@ class Job:
 
     @property
     def planner_name(self) -> str:
+        """What the run is called in tables and output folders: the entry's label, else the planner name."""
+        return self.planner.get("label") or self.planner["name"]
+
+    @property
+    def planner_type(self) -> str:
         return self.planner["name"]
 
 
@@ -93,7 +98,7 @@ def job_for(
     straighten: bool | None = None,
 ) -> Job:
     data = scenario.model_dump(mode="json")
-    planner = {"name": spec.name, "params": dict(spec.params)}
+    planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
     return Job(index, source, data, scenario_hash(scenario), planner, plot, straighten)
 
 
@@ -161,7 +166,7 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
         timing = json.loads(files[2].read_text())
     except (OSError, ValueError):
         return None
-    planner_class = load_planner_class(job.planner_name)
+    planner_class = load_planner_class(job.planner_type)
     params = planner_class.Params.model_validate(job.planner["params"])
     same_params = metrics.get("planner_params") == params.model_dump(mode="json")
     same_version = metrics.get("apf_version") == __version__
@@ -173,7 +178,9 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
         job.plot and not (folder / "path.png").is_file()
     ):
         return None
-    failures = check_expectations(Scenario.model_validate(job.scenario), job.planner_name, metrics)
+    failures = check_expectations(
+        Scenario.model_validate(job.scenario), job.planner_type, metrics, job.planner.get("label")
+    )
     return {
         "index": job.index,
         "metrics": metrics,
@@ -210,7 +217,7 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         straight = straighten_run(run)
         straightened = straight.points
         metrics["path_length_straightened"] = straight.length
-    failures = check_expectations(scenario, spec.name, metrics)
+    failures = check_expectations(scenario, spec.name, metrics, spec.label)
     result: dict[str, Any] = {
         "index": job.index,
         "metrics": metrics,
@@ -231,6 +238,7 @@ def run_to_plain(run) -> dict[str, Any]:
     """The arrays of a Run, without the scenario (which the parent already has)."""
     return {
         "planner_name": run.planner_name,
+        "planner_type": run.planner_type,
         "planner_params": run.planner_params,
         "status": run.status,
         "t": run.t,

@@ -30,9 +30,11 @@ def _describe(condition: str, expected: Any) -> str:
     return repr(expected)
 
 
-def check_expectations(scenario: Scenario, planner_name: str, metrics: dict[str, Any]) -> list[Failure]:
-    """The conditions of `expect.all` and `expect.<planner>` that the run's metrics break."""
-    expectation = scenario.expectation_for(planner_name)
+def check_expectations(
+    scenario: Scenario, planner_name: str, metrics: dict[str, Any], label: str | None = None
+) -> list[Failure]:
+    """The conditions of `expect.all`, `expect.<planner>` and `expect.<label>` that the run's metrics break."""
+    expectation = scenario.expectation_for(planner_name, label)
     if expectation is None:
         return []
     failures = []

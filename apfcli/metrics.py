@@ -257,6 +257,7 @@ def compute_metrics(run: Run, reference: ReferencePath | None = None) -> dict[st
     return {
         "scenario": run.scenario.name,
         "planner": run.planner_name,
+        "planner_type": run.planner_type or run.planner_name,
         "status": run.status,
         "reached": run.reached,
         "collision_free": run.status != "collision",

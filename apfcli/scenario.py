@@ -192,6 +192,15 @@ Obstacle = Annotated[Circle | Polygon | Rectangle | MovingDisc, Field(discrimina
 class PlannerSpec(_Model):
     name: str = Field(description="A planner name from `apf planners`.")
     params: dict[str, Any] = Field(default_factory=dict, description="The planner's own parameters.")
+    label: Name | None = Field(
+        None,
+        description="Names this entry in tables, output folders and `expect` keys, so that one planner can be "
+        "compared with itself under other parameters (e.g. follow-wall-paper); default: the planner name.",
+    )
+
+    @property
+    def display_name(self) -> str:
+        return self.label or self.name
 
 
 def _planner_short_form(value: Any) -> Any:
@@ -280,21 +289,44 @@ class Scenario(_Model):
         return PlannerSpec(name=default_planner_name())
 
     def planner_spec_for(self, name: str) -> PlannerSpec:
-        """Parameters for planner ``name``: its `compare` entry, else the file's planner entry, else defaults."""
+        """Parameters for planner ``name``: its unlabelled `compare` entry, else the file's planner entry, else
+        defaults (labelled entries are variants, chosen only through the `compare` list)."""
         for entry in self.compare or ():
-            if entry.name == name:
+            if entry.name == name and entry.label is None:
                 return entry
         if self.planner is not None and self.planner.name == name:
             return self.planner
         return PlannerSpec(name=name)
 
-    def compare_specs(self) -> list[PlannerSpec]:
-        """The planners `apf compare` runs by default: the file's `compare` list, else every planner."""
-        if self.compare:
-            return list(self.compare)
-        from apfcli.planners import planner_names
+    def spec_named(self, name: str) -> PlannerSpec:
+        """The planner entry called ``name`` in tables and `expect`: a compare label, else a planner name."""
+        for entry in self.compare or ():
+            if entry.label == name:
+                return entry
+        return self.planner_spec_for(name)
 
-        return [self.planner_spec_for(name) for name in planner_names()]
+    def compare_specs(self) -> list[PlannerSpec]:
+        """The planners `apf compare` runs by default: the file's `compare` list, else every planner.
+
+        Every entry gets its own display name (its outputs go to a folder of that name): an entry repeated
+        exactly runs once, and a planner listed again with other parameters but no `label` is called
+        name-2, name-3, ... in list order.
+        """
+        if not self.compare:
+            from apfcli.planners import planner_names
+
+            return [self.planner_spec_for(name) for name in planner_names()]
+        specs: list[PlannerSpec] = []
+        for entry in self.compare:
+            if entry in specs:
+                continue
+            display, copy = entry.display_name, 2
+            while display in {spec.display_name for spec in specs}:
+                display, copy = f"{entry.display_name}-{copy}", copy + 1
+            specs.append(
+                entry if display == entry.display_name else entry.model_copy(update={"label": display})
+            )
+        return specs
 
     def target_tolerance(self, index: int) -> float:
         tolerance = self.targets[index].tolerance
@@ -322,10 +354,11 @@ class Scenario(_Model):
     def moving_discs(self) -> list[tuple[int, MovingDisc]]:
         return [(i, o) for i, o in enumerate(self.obstacles) if isinstance(o, MovingDisc)]
 
-    def expectation_for(self, planner_name: str) -> Expectation | None:
-        """The `all` entry with the planner's own entry's keys on top; None when nothing is expected."""
+    def expectation_for(self, planner_name: str, label: str | None = None) -> Expectation | None:
+        """The `all` entry, then the planner's own entry, then its label's entry, later keys on top; None when
+        nothing is expected."""
         merged: dict[str, Any] = {}
-        for key in ("all", planner_name):
+        for key in dict.fromkeys(("all", planner_name, label or planner_name)):
             if key in self.expect:
                 merged.update(self.expect[key].model_dump(exclude_none=True))
         return Expectation(**merged) if merged else None
@@ -751,9 +784,10 @@ def _select_planner(data: dict[str, Any], name: str) -> None:
     if current_name == name:
         return
     params: Any = {}
-    for entry in data.get("compare") or ():
-        if isinstance(entry, dict) and entry.get("name") == name:
+    for entry in data.get("compare") or ():  # an unlabelled entry is the planner itself, not a variant
+        if isinstance(entry, dict) and entry.get("name") == name and not entry.get("label"):
             params = entry.get("params", {})
+            break
     data["planner"] = {"name": name, "params": params}
 
 
@@ -950,21 +984,34 @@ def _planner_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
             )
             return
         try:
-            planner_class.Params.model_validate(spec.params)
+            params = planner_class.Params.model_validate(spec.params)
         except ValidationError as error:
             problems.extend(locator.from_pydantic(error, prefix=(*where, "params")))
+            return
+        for path, message in planner_class.scenario_problems(scenario, params):
+            problems.append(locator.problem((*where, "params", *path), message))
 
     if scenario.planner is not None:
         check(scenario.planner, ("planner",))
     for index, entry in enumerate(scenario.compare or ()):
         check(entry, ("compare", index))
-    known = set(planner_names())
+    labels = [
+        spec.label
+        for spec in [scenario.planner, *(scenario.compare or ())]
+        if spec is not None and spec.label
+    ]
+    for label in labels:
+        if ".." in label or not NAME_PATTERN.fullmatch(label):
+            problems.append(
+                locator.problem(("compare",), f"label {label!r} must match [A-Za-z0-9._-]+ without '..'")
+            )
+    known = list(dict.fromkeys([*planner_names(), *labels]))
     for key in scenario.expect:
         if key != "all" and key not in known:
             problems.append(
                 locator.problem(
                     ("expect", key),
-                    f"expectations are keyed by 'all' or a planner name; known: {', '.join(known)}",
+                    f"expectations are keyed by 'all', a planner name or a compare label; known: {', '.join(known)}",
                     key=True,
                 )
             )
@@ -989,6 +1036,11 @@ def json_schema() -> dict[str, Any]:
     properties = schema["properties"]
     properties["targets"]["items"] = {"anyOf": [point, {"$ref": "#/definitions/Target"}]}
 
+    label_schema = {
+        "type": "string",
+        "pattern": "^(?!.*\\.\\.)[A-Za-z0-9._-]+$",
+        "description": PlannerSpec.model_fields["label"].description,
+    }
     planner_variants = []
     for name in planner_names():
         params_schema = load_planner_class(name).Params.model_json_schema(
@@ -999,7 +1051,7 @@ def json_schema() -> dict[str, Any]:
         planner_variants.append(
             {
                 "type": "object",
-                "properties": {"name": {"const": name}, "params": params_schema},
+                "properties": {"name": {"const": name}, "params": params_schema, "label": label_schema},
                 "required": ["name"],
                 "additionalProperties": False,
             }

@@ -37,7 +37,7 @@ class Run:
     """Everything one simulation produced. Arrays have one entry per recorded state (steps + 1)."""
 
     scenario: Scenario
-    planner_name: str
+    planner_name: str  # the planner's display name: its compare label, else its registered name
     planner_params: dict
     status: str
     t: np.ndarray
@@ -57,6 +57,7 @@ class Run:
     wall_time: float
     escape_modes: frozenset[str]
     readings: np.ndarray | None = None  # (states, sensors) when the planner used range sensors
+    planner_type: str = ""  # the registered planner name (differs from planner_name for labelled entries)
     reading_names: tuple[str, ...] = ()
 
     @property
@@ -314,7 +315,8 @@ def simulate(
         recorded_readings = np.stack(readings)
     return Run(
         scenario=scenario,
-        planner_name=spec.name,
+        planner_name=spec.display_name,
+        planner_type=spec.name,
         planner_params=instance.params.model_dump(mode="json"),
         status=status,
         t=ts[: n + 1].copy(),

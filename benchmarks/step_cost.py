@@ -1,11 +1,12 @@
 """Median cost of one simulation step against the number of obstacles.
 
-    python benchmarks/step_cost.py [--planner classic] [--repeats 7] [--steps 100]
+    python benchmarks/step_cost.py [--planner classic] [--model panels] [--repeats 7] [--steps 100]
 
 For each combination of static obstacles (1, 10, 100, 1000; circles and polygons mixed) and moving discs
 (0, 5, 50), a random scene (fixed seed) is simulated for a fixed number of steps, several times; the
 median over repeats of the mean planner + simulator time per step is printed, with its ratio to the
 smallest scene. Figures are for reading and comparing in one run, never for asserting in tests.
+``--model`` sets potential-flow's ``obstacle_model`` (``panels`` or ``ellipses``).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import statistics
 
 import numpy as np
 
-from apfcli.scenario import scenario_from_dict
+from apfcli.scenario import PlannerSpec, scenario_from_dict
 from apfcli.sim import simulate
 
 
@@ -66,7 +67,7 @@ def random_scene(n_static: int, n_moving: int, seed: int = 0) -> dict:
     }
 
 
-def step_cost_us(data: dict, planner: str, steps: int, repeats: int) -> float:
+def step_cost_us(data: dict, planner: str | PlannerSpec, steps: int, repeats: int) -> float:
     data = {**data, "sim": {**data["sim"], "max_time": steps * data["sim"]["dt"]}}
     scenario = scenario_from_dict(data)
     costs = []
@@ -81,6 +82,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--planner", default="classic")
+    parser.add_argument("--model", default=None, help="potential-flow: obstacle_model (panels or ellipses)")
     parser.add_argument("--repeats", type=int, default=7)
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--static", default="1,10,100,1000")
@@ -88,15 +90,18 @@ def main() -> None:
     args = parser.parse_args()
     static_counts = [int(v) for v in args.static.split(",")]
     moving_counts = [int(v) for v in args.moving.split(",")]
+    planner: str | PlannerSpec = args.planner
+    if args.model is not None:
+        planner = PlannerSpec(name=args.planner, params={"obstacle_model": args.model})
     print(
-        f"planner {args.planner}: median µs per step (planner + simulator), {args.steps} steps × {args.repeats}"
+        f"planner {args.planner}{f' ({args.model})' if args.model else ''}: median µs per step (planner + simulator), {args.steps} steps × {args.repeats}"
     )
     print(f"{'static':>7} " + " ".join(f"{f'{m} moving':>14}" for m in moving_counts))
     baseline = None
     for n_static in static_counts:
         cells = []
         for n_moving in moving_counts:
-            cost = step_cost_us(random_scene(n_static, n_moving), args.planner, args.steps, args.repeats)
+            cost = step_cost_us(random_scene(n_static, n_moving), planner, args.steps, args.repeats)
             baseline = baseline or cost
             cells.append(f"{cost:8.0f} ({cost / baseline:4.1f}×)")
         print(f"{n_static:>7} " + " ".join(f"{c:>14}" for c in cells))

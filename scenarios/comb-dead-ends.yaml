@@ -22,10 +22,11 @@ obstacles:
   - {type: rectangle, center: [14, 17.4], size: [4, 0.3]}
   - {type: rectangle, center: [14, 21], size: [4, 0.3]}
 planner: {name: follow-wall}
-compare: [classic, follow-wall, boot-point]
+compare: [classic, potential-flow, follow-wall, boot-point]
 sim: {max_time: 200, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 0.1}
   boot-point: {reached: true}
+  potential-flow: {reached: true, collision_free: true}

@@ -18,3 +18,4 @@ planner: {name: classic}
 sim: {max_time: 90}
 expect:
   all: {reached: true, collision_free: true}
+  potential-flow: {reached: true, collision_free: true}

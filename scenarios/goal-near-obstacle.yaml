@@ -19,3 +19,4 @@ planner:
 sim: {max_time: 60, stuck_time: 10}
 expect:
   classic: {reached: false, collision_free: true, status: stuck}
+  potential-flow: {reached: true, collision_free: true}

@@ -19,10 +19,11 @@ obstacles:
   - {type: rectangle, center: [6, 7.025], size: [0.3, 4.35]}   # west wall, below the door
   - {type: rectangle, center: [6, 12.975], size: [0.3, 4.35]}  # west wall, above the door (y 9.2 to 10.8)
 planner: {name: follow-wall}
-compare: [classic, follow-wall, boot-point]
+compare: [classic, potential-flow, follow-wall, boot-point]
 sim: {max_time: 200, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 0.1}
   boot-point: {reached: true}
+  potential-flow: {reached: true, collision_free: true}

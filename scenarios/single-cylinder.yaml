@@ -18,3 +18,4 @@ sim: {max_time: 60}
 expect:
   all: {reached: true, collision_free: true}
   classic: {max_path_length_ratio: 1.15, min_clearance: 0.05}
+  potential-flow: {reached: true, collision_free: true}

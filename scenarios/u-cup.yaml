@@ -19,3 +19,4 @@ planner: {name: classic}
 sim: {max_time: 120, stuck_time: 10}
 expect:
   classic: {reached: false, collision_free: true, status: stuck}
+  potential-flow: {reached: true, collision_free: true}

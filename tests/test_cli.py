@@ -318,7 +318,7 @@ BAD_INPUTS = [
         BASE + "expect:\n  nope: {reached: true}\n",
         "nope",
         "expect.nope",
-        "'all' or a planner name",
+        "'all', a planner name or a compare label",
     ),
     (
         "unknown-expect-condition",

@@ -15,6 +15,7 @@ from apfcli.flow.panels import (
     boundaries_from_polygon,
     chord_sag,
     free_space,
+    graded_ring,
     refine_ring,
     round_concave_corners,
     suggest_circulations,
@@ -89,6 +90,24 @@ def test_refine_ring_keeps_the_polygon_and_bounds_the_panel_length() -> None:
     assert Polygon(vertices).area == pytest.approx(Polygon(ring).area, rel=1e-12)
     assert Polygon(ring).exterior.distance(Point(*vertices[7])) < 1e-12
     assert len(vertices) == 12 + 4 + 13 + 3  # ceil(3/.25), ceil(1/.25), ceil(3.015/.25), ceil(.7/.25)
+
+
+def test_graded_ring_is_fine_at_the_corners_coarse_along_long_edges_and_keeps_the_polygon() -> None:
+    """§6.9 cost: panels of h at every vertex, growing by at most the factor 1.25 (up to 8h) along an edge."""
+    ring = np.array([[0.0, 0.0], [30.0, 0.0], [30.0, 0.05], [0.0, 20.0]])
+    h = 0.1
+    vertices = graded_ring(ring, h, 8 * h)
+    edges = np.roll(vertices, -1, axis=0) - vertices
+    lengths = np.hypot(edges[:, 0], edges[:, 1])
+    assert Polygon(vertices).area == pytest.approx(Polygon(ring).area, rel=1e-12)
+    assert all(Polygon(ring).exterior.distance(Point(*v)) < 1e-9 for v in vertices)
+    assert lengths.max() <= 8 * h + 1e-9 and lengths.min() > 0.04  # the 5 cm edge stays one panel
+    at_corners = [lengths[np.argmin(np.hypot(*(vertices - corner).T))] for corner in ring[:2]]
+    assert max(at_corners) <= h + 1e-9
+    ratio = lengths[1:] / lengths[:-1]
+    regular = (lengths[1:] > 0.06) & (lengths[:-1] > 0.06)  # leave out the 5 cm edge's own junctions
+    assert np.max(np.maximum(ratio, 1 / ratio)[regular]) < 1.3  # smooth grading along the edges
+    assert len(vertices) < 0.25 * len(refine_ring(ring, h))  # a quarter of the uniform count here
 
 
 def test_panels_are_oriented_with_the_fluid_on_the_left(flux_models) -> None:

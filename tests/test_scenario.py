@@ -416,3 +416,30 @@ def test_empty_optional_sections_read_as_their_defaults(tmp_path: Path) -> None:
     from apfcli.scenario import json_schema
 
     jsonschema.Draft7Validator(json_schema()).validate(yaml.safe_load(path.read_text()))
+
+
+def test_compare_entries_get_distinct_display_names(tmp_path):
+    """A labelled entry is a variant with its own name; exact repeats run once; unlabelled repeats with other
+    parameters are numbered, so that no two runs of a compare share an output folder."""
+    text = MINIMAL + (
+        "compare:\n  - classic\n  - classic\n  - {name: classic, params: {k: 2}}\n"
+        "  - {name: classic, label: gentle, params: {k: 0.5}}\n"
+        "expect:\n  gentle: {reached: true}\n"
+    )
+    scenario = load_text(tmp_path, text)
+    assert [s.display_name for s in scenario.compare_specs()] == ["classic", "classic-2", "gentle"]
+    assert scenario.spec_named("gentle").params == {"k": 0.5}
+    assert scenario.planner_spec_for("classic").params == {}  # the unlabelled entry, not a variant
+    assert scenario.expectation_for("classic", "gentle").reached is True
+    assert scenario.expectation_for("classic") is None
+
+
+def test_planner_parameters_checked_against_the_scenario_are_located(tmp_path):
+    """potential-flow's `circulations` names obstacles by index: a missing one is a located input error."""
+    text = MINIMAL + (
+        "obstacles:\n  - {type: circle, center: [7, 7], radius: 1}\n"
+        "planner:\n  name: potential-flow\n  params: {circulations: {3: 1.5}}\n"
+    )
+    [problem] = problems_of(tmp_path, text)
+    assert problem.field == "planner.params.circulations[3]"
+    assert "obstacle index 3 does not exist" in problem.message and problem.line is not None

@@ -27,9 +27,10 @@ def cases() -> list[tuple[Path, str]]:
 @pytest.mark.parametrize(("path", "planner"), cases(), ids=lambda v: v.stem if isinstance(v, Path) else v)
 def test_bundled_scenario_meets_its_expectations(path: Path, planner: str) -> None:
     scenario = load_scenario(path)
-    run = simulate(scenario, planner)
+    spec = scenario.spec_named(planner)  # a planner name, or the label of a compare entry
+    run = simulate(scenario, spec)
     metrics = compute_metrics(run)
-    failures = check_expectations(scenario, planner, metrics)
+    failures = check_expectations(scenario, spec.name, metrics, spec.label)
     assert not failures, [str(f) for f in failures]
     # Whatever is expected, a collision is never acceptable in a bundled scenario.
     assert run.status != "collision", run.collision

@@ -24,7 +24,8 @@ obstacles:
   - {type: moving_disc, radius: 0.4, start: [9.0, 0.8], velocity: [0.0, 0.35], bounce: true}
   - {type: moving_disc, radius: 0.4, waypoints: [[0, 17.0, 11.0], [12, 17.0, 7.8], [24, 12.5, 7.8]]}
 planner:
-  name: classic
+  name: potential-flow
+compare: [classic, potential-flow, follow-wall, boot-point]
 sim:
   dt: 0.05
   max_time: 120

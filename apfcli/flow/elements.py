@@ -576,11 +576,17 @@ def fit_ellipse(
     n = len(x)
     q = np.vstack([x.T, np.ones(n)])  # (3, n)
     u = np.full(n, 1.0 / n)
-    for _ in range(max_iter):
-        radius = np.einsum("in,ij,jn->n", q, np.linalg.inv((q * u) @ q.T), q)
-        up = int(np.argmax(radius))
-        support = np.flatnonzero(u > 0.0)
-        down = int(support[np.argmin(radius[support])])
+    # M^-1 = (Q diag(u) Q^T)^-1 and the radii q_i^T M^-1 q_i are updated by Sherman-Morrison at each step
+    # (u moves along one coordinate, so M changes by a rank-one term): O(n) per iteration instead of an
+    # inverse and an O(9n) product; recomputed exactly every 64 iterations against drift.
+    inverse = np.linalg.inv((q * u) @ q.T)
+    radius = np.einsum("in,ij,jn->n", q, inverse, q)
+    for iteration in range(max_iter):
+        if iteration % 64 == 63:
+            inverse = np.linalg.inv((q * u) @ q.T)
+            radius = np.einsum("in,ij,jn->n", q, inverse, q)
+        up = int(radius.argmax())
+        down = int(np.where(u > 0.0, radius, np.inf).argmin())
         gain, loss = radius[up] / 3.0 - 1.0, 1.0 - radius[down] / 3.0
         if max(gain, loss) <= tol:
             break
@@ -591,6 +597,17 @@ def fit_ellipse(
         u *= 1.0 - step
         u[j] += step
         u[u < 0.0] = 0.0
+        # M' = (1 - s)(M + t q_j q_j^T) with t = s/(1 - s)
+        t = step / (1.0 - step)
+        w = inverse @ q[:, j]
+        denominator = 1.0 + t * radius[j]
+        if denominator <= 1e-12:  # a point dropped exactly: recompute instead of dividing by ~0
+            inverse = np.linalg.inv((q * u) @ q.T)
+            radius = np.einsum("in,ij,jn->n", q, inverse, q)
+            continue
+        projection = w @ q
+        inverse = (inverse - (t / denominator) * (w[:, None] * w[None, :])) / (1.0 - step)
+        radius = (radius - (t / denominator) * projection**2) / (1.0 - step)
     centre = x.T @ u
     d = x - centre
     shape = np.linalg.inv(d.T @ (d * u[:, None]))  # (x-c)^T shape (x-c) <= 2 at the optimum; rescale exactly:

@@ -63,6 +63,7 @@ __all__ = [
     "boundaries_from_polygon",
     "chord_sag",
     "free_space",
+    "graded_ring",
     "refine_ring",
     "round_concave_corners",
     "suggest_circulations",
@@ -136,6 +137,48 @@ def refine_ring(coords: ArrayLike, panel_length: float) -> FloatArray:
     first = np.cumsum(pieces) - pieces
     fraction = (np.arange(int(pieces.sum())) - first[edge]) / pieces[edge]
     return start[edge] + fraction[:, None] * (end[edge] - start[edge])
+
+
+def graded_ring(
+    coords: ArrayLike, panel_length: float, max_length: float, growth: float = 1.25
+) -> FloatArray:
+    """Vertices of the ring with panels of ``panel_length`` at every vertex, growing geometrically by
+    ``growth`` along long edges up to ``max_length`` (§6.9 cost: fine where the boundary turns, coarse in
+    the middle of long straight walls).
+
+    Constant panels err within about one panel length of the wall and worst at corners, so grading keeps
+    the accuracy where the robot turns round things while a 30 m wall costs tens of panels, not hundreds.
+    Each edge is cut symmetrically: lengths ``h, h g, h g^2, ...`` from both ends, capped at ``max_length``,
+    then scaled to fit the edge exactly; neighbouring panels differ by at most about the factor ``growth``.
+    The polygon is unchanged; returns ``(P, 2)``, not closed, same orientation as the input.
+    """
+    if panel_length <= 0.0 or max_length < panel_length or growth < 1.0:
+        raise ValueError("graded_ring needs 0 < panel_length <= max_length and growth >= 1")
+    ring = _ring(coords)
+    start = ring
+    end = np.roll(ring, -1, axis=0)
+    out: list[FloatArray] = []
+    for a, b in zip(start, end, strict=True):
+        length = float(np.hypot(*(b - a)))
+        if length <= panel_length * (1.0 + 1e-9):
+            out.append(a[None])
+            continue
+        # half the edge from each end: h, h g, ... capped, until the half is covered
+        half = 0.5 * length
+        sizes: list[float] = []
+        covered = 0.0
+        size = panel_length
+        while covered + 1e-12 < half:
+            sizes.append(size)
+            covered += size
+            size = min(size * growth, max_length)
+        sizes_arr = np.array(sizes) * (half / covered)  # fit the half exactly (shrinks the last ones a bit)
+        cuts = np.concatenate([[0.0], np.cumsum(sizes_arr)[:-1]])
+        fractions = np.concatenate([cuts, length - np.cumsum(sizes_arr)[::-1]]) / length
+        fractions = np.unique(np.round(fractions, 12))
+        fractions = fractions[(fractions >= 0.0) & (fractions < 1.0)]
+        out.append(a[None] + fractions[:, None] * (b - a)[None])
+    return np.concatenate(out)
 
 
 def chord_sag(panel_length: float, radius: float) -> float:

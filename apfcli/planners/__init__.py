@@ -20,6 +20,7 @@ BUILTIN_PLANNERS: dict[str, str] = {
     "classic": "apfcli.planners.classic:ClassicPlanner",
     "follow-wall": "apfcli.planners.follow_wall:FollowWallPlanner",
     "boot-point": "apfcli.planners.boot_point:BootPointPlanner",
+    "potential-flow": "apfcli.planners.potential_flow:PotentialFlowPlanner",
 }
 
 # The format's default planner is `potential-flow`; until it is registered, `classic` stands in.

@@ -87,6 +87,12 @@ class Planner(ABC):
     def from_spec(cls, world: World, scenario: Scenario, params: dict | None = None) -> Planner:
         return cls(world, scenario, cls.Params.model_validate(params or {}))
 
+    @classmethod
+    def scenario_problems(cls, scenario: Scenario, params: PlannerParams) -> list[tuple[tuple, str]]:
+        """Problems of ``params`` that only the scenario reveals (e.g. an obstacle index that does not
+        exist), as (path under ``params``, message); the loader reports them located, exit 2."""
+        return []
+
     @abstractmethod
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
         """The planner's velocity field (N, 2) at many points at once, for target ``target_index``."""

@@ -16,3 +16,4 @@ sim: {max_time: 240, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
+  potential-flow: {reached: true, collision_free: true}

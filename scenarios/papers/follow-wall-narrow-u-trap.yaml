@@ -28,10 +28,12 @@ planner:
 compare:
   - {name: classic, params: {k: 0.1, eta: 1000, rho0: 20, safety_margin: 0.5}}
   - {name: follow-wall, params: *follow_wall}
+  - {name: follow-wall, label: follow-wall-paper, params: {<<: *follow_wall, variant: paper}}
   - {name: boot-point, params: {k: 0.1, eta: 1000, rho0: 20, safety_margin: 0.5}}
 sim: {dt: 1.0, max_time: 1000, stuck_time: 60}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 1.0}
+  follow-wall-paper: {reached: false}  # the paper's rules: cycling (narrow cup) or never activating (wide)
   boot-point: {reached: true}

@@ -1,0 +1,480 @@
+"""Numbers for the `potential-flow` planner (paper 000; ALGORITHMS.md §2, §6.1-6.5, §6.9).
+
+Exactness of the planner's own assembled field, the corrections, the parameters, the run-time guard, the
+paper's three figures (and the variants that fail as the paper says), the traps that the `panels` model
+solves, the bundled scenarios, and a seeded subset of the robustness benchmark
+(`benchmarks/potential_flow_robustness.py` has the full run).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import make_scenario
+from pydantic import ValidationError
+
+from apfcli.flow import elements as fe
+from apfcli.planners.potential_flow import (
+    PotentialFlowParams,
+    PotentialFlowPlanner,
+    _moving_disturbance,
+    moving_ellipses,
+)
+from apfcli.scenario import PlannerSpec, Scenario, load_scenario
+from apfcli.sim import Run, simulate
+from apfcli.world import World
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPERS = ROOT / "scenarios" / "papers"
+THETA = np.linspace(0.0, 2.0 * np.pi, 361)[:-1]
+MARGIN = PotentialFlowParams().safety_margin
+
+
+def planner_for(scenario: Scenario, **params: object) -> PotentialFlowPlanner:
+    planner = PotentialFlowPlanner.from_spec(World(scenario), scenario, dict(params))
+    assert isinstance(planner, PotentialFlowPlanner)
+    return planner
+
+
+def conjugate(planner: PotentialFlowPlanner, z: np.ndarray, t: float = 0.0) -> np.ndarray:
+    """The planner's assembled conjugate velocity (heading field, M_W = 1) for its current leg."""
+    positions, velocities = planner.world.moving.state(t)
+    return planner._conjugate(
+        np.asarray(z, dtype=complex), planner.leg, planner._moving(positions, velocities)
+    )
+
+
+def boundary_flux(c: np.ndarray, dz: np.ndarray, body_velocity: complex = 0j) -> np.ndarray:
+    """Normal velocity of the fluid relative to the body along a boundary, per unit speed:
+    ``Im((c - conj U) dz) / (|c| |dz|)`` (zero flux through ``dz`` <=> a streamline of the relative flow)."""
+    return np.imag((c - np.conj(body_velocity)) * dz) / (np.abs(c) * np.abs(dz))
+
+
+@cache
+def run_file(path: Path, **params: object) -> Run:
+    """One simulation of a bundled scenario with potential-flow, shared between tests."""
+    scenario = load_scenario(path)
+    base = dict(scenario.planner_spec_for("potential-flow").params)
+    base.update(params)
+    return simulate(scenario, PlannerSpec(name="potential-flow", params=base))
+
+
+def min_static_clearance(run: Run) -> float:
+    return float(run.swept_static.min())
+
+
+# ----------------------------------------------------------------------------------------------------------
+# exactness of the planner's own field
+# ----------------------------------------------------------------------------------------------------------
+
+OPEN = {
+    "workspace": {"bounds": [0.0, 0.0, 40.0, 40.0]},
+    "robot": {"start": [4.0, 20.0]},
+    "targets": [[34.0, 21.0]],
+}
+
+
+@pytest.mark.parametrize("gamma", [0.0, 1.55, -1.74])
+def test_single_cylinder_boundary_is_a_streamline_of_the_planners_field(gamma: float) -> None:
+    """§2.1 + §2.7: the inflated circle is a streamline of the planner's own assembled field, with or without
+    the vortex, and the field is exactly the circle-theorem flow (far from the walls, whose barrier is 0)."""
+    scenario = make_scenario(**OPEN, obstacles=[{"type": "circle", "center": [20.0, 20.0], "radius": 1.0}])
+    planner = planner_for(scenario, obstacle_model="ellipses", vortex="off", circulations={0: gamma})
+    radius = 1.0 + planner.inflation
+    z = 20 + 20j + radius * np.exp(1j * THETA)
+    c = conjugate(planner, z)
+    assert np.max(np.abs(boundary_flux(c, 1j * (z - (20 + 20j))))) < 1e-12
+    exact = fe.cylinder_velocity(z, 20 + 20j, radius, 34 + 21j, 1.0) + fe.vortex_velocity(
+        z, 20 + 20j, gamma, 1.8
+    )
+    assert np.max(np.abs(c - exact)) < 1e-12 * np.abs(exact).max()
+
+
+def test_single_polygon_becomes_one_ellipse_whose_boundary_is_a_streamline() -> None:
+    """§2.6: a convex polygon is one Zhukovsky ellipse (its inflated minimum-area enclosing ellipse) and the
+    model ellipse is a streamline of the planner's field; it encloses the inflated polygon."""
+    rectangle = {"type": "rectangle", "center": [20.0, 20.0], "size": [4.0, 1.5], "angle": 30.0}
+    scenario = make_scenario(**OPEN, obstacles=[rectangle])
+    planner = planner_for(scenario, obstacle_model="ellipses", vortex="off")
+    model = planner.ellipses
+    assert len(model.ellipses) == 1
+    r, m, centre = float(model.r[0]), complex(model.m[0]), complex(model.centre[0])
+    zeta = r * np.exp(1j * THETA)
+    z = centre + fe.zhukovsky(zeta, m)
+    c = conjugate(planner, z)
+    assert np.max(np.abs(boundary_flux(c, 1j * zeta * fe.zhukovsky_jacobian(zeta, m)))) < 1e-10
+    # the model ellipse encloses the inflated rectangle: every boundary point is at least the inflation away
+    distance = planner.world.static.min_distance(np.column_stack([z.real, z.imag]))
+    assert distance.min() >= planner.inflation - 1e-9
+    axes = model.ellipses[0]
+    # tight: no larger than the minimum ellipse of the inflated rectangle's bounding box, (w h)/2 = 4.83,
+    # and larger than the inflated rectangle itself
+    assert (4.6 * 2.1 - (4 - math.pi) * 0.09) / math.pi < axes.semi_major * axes.semi_minor < 4.6 * 2.1 / 2
+
+
+@pytest.mark.parametrize("look_ahead", [0.0, 1.0])
+def test_moving_disc_and_its_zhukovsky_ellipse_carry_the_body_velocity_on_their_boundary(
+    look_ahead: float,
+) -> None:
+    """§2.2 / §2.6 eq 7-8: a lone moving obstacle (M_D = 1) is a streamline of the relative flow: the
+    fluid's normal velocity on the disc (T_h = 0) or on its elongated ellipse (T_h = 1 s) is the body's."""
+    velocity = [0.3, -0.6]
+    disc = {"type": "moving_disc", "radius": 0.8, "start": [20.0, 22.0], "velocity": velocity}
+    scenario = make_scenario(**OPEN, obstacles=[disc])
+    planner = planner_for(scenario, obstacle_model="ellipses", chasing_domain=False, look_ahead=look_ahead)
+    moving = planner._moving(*planner.world.moving.state(0.0))
+    r, m = float(moving.r[0]), complex(moving.m[0])
+    assert (m == 0) == (look_ahead == 0.0)
+    zeta = r * (1.0 + 1e-12) * np.exp(1j * THETA)  # the fluid side of the boundary
+    z = moving.centre[0] + fe.zhukovsky(zeta, m)
+    c = conjugate(planner, z)
+    flux = boundary_flux(c, 1j * zeta * fe.zhukovsky_jacobian(zeta, m), complex(*velocity))
+    assert np.max(np.abs(flux)) < 1e-9
+
+
+def test_assembled_field_is_the_weighted_superposition_of_section_2_8() -> None:
+    """Several circles and a polygon's ellipse with vortices: the planner's field equals
+    ``elements.superposed_velocity`` (eq 12) at points outside every body and away from the walls."""
+    obstacles = [
+        {"type": "circle", "center": [14.0, 18.0], "radius": 1.0},
+        {"type": "circle", "center": [22.0, 25.0], "radius": 1.5},
+        {"type": "polygon", "points": [[26.0, 14.0], [29.0, 15.0], [27.0, 17.5]]},
+    ]
+    scenario = make_scenario(**OPEN, obstacles=obstacles)
+    planner = planner_for(scenario, obstacle_model="ellipses", vortex="off", circulations={0: 0.9, 2: -1.2})
+    model = planner.ellipses
+    gamma = planner.leg.strengths
+    reference = fe.FlowObstacles.build(model.centre, model.r, model.m, gamma=gamma, length=1.0, chi=1.0)
+    rng = np.random.default_rng(1)
+    z = rng.uniform(8, 32, 400) + 1j * rng.uniform(8, 32, 400)
+    zeta = fe.zhukovsky_inverse(z[:, None] - model.centre, model.m)
+    outside = np.all(np.abs(zeta) > model.r * 1.001, axis=1)
+    got = conjugate(planner, z[outside])
+    want = fe.superposed_velocity(z[outside], 34 + 21j, 1.0, reference, delta=planner.params.weight_floor)
+    assert outside.sum() > 300
+    assert np.max(np.abs(got - want)) < 1e-10 * np.abs(want).max()
+    assert gamma[1] == 0.0 and gamma[0] == pytest.approx(0.9 / 1.8) and gamma[2] == pytest.approx(-1.2 / 1.8)
+
+
+def test_next_to_a_body_its_own_exact_flow_dominates() -> None:
+    """λ of §2.8 -> 1 at a body: just outside one of three cylinders the field is that body's exact flow, up
+    to the others' weights, which the floor δ = 0.01 m keeps near δ Σ 1/d_k (here about 0.2 %)."""
+    obstacles = [{"type": "circle", "center": [x, 20.0], "radius": 1.0} for x in (12.0, 20.0, 28.0)]
+    scenario = make_scenario(**OPEN, obstacles=obstacles)
+    planner = planner_for(scenario, obstacle_model="ellipses", vortex="off")
+    radius = 1.0 + planner.inflation
+    z = 20 + 20j + (radius + 1e-4) * np.exp(1j * THETA)
+    exact = fe.cylinder_velocity(z, 20 + 20j, radius, 34 + 21j, 1.0)
+    assert np.max(np.abs(conjugate(planner, z) - exact) / np.abs(exact).max()) < 5e-3
+
+
+def test_panel_model_encloses_the_inflated_obstacles_and_its_boundaries_are_streamlines() -> None:
+    """§6.3 panels: the model's boundaries lie outside the inflated obstacles (chord sag added), and the
+    field has no flux through any panel (exact collocation) and a small normal velocity between."""
+    scenario = load_scenario(ROOT / "scenarios" / "u-cup.yaml")
+    planner = planner_for(scenario)
+    model = planner.panels.model
+    vertices = np.column_stack([model.z1.real, model.z1.imag])
+    assert planner.world.static.min_distance(vertices).min() >= planner.inflation - 1e-9
+    q = planner.leg.strengths
+    near = model.control_points + 1e-6 * model.normals
+    speed = np.abs(model.conjugate_velocity(near, q))
+    normal = model.normal_velocity(near, model.normals, q)
+    assert np.median(np.abs(normal) / speed) < 0.01
+    assert model.n_panels < planner.params.max_panels
+
+
+def test_moving_ellipse_in_a_uniform_stream_is_exact() -> None:
+    """The panels model's moving-obstacle term ``d_V - M_D d_U`` (M_D = 1): an ellipse moving at U through a
+    uniform stream V has zero relative normal velocity on its boundary."""
+    params = PotentialFlowParams(chasing_domain=False)
+    moving = moving_ellipses(np.array([[3.0, -2.0]]), np.array([[0.4, 0.5]]), np.array([0.7]), 0.3, 1.0)
+    stream = np.array([1.0 - 0.3j])  # velocity vector of the stream
+    zeta = moving.r[0] * (1.0 + 1e-12) * np.exp(1j * THETA)  # the fluid side of the boundary
+    z = moving.centre[0] + fe.zhukovsky(zeta, moving.m[0])
+    c = np.conj(stream[0]) + _moving_disturbance(z[:, None], moving, stream, params, 0.0)
+    flux = boundary_flux(c, 1j * zeta * fe.zhukovsky_jacobian(zeta, moving.m[0]), complex(0.4, 0.5))
+    assert np.max(np.abs(flux)) < 1e-10
+
+
+# ----------------------------------------------------------------------------------------------------------
+# corrections
+# ----------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("model", ["panels", "ellipses"])
+def test_speed_is_max_speed_times_m_w_finite_and_braking_into_the_target(model: str) -> None:
+    """§2.3/§6.5: the desired speed is max_speed * (1 - exp(-k1 d)), finite, decreasing into the target."""
+    scenario = make_scenario(robot={"max_speed": 1.5})
+    planner = planner_for(scenario, obstacle_model=model, k1=2.0)
+    distance = np.array([6.0, 3.0, 1.0, 0.5, 0.1, 0.01, 0.0])
+    points = np.column_stack([19.0 - distance, np.full(distance.shape, 5.0)])
+    speed = np.hypot(*planner.field(points, 0.0).T)
+    assert np.all(np.isfinite(speed)) and speed[-1] == 0.0
+    assert np.allclose(speed, 1.5 * -np.expm1(-2.0 * distance), rtol=1e-12)
+    assert np.all(np.diff(speed) < 0)
+
+
+def test_chasing_correction_removes_the_doublet_behind_a_moving_disc_and_keeps_it_in_front() -> None:
+    """§2.4: behind the disc the field equals that of the same disc at rest (M_D = 0), in front that of the
+    plain doublet (M_D = 1); ``chasing_domain: false`` keeps the pull behind (Fig. 4a)."""
+    disc = {"type": "moving_disc", "radius": 0.8, "start": [20.0, 20.0], "velocity": [0.8, 0.0]}
+    still = {"type": "moving_disc", "radius": 0.8, "start": [20.0, 20.0], "velocity": [0.0, 0.0]}
+    common = {"obstacle_model": "ellipses", "look_ahead": 0.0}
+    with_md = planner_for(make_scenario(**OPEN, obstacles=[disc]), **common)
+    without_md = planner_for(make_scenario(**OPEN, obstacles=[disc]), chasing_domain=False, **common)
+    at_rest = planner_for(make_scenario(**OPEN, obstacles=[still]), **common)
+    behind, ahead = np.array([18.0 + 20.0j]), np.array([22.0 + 20.0j])
+    assert conjugate(with_md, behind) == pytest.approx(conjugate(at_rest, behind), rel=1e-12)
+    assert conjugate(with_md, ahead) == pytest.approx(conjugate(without_md, ahead), rel=1e-12)
+    pull = np.conj(conjugate(without_md, behind) - conjugate(with_md, behind))[0]
+    assert pull.real > 0.05  # the removed doublet drags the robot after the disc (+x)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# parameters
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_every_parameter_has_a_default_and_a_description() -> None:
+    for name, spec in PotentialFlowParams.model_fields.items():
+        assert not spec.is_required(), name
+        assert spec.description and len(spec.description) > 20, name
+    defaults = PotentialFlowParams()
+    assert (defaults.q_e, defaults.vortex_length, defaults.obstacle_model) == (1.0, 1.8, "panels")
+    with pytest.raises(ValidationError):
+        PotentialFlowParams.model_validate({"no_such_parameter": 1})
+
+
+def test_circulations_naming_a_missing_or_moving_obstacle_are_refused_at_construction() -> None:
+    scenario = make_scenario(
+        obstacles=[
+            {"type": "circle", "center": [10.0, 5.0], "radius": 1.0},
+            {"type": "moving_disc", "radius": 0.4, "start": [15.0, 2.0], "velocity": [0.0, 0.3]},
+        ]
+    )
+    with pytest.raises(ValueError, match=r"circulations: obstacle index 5 does not exist.*2 obstacles"):
+        planner_for(scenario, circulations={5: 1.0})
+    with pytest.raises(ValueError, match=r"circulations: obstacles\[1\] is a moving_disc"):
+        planner_for(scenario, circulations={1: 1.0})
+    strengths = planner_for(scenario, obstacle_model="ellipses", circulations={0: 1.8}).leg.strengths
+    assert strengths.tolist() == [1.0]  # Γ / L
+    problems = PotentialFlowPlanner.scenario_problems(
+        scenario, PotentialFlowParams(circulations={5: 1.0, 1: 2.0})
+    )
+    assert [where for where, _ in problems] == [("circulations", 5), ("circulations", 1)]
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the guard
+# ----------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("max_turn_rate", [None, 90.0])
+def test_guard_keeps_the_inflated_boundary_and_half_the_clearance(max_turn_rate: float | None) -> None:
+    """§2.9/§6.9: whatever the field asks, the step the robot takes approaches no inflated boundary by more
+    than half the remaining gap and covers at most half the clearance (so it cannot collide)."""
+    from apfcli.sim import apply_limits
+
+    obstacles = [
+        {"type": "circle", "center": [6.0, 5.0], "radius": 1.0},
+        {
+            "type": "polygon",
+            "points": [[11, 2], [14, 2], [14, 8], [11, 8], [11, 7], [13, 7], [13, 3], [11, 3]],
+        },
+    ]
+    scenario = make_scenario(obstacles=obstacles, robot={"max_turn_rate": max_turn_rate})
+    planner = planner_for(scenario)
+    rng = np.random.default_rng(3)
+    dt, checked = scenario.sim.dt, 0
+    turn = math.radians(max_turn_rate) if max_turn_rate else None
+    for _ in range(3000):
+        p = rng.uniform([0.3, 0.3], [19.7, 9.7])
+        distance, normal, _ = planner.query.pieces(p)
+        gap = distance - planner.inflation
+        if gap.min() < 0 or gap.min() > 0.3:
+            continue
+        desired = rng.normal(size=2) * 2.0
+        heading = float(rng.uniform(-math.pi, math.pi))
+        state = (np.zeros(2), heading)
+        v = planner._guard(p, desired, (distance, normal), np.empty((0, 2)), np.empty((0, 2)), state)
+        actual, _ = apply_limits(v, np.zeros(2), heading, dt, 1.0, None, turn)
+        approach = -(normal @ actual) * dt
+        assert np.all(approach <= 0.5 * gap + 1e-12)
+        assert math.hypot(*actual) * dt <= 0.5 * (distance.min() - 0.2) + 1e-12
+        checked += 1
+    assert checked > 200
+
+
+# ----------------------------------------------------------------------------------------------------------
+# the paper's figures
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_fig3_classic_stalls_at_a_and_the_vortices_carry_the_robot_round_the_north_side() -> None:
+    path = PAPERS / "potential-flow-fig3-vortices.yaml"
+    scenario = load_scenario(path)
+    classic = simulate(scenario, "classic")
+    assert classic.status == "stuck" and 7.0 < classic.x[-1] < 9.0 and abs(classic.y[-1]) < 0.05  # point A
+    flow = run_file(path)
+    assert flow.status == "reached" and min_static_clearance(flow) > 1.0
+    crossing = np.argmin(np.abs(flow.x - 10.0))
+    assert flow.y[crossing] > 3.0 and flow.y.max() < 8.0  # over the top, as Γ > 0 (clockwise) says (§2.7)
+    assert "vortex" in flow.mode
+
+
+@pytest.mark.parametrize(("gamma", "side"), [(1.55, 1.0), (-1.55, -1.0)])
+def test_t3c_the_sign_of_the_vortex_chooses_the_side_and_without_one_the_robot_stalls(
+    gamma: float, side: float
+) -> None:
+    """§2.10 T3c: one cylinder on the line; Γ = 0 stalls at the rear stagnation point (the inflated circle's
+    rear, x = 10 - 1.5), Γ > 0 passes north, Γ < 0 south (ellipses model, automatic vortices off)."""
+    data = {
+        "workspace": {"bounds": [-2.0, -9.0, 24.0, 9.0]},
+        "robot": {"start": [0.0, 0.0], "max_speed": 1.2, "heading": 0.0},
+        "targets": [[20.0, 0.0]],
+        "obstacles": [{"type": "circle", "center": [10.0, 0.0], "radius": 1.2}],
+        "sim": {"max_time": 80.0, "stuck_time": 8.0},
+    }
+    scenario = make_scenario(**data)
+    base = {"obstacle_model": "ellipses", "vortex": "off"}
+    stalled = simulate(scenario, PlannerSpec(name="potential-flow", params=base))
+    assert stalled.status == "stuck"
+    assert stalled.x[-1] == pytest.approx(10.0 - 1.2 - 0.3, abs=0.05) and abs(stalled.y[-1]) < 1e-6
+    turned = simulate(
+        scenario, PlannerSpec(name="potential-flow", params={**base, "circulations": {0: gamma}})
+    )
+    assert turned.status == "reached"
+    assert side * turned.y[np.argmin(np.abs(turned.x - 10.0))] > 1.5
+
+
+def test_fig4_a_plain_doublet_follows_the_obstacle_and_the_full_method_goes_round() -> None:
+    """§2.10 T4: with M_D (the full method) the robot passes behind the disc and reaches the target without
+    straying; the plain doublet (chasing_domain: false) draws it along after the disc, away from the target."""
+    path = PAPERS / "potential-flow-fig4-moving-obstacle.yaml"
+    scenario = load_scenario(path)
+    variants = [spec.params for spec in scenario.compare_specs() if spec.name == "potential-flow"]
+    assert {"obstacle_model": "ellipses", "chasing_domain": False} in variants  # shown by `apf compare`
+    full = run_file(path)
+    plain = run_file(path, chasing_domain=False)
+    assert full.status == "reached" and full.y.min() > -1.0 and float(full.swept_moving.min()) > 0.3
+    assert plain.status == "reached"  # eventually, after the detour
+    assert plain.y.min() < -6.0  # followed the disc (moving to -y) far from the line to the target
+    assert plain.t[-1] > 1.5 * full.t[-1]
+    # while it followed, it stayed in the disc's wake: behind it (relative to the disc's motion) and close
+    discs = np.array([World(scenario).moving.positions(t)[0] for t in plain.t])
+    behind = (plain.y > discs[:, 1]) & (np.hypot(plain.x - discs[:, 0], plain.y - discs[:, 1]) < 4.0)
+    assert np.count_nonzero(behind & (plain.y < -2.0)) * scenario.sim.dt > 3.0
+
+
+def test_fig5_every_sub_target_without_contact_and_the_moving_obstacles_never_hit_the_fixed_ones() -> None:
+    path = PAPERS / "potential-flow-fig5-complex.yaml"
+    scenario = load_scenario(path)
+    world = World(scenario)
+    for t in np.arange(0.0, scenario.sim.max_time, 0.25):  # the paper's assumption, checked on the scene
+        centres = world.moving.positions(t)
+        gaps = world.static.distances(centres)[0][:, : world.static.n_circles] - world.moving.radii[:, None]
+        assert gaps.min() > 0.5
+    run = run_file(path)
+    assert run.status == "reached" and run.targets_reached == 7
+    assert float(run.swept_moving.min()) > 0.05 and min_static_clearance(run) >= MARGIN - 1e-9
+    assert math.degrees(run.heading[0]) == pytest.approx(255.0 - 360.0)
+
+
+@pytest.mark.parametrize("name", ["potential-flow-fig4-moving-obstacle", "potential-flow-fig5-complex"])
+def test_the_default_panels_model_also_solves_the_moving_figures(name: str) -> None:
+    run = run_file(PAPERS / f"{name}.yaml", obstacle_model="panels")
+    assert run.status == "reached" and min_static_clearance(run) >= MARGIN - 1e-9
+    assert float(run.swept_moving.min()) > 0.05
+
+
+# ----------------------------------------------------------------------------------------------------------
+# traps the panels model solves, and the bundled scenarios
+# ----------------------------------------------------------------------------------------------------------
+
+TRAPS = [
+    "scenarios/u-cup.yaml",
+    "scenarios/benchmark/trap-deep-cup.yaml",
+    "scenarios/room-door-away.yaml",
+    "scenarios/benchmark/trap-room-door.yaml",
+    "scenarios/corridor.yaml",
+    "scenarios/comb-dead-ends.yaml",
+    "scenarios/benchmark/trap-twin-cylinders.yaml",
+]
+
+
+@pytest.mark.parametrize("relative", TRAPS, ids=lambda p: Path(p).stem)
+def test_panels_solve_cups_rooms_with_a_door_away_and_corridors(relative: str) -> None:
+    """§6.3: a harmonic field with exact boundaries has no interior minima; the classic field is stuck in
+    each of these (their own `expect` entries), potential-flow with panels reaches the goal."""
+    run = run_file(ROOT / relative, obstacle_model="panels")
+    assert run.status == "reached", run.status
+    assert min_static_clearance(run) >= MARGIN - 1e-9  # never inside an inflated obstacle
+    shortest = {"corridor": 26.0, "u-cup": 17.0}.get(Path(relative).stem)
+    if shortest:  # straight through the corridor; round the cup without a long detour
+        path = float(np.hypot(*np.diff(np.column_stack([run.x, run.y]), axis=0).T).sum())
+        assert path < 1.25 * shortest
+
+
+BUNDLED = sorted(p for p in (ROOT / "scenarios").glob("**/*.yaml") if "follow-wall" not in p.name) + [
+    ROOT / "apfcli" / "data" / "showcase.yaml"
+]
+
+
+@pytest.mark.parametrize("path", BUNDLED, ids=lambda p: p.stem)
+def test_bundled_scenarios_never_see_the_robot_inside_an_inflated_obstacle(path: Path) -> None:
+    """Every bundled scenario with potential-flow (its default model): no collision, and the swept static
+    clearance never below the safety margin (the robot never enters an inflated static obstacle)."""
+    run = run_file(path)
+    assert run.status != "collision", run.collision
+    assert min_static_clearance(run) >= MARGIN - 1e-9
+    assert run.status == "reached", run.status  # measured: all of them
+
+
+# ----------------------------------------------------------------------------------------------------------
+# robustness (seeded subset of benchmarks/potential_flow_robustness.py)
+# ----------------------------------------------------------------------------------------------------------
+
+
+def _robustness_module():
+    spec = importlib.util.spec_from_file_location(
+        "potential_flow_robustness", ROOT / "benchmarks" / "potential_flow_robustness.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_random_scenes_never_see_a_static_collision() -> None:
+    """25 random static scenes (circles, non-convex polygons, cups, walls fused with the box) and 10 with
+    moving discs: zero static collisions (asserted), and the success rate measured against the benchmark."""
+    bench = _robustness_module()
+    static = [bench.run_scene(bench.static_scene(0, i), {}) for i in range(25)]
+    moving = [bench.run_scene(bench.moving_scene(0, i), {}) for i in range(10)]
+    for family in (static, moving):
+        assert sum(r["static_collision"] for r in family) == 0
+        assert min(r["min_clearance_static"] for r in family) >= MARGIN - 1e-9
+    static_summary, moving_summary = bench.summary(static), bench.summary(moving)
+    print(f"\nstatic: {static_summary}\nmoving: {moving_summary}")
+    assert static_summary["success"] >= 0.95 and moving_summary["success"] >= 0.9
+    assert static_summary["median_ratio"] < 1.15
+
+
+def test_random_scenes_with_acceleration_and_turn_rate_limits_never_see_a_static_collision() -> None:
+    """With max_accel and max_turn_rate the robot cannot always brake or turn in time: the guard checks the
+    velocity the limits will produce and brakes along the boundary normals; no static collision, and at
+    most a couple of centimetres into the safety margin."""
+    bench = _robustness_module()
+    for index in range(6):
+        data = bench.static_scene(0, index)
+        data["robot"].update({"max_accel": 1.0, "max_turn_rate": 90.0})
+        result = bench.run_scene(data, {})
+        assert not result["static_collision"], result
+        assert result["min_clearance_static"] > MARGIN - 0.02, result
+        assert result["status"] == "reached", result
