@@ -741,16 +741,23 @@ class PanelField:
 
     def fluid_point(self, z: complex) -> complex:
         """``z`` if it lies in the model's fluid, else the nearest fluid point a panel length inside (a
-        target or a start closer to an obstacle than the inflation)."""
-        if self.model.contains(np.array([z]))[0]:
-            return z
+        target or a start closer to an obstacle than the inflation). A point on (or a hair from) a panel
+        counts as outside: a point source there would be singular."""
         from shapely.geometry import Point
         from shapely.ops import nearest_points
 
-        inner = self.space.buffer(-self.panel_length)
-        region = inner if not inner.is_empty else self.space
-        _, nearest = nearest_points(Point(z.real, z.imag), region)
-        return complex(nearest.x, nearest.y)
+        clear = self.space.boundary.distance(Point(z.real, z.imag)) > 1e-3 * self.panel_length
+        if clear and self.model.contains(np.array([z]))[0]:
+            return z
+
+        # Strictly inside: a panel length in, or less where the fluid is thinner than that (a small pocket).
+        for depth in (1.0, 0.1, 0.01):
+            inner = self.space.buffer(-depth * self.panel_length)
+            if not inner.is_empty:
+                _, nearest = nearest_points(Point(z.real, z.imag), inner)
+                return complex(nearest.x, nearest.y)
+        centre = self.space.representative_point()
+        return complex(centre.x, centre.y)
 
     def set_leg(self, sink: complex, source: complex | None) -> None:
         """The sink and compensating source of a leg: one back-substitution, only when they change."""
