@@ -20,9 +20,11 @@ planner:
   params: &ge_cui {k: 1.0, eta: 20.0, rho0: 3.0, n: 2, rho_ref: 2.5}
 compare:
   - {name: classic, params: {k: 1.0, eta: 20.0, rho0: 3.0}}
+  - potential-flow
   - {name: boot-point, params: *ge_cui}
 sim: {max_time: 60, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   boot-point: {reached: true, max_time: 20}
+  potential-flow: {reached: true}

@@ -18,9 +18,10 @@ obstacles:
   - {type: circle, center: [10.5, 6], radius: 2.5}
   - {type: circle, center: [19.5, 13.5], radius: 2.5}
 planner: {name: boot-point}
-compare: [classic, boot-point, follow-wall]
+compare: [classic, potential-flow, boot-point, follow-wall]
 sim: {max_time: 120, stuck_time: 10}
 expect:
   all: {reached: true, collision_free: true}
   classic: {}
   follow-wall: {}
+  potential-flow: {reached: true}

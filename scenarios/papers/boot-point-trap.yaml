@@ -26,6 +26,7 @@ planner:
   params: &manual {boot_points: [[9.5, 15.5], [20.5, 17.5]], auto_boot: false}
 compare:
   - classic
+  - potential-flow
   - {name: boot-point, params: *manual}
   - follow-wall
 sim: {max_time: 150, stuck_time: 10}
@@ -34,3 +35,4 @@ expect:
   classic: {reached: false, status: stuck}
   boot-point: {reached: true}
   follow-wall: {reached: true}
+  potential-flow: {reached: true}

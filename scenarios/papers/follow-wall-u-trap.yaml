@@ -28,6 +28,7 @@ planner:
   params: &follow_wall {k: 0.1, eta: 1000, rho0: 20, safety_margin: 0.5, min_distance: 1, sonar_range: 20}
 compare:
   - {name: classic, params: {k: 0.1, eta: 1000, rho0: 20, safety_margin: 0.5}}
+  - potential-flow
   - {name: follow-wall, params: *follow_wall}
   - {name: follow-wall, label: follow-wall-paper, params: {<<: *follow_wall, variant: paper}}
   - {name: boot-point, params: {k: 0.1, eta: 1000, rho0: 20, safety_margin: 0.5}}
@@ -38,3 +39,4 @@ expect:
   follow-wall: {reached: true, min_clearance: 1.0}
   follow-wall-paper: {reached: false}  # the paper's rules: cycling (narrow cup) or never activating (wide)
   boot-point: {reached: true}
+  potential-flow: {reached: true}
