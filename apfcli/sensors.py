@@ -113,12 +113,7 @@ def cone_distances(
         u = np.minimum(np.maximum(-(wx * vx + wy * vy) / length2, u_low), u_high)
         px, py = wx + u * vx, wy + u * vy
         distance = np.where(empty, np.inf, np.hypot(px, py))
-        nearest = distance.argmin(axis=1)
-        rows = np.arange(k)
-        found = distance[rows, nearest] < best
-        best = np.where(found, distance[rows, nearest], best)
-        hit = np.stack([sx[:, 0] + px[rows, nearest], sy[:, 0] + py[rows, nearest]], axis=1)
-        best_point = np.where(found[:, None], hit, best_point)
+        best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
     if len(circle_radii):
         wx, wy = circle_centers[:, 0][None] - sx, circle_centers[:, 1][None] - sy  # (K, C) apex -> centre
@@ -144,12 +139,7 @@ def cone_distances(
         scale = np.where(centre_distance > _EPS, reach / np.maximum(centre_distance, _EPS), 0.0)
         px = np.where(along_axis | inside, wx * scale, np.where(along_right, right_x, left_x) * reach)
         py = np.where(along_axis | inside, wy * scale, np.where(along_right, right_y, left_y) * reach)
-        nearest = distance.argmin(axis=1)
-        rows = np.arange(k)
-        found = distance[rows, nearest] < best
-        best = np.where(found, distance[rows, nearest], best)
-        hit = np.stack([sx[:, 0] + px[rows, nearest], sy[:, 0] + py[rows, nearest]], axis=1)
-        best_point = np.where(found[:, None], hit, best_point)
+        best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
     return best, best_point
 
@@ -226,3 +216,20 @@ class SonarRing:
         readings = np.where(echo, distance, NO_ECHO)
         hits = np.where(echo[:, None], hits, np.nan)
         return SonarScan(readings, hits, origins, directions)
+
+
+def _keep_nearest(
+    distance: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    sx: np.ndarray,
+    sy: np.ndarray,
+    best: np.ndarray,
+    best_point: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per sensor (row), the nearest of these candidates if it beats the best so far, with its echo point."""
+    rows = np.arange(len(distance))
+    nearest = distance.argmin(axis=1)
+    found = distance[rows, nearest] < best
+    hit = np.stack([sx[:, 0] + px[rows, nearest], sy[:, 0] + py[rows, nearest]], axis=1)
+    return np.where(found, distance[rows, nearest], best), np.where(found[:, None], hit, best_point)
