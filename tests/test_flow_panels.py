@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 from shapely.geometry import LineString, Point, Polygon, box
@@ -141,7 +139,8 @@ def test_free_space_merges_overlaps_and_fuses_obstacles_with_walls() -> None:
     plain = free_space(BOX, [box(8, 4, 10, 6)], inflation=0.3)
     sagged = free_space(BOX, [box(8, 4, 10, 6)], inflation=0.3, panel_length=0.2)
     perimeter = box(8, 4, 10, 6).buffer(0.3).length
-    assert plain.area - sagged.area == pytest.approx(perimeter * chord_sag(0.2, 0.3), rel=0.1)
+    # ...the sag of a chord of 2h (GEOS's filler chord at the end of an arc can be that long)
+    assert plain.area - sagged.area == pytest.approx(perimeter * chord_sag(2 * 0.2, 0.3), rel=0.1)
 
 
 def test_rounding_keeps_the_topology_and_refuses_to_close_passages() -> None:
@@ -298,26 +297,28 @@ def test_between_control_points_the_normal_velocity_is_small(flux_models) -> Non
 
 
 def test_circulation_round_each_body_is_its_gamma(flux_models) -> None:
-    """∮ c dz = -2 pi Gamma round a body (the vortex of §2.7, Γ > 0 clockwise), and no net flux out of it."""
+    """∮ c dz = -2 pi Gamma round a body (the vortex of §2.7, Γ > 0 clockwise), and no net flux out of it.
+
+    The contour is the body's outline pushed 5 cm into the fluid (any shape, a cup's too), densely sampled.
+    """
+    import shapely
+
     _, model, gammas = flux_models
-    t = np.linspace(0.0, 2.0 * np.pi, 2001)[:-1]
+    checked = 0
     for k, ring in enumerate(model.body_rings):
-        body = Polygon(ring)
-        centre = model.vortex_points[k]
-        radius = math.dist((centre.real, centre.imag), (body.bounds[0], body.bounds[1])) + 0.05
-        contour = centre + radius * np.exp(1j * t)
-        contour_ok = all(
-            not Polygon(other).intersects(LineString(np.column_stack([contour.real, contour.imag])))
-            for j, other in enumerate(model.body_rings)
-            if j != k
-        )
-        if not contour_ok or not np.all(model.contains(contour)):
-            continue  # the circle would cross another boundary
-        integral = np.sum(model.conjugate_velocity(contour, gammas) * 1j * radius * np.exp(1j * t)) * (
-            t[1] - t[0]
-        )
-        assert integral.real == pytest.approx(-2.0 * np.pi * gammas[k], abs=1e-8)
-        assert abs(integral.imag) < 1e-8
+        outline = shapely.segmentize(Polygon(ring).buffer(0.05, quad_segs=32).exterior, 0.002)
+        points = np.asarray(outline.coords)
+        contour = points[:, 0] + 1j * points[:, 1]
+        if not np.all(model.contains(contour)):
+            continue  # the pushed outline would cross another boundary
+        c = model.conjugate_velocity(contour, gammas)
+        dz = np.diff(contour)
+        integral = np.sum(0.5 * (c[:-1] + c[1:]) * dz)  # trapezoid rule along the closed polyline
+        sign = 1.0 if Polygon(points).exterior.is_ccw else -1.0
+        assert sign * integral.real == pytest.approx(-2.0 * np.pi * gammas[k], abs=2e-4)
+        assert abs(integral.imag) < 2e-4
+        checked += 1
+    assert checked == len(model.body_rings)  # every body, none skipped
 
 
 def test_without_compensating_source_the_slack_is_the_uniform_inflow() -> None:

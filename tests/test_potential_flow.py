@@ -176,11 +176,14 @@ def test_next_to_a_body_its_own_exact_flow_dominates() -> None:
 def test_panel_model_encloses_the_inflated_obstacles_and_its_boundaries_are_streamlines() -> None:
     """§6.3 panels: the model's boundaries lie outside the inflated obstacles (chord sag added), and the
     field has no flux through any panel (exact collocation) and a small normal velocity between."""
-    scenario = load_scenario(ROOT / "scenarios" / "u-cup.yaml")
-    planner = planner_for(scenario)
-    model = planner.panels.model
-    vertices = np.column_stack([model.z1.real, model.z1.imag])
-    assert planner.world.static.min_distance(vertices).min() >= planner.inflation - 1e-9
+    for name in ("u-cup.yaml", "benchmark/polygons-s1-005.yaml"):  # the second has shallow polygon corners
+        scenario = load_scenario(ROOT / "scenarios" / name)
+        planner = planner_for(scenario)
+        model = planner.panels.model
+        # Along every panel, not just at its ends: straight panels cut inside curved inflated outlines.
+        along = model.z1[:, None] + np.linspace(0.0, 1.0, 11)[None, :] * (model.z2 - model.z1)[:, None]
+        samples = np.column_stack([along.real.ravel(), along.imag.ravel()])
+        assert planner.world.static.min_distance(samples).min() >= planner.inflation - 1e-9, name
     q = planner.leg.strengths
     near = model.control_points + 1e-6 * model.normals
     speed = np.abs(model.conjugate_velocity(near, q))
@@ -325,7 +328,15 @@ def test_fig3_classic_stalls_at_a_and_the_vortices_carry_the_robot_round_the_nor
     assert flow.status == "reached" and min_static_clearance(flow) > 1.0
     crossing = np.argmin(np.abs(flow.x - 10.0))
     assert flow.y[crossing] > 3.0 and flow.y.max() < 8.0  # over the top, as Γ > 0 (clockwise) says (§2.7)
-    assert "vortex" in flow.mode
+    # The paper's vortices are part of the field from the start, not an escape: no escape mode is entered.
+    assert set(flow.mode) == {"attract"}
+    without = simulate(
+        scenario,
+        scenario.planner.model_copy(
+            update={"params": {**scenario.planner.params, "circulations": {}, "vortex": "off"}}
+        ),
+    )
+    assert without.y.max() < flow.y.max() - 2.0  # the detour over the top is the vortices' doing
 
 
 @pytest.mark.parametrize(("gamma", "side"), [(1.55, 1.0), (-1.55, -1.0)])
@@ -478,3 +489,29 @@ def test_random_scenes_with_acceleration_and_turn_rate_limits_never_see_a_static
         assert not result["static_collision"], result
         assert result["min_clearance_static"] > MARGIN - 0.02, result
         assert result["status"] == "reached", result
+
+
+def test_a_slow_turning_robot_next_to_an_obstacle_turns_away_instead_of_freezing() -> None:
+    """With a low turn-rate limit a robot starting just outside the safety margin, facing the obstacle, can
+    take no step of its wish at once; it must turn in place towards it and go on, not freeze at the
+    boundary (a review found 9 of 30 such starts stuck at 30°/s before the fix)."""
+    rng = np.random.default_rng(5)
+    reached = 0
+    for _ in range(10):
+        angle = rng.uniform(0.5 * math.pi, 1.5 * math.pi)  # on the side facing away from the goal
+        gap = rng.uniform(0.12, 0.2)
+        start = np.array([6.0, 5.0]) + (1.0 + 0.2 + gap) * np.array([math.cos(angle), math.sin(angle)])
+        heading = math.degrees(angle + math.pi + rng.uniform(-0.6, 0.6))  # facing the circle, roughly
+        scenario = make_scenario(
+            obstacles=[{"type": "circle", "center": [6.0, 5.0], "radius": 1.0}],
+            robot={"start": start.round(3).tolist(), "heading": heading, "max_turn_rate": 30.0},
+            targets=[[18.0, 5.0]],
+            planner={"name": "potential-flow"},
+            # Turning half round at 30°/s takes 6 s, and it may take two such turns: give it time before
+            # calling it stuck.
+            sim={"max_time": 90.0, "stuck_time": 30.0},
+        )
+        run = simulate(scenario)
+        assert run.status != "collision"
+        reached += run.status == "reached"
+    assert reached == 10

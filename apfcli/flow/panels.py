@@ -596,15 +596,17 @@ def free_space(
     ``obstacles`` are shapely polygons, ``circles`` ``(x, y, radius)``.  Overlapping obstacles are merged by
     the union (unmerged overlaps put control points inside other bodies); obstacles that reach the shrunk
     box's edge merge into the outer boundary.  With ``panel_length`` the arcs are drawn with chords about one
-    panel long and the chord sag ``h^2/(8 rho)`` is added to the inflation (§6.9 "Corners") so that straight
-    panels stay outside the true inflated shapes.  Returns a shapely (Multi)Polygon.
+    panel long and the sag of a chord twice that long, ``(2h)^2/(8 rho)``, is added to the inflation (§6.9
+    "Corners") so that straight panels stay outside the true inflated shapes (GEOS ends an arc with one
+    longer filler chord).  Returns a shapely (Multi)Polygon.
     """
     from shapely import box, union_all
     from shapely.geometry import Point
 
     xmin, ymin, xmax, ymax = bounds
     smallest_radius = min([inflation] + [r + inflation for (_, _, r) in circles]) if circles else inflation
-    extra = chord_sag(panel_length, smallest_radius) if panel_length and smallest_radius > 0 else 0.0
+    # GEOS closes an arc with a filler chord that can be up to twice as long as the others: allow for 2h.
+    extra = chord_sag(2 * panel_length, smallest_radius) if panel_length and smallest_radius > 0 else 0.0
 
     def quad_segs(radius: float) -> int:
         if not panel_length or radius <= 0:

@@ -31,7 +31,9 @@ sink) and the heading cannot orbit the sink.  The simulator then applies ``max_a
   minimum-area enclosing ellipse (§2.6, a Zhukovsky ellipse); model ellipses whose real shapes touch once
   inflated (no passage between them) are merged into one enclosing ellipse (§2.8 limitation: otherwise the
   flow leaks through the union) unless the merge would swallow the start or a target; ellipses with a real
-  passage between them stay apart, so the passage stays open.  The bodies are superposed with the weights
+  passage between them stay apart, so the passage stays open.  The pieces of one polygon always touch, so
+  in practice a polygon ends up as one ellipse, and stays in pieces only where that ellipse would swallow
+  the start or a target (a cup round the robot): the split is what makes that exception possible.  The bodies are superposed with the weights
   λ of §2.8 eq 11-12 (the sink counted once).  Walls (§6.2): a short-range barrier removes the flow's
   component towards a wall within ``wall_range`` of it (the sink alone always points into the box, so only
   obstacle and vortex terms are ever cut; images of the sink would change nothing at a plain wall and leak
@@ -155,7 +157,8 @@ class PotentialFlowParams(PlannerParams):
         gt=0,
         lt=2,
         description="f of automatic vortices: strength f*2*U*a (U sink speed at the body, a its half-width "
-        "across the line); below 1 the stagnation points stay on the body, no closed streamlines (6.9).",
+        "across the line); below 1 the stagnation points stay on the body, no closed streamlines (6.9). "
+        "Escapes that fail again round the same body grow it (x2, then up to x4) as a last resort.",
     )
     chasing_domain: bool = Field(
         True,
@@ -1184,6 +1187,10 @@ class PotentialFlowPlanner(Planner):
         sign = first if count % 2 == 0 else -first
         if leg.strengths[b] != 0 and count == 0:
             sign = -math.copysign(1.0, leg.strengths[b])  # the side it was sent to is blocked
+        # Repeated escapes round the same body grow stronger (x2 after two tries, up to x4). Past f = 1 the
+        # stagnation points merge and closed streamlines appear (§6.9), which the first tries avoid; as a last
+        # resort they are accepted, because the winding counter ends any orbit (capping the growth at f < 1
+        # left a slow-turning robot stuck behind a cylinder: tests/test_potential_flow.py).
         leg.strengths[b] = self._auto_strength(b, z, leg.sink, sign) * (1.0 + count // 2)
         leg.winding[b] = 0.0
         leg.escapes[b] += 1
@@ -1286,7 +1293,9 @@ class PotentialFlowPlanner(Planner):
             # no scaling of the wish works (the robot cannot brake or turn enough): ask for the least change of
             # the present velocity that meets the constraints, so the limited acceleration goes into braking
             # along the boundary normals rather than into a turn
-            return _project(previous.copy(), normal, bound, 8)
+            fallback = _project(previous.copy(), normal, bound, 8)
+            speed = math.hypot(fallback[0], fallback[1])
+            return fallback * (cap / speed) if speed > cap else fallback
         low, high = 0.0, 1.0
         for _ in range(12):
             middle = 0.5 * (low + high)
@@ -1294,6 +1303,12 @@ class PotentialFlowPlanner(Planner):
                 low = middle
             else:
                 high = middle
+        if low == 0.0:
+            # Not even a little of the wish is feasible now: the heading points into the boundary. Ask for the
+            # wish's direction at a negligible speed, so that the simulator turns the robot towards it
+            # (it turns only while some speed is asked for) instead of leaving it frozen there for good.
+            speed = math.hypot(v[0], v[1])
+            return v * (1e-9 / speed) if speed > 0 else v
         return v * low
 
     # --------------------------------------------------------------------------------------------------------
@@ -1366,5 +1381,8 @@ class PotentialFlowPlanner(Planner):
             )
         if leg.escape_steps > 0:
             leg.escape_steps -= 1
-        mode = "vortex" if leg.escape_steps > 0 or leg.strengths.any() else "attract"
+        # `vortex` names an escape: a vortex switched on against a stall or a shadow, not the vortices the
+        # scenario fixes from the start (explicit circulations, `vortex: always`), which are part of the field.
+        escaping = leg.escape_steps > 0 or bool((leg.strengths[~leg.fixed] != 0).any())
+        mode = "vortex" if escaping else "attract"
         return Command(velocity, mode)
