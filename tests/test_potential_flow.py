@@ -19,12 +19,9 @@ from conftest import make_scenario
 from pydantic import ValidationError
 
 from apfcli.flow import elements as fe
-from apfcli.planners.potential_flow import (
-    PotentialFlowParams,
-    PotentialFlowPlanner,
-    _moving_disturbance,
-    moving_ellipses,
-)
+from apfcli.flow.moving import moving_ellipses
+from apfcli.flow.panel_field import _moving_disturbance
+from apfcli.planners.potential_flow import PotentialFlowParams, PotentialFlowPlanner
 from apfcli.scenario import PlannerSpec, Scenario, load_scenario
 from apfcli.sim import Run, simulate
 from apfcli.world import World

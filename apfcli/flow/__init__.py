@@ -2,9 +2,11 @@
 
 :mod:`apfcli.flow.elements` holds the paper's elements (sink, circle theorem, doublets, Zhukovsky ellipses,
 corrections, vortices, the weighted superposition of §2.8) as vectorized functions of complex positions;
-:mod:`apfcli.flow.panels` the `panels` obstacle model (source panels, one vortex per body, compensating
-source).  Both return conjugate complex velocities ``c = u - iv`` (ALGORITHMS §0).  Importing this package
-loads numpy only.
+:mod:`apfcli.flow.panels` the panel method (source panels, one vortex per body, compensating source).  Both
+return conjugate complex velocities ``c = u - iv`` (ALGORITHMS §0).  The planner's obstacle models are built
+on them: :mod:`apfcli.flow.panel_field` (`panels`), :mod:`apfcli.flow.ellipse_model` (`ellipses`), with
+:mod:`apfcli.flow.bodies` (the static bodies that carry vortices) and :mod:`apfcli.flow.moving` (moving
+discs as Zhukovsky ellipses).  Importing this package loads numpy only.
 """
 
 from apfcli.flow.elements import Ellipse, FlowObstacles, fit_ellipse, superposed_velocity

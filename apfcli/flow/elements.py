@@ -29,14 +29,19 @@ from numpy.typing import ArrayLike, NDArray
 ComplexArray = NDArray[np.complex128]
 FloatArray = NDArray[np.float64]
 
+#: Magnitudes (speeds, distances, moduli) below this count as zero where a direction or a ratio is taken.
+TINY = 1e-12
+
 __all__ = [
     "Ellipse",
     "FlowObstacles",
+    "TINY",
     "chasing_correction",
     "cylinder_induced_velocity",
     "cylinder_velocity",
     "disc_doublet_velocity",
     "ellipse_distance",
+    "ellipse_doublet_velocity",
     "ellipse_doublet_velocity_zeta",
     "ellipse_induced_velocity",
     "ellipse_parameters",
@@ -45,6 +50,7 @@ __all__ = [
     "ellipse_sink_velocity_zeta",
     "ellipse_velocity",
     "ellipse_vortex_velocity",
+    "exterior_zeta",
     "fit_ellipse",
     "inverse_point",
     "moving_disc_ellipse",
@@ -53,6 +59,7 @@ __all__ = [
     "source_velocity",
     "speed_correction",
     "superposed_velocity",
+    "unit_velocity",
     "vortex_velocity",
     "wrap_angle",
     "zhukovsky",
@@ -73,6 +80,14 @@ def _f(x: ArrayLike) -> FloatArray:
 def wrap_angle(angle: ArrayLike) -> FloatArray:
     """``wrap(a) = mod(a + pi, 2 pi) - pi`` into ``[-pi, pi)`` (ALGORITHMS §0)."""
     return np.mod(_f(angle) + np.pi, 2.0 * np.pi) - np.pi
+
+
+def unit_velocity(c: ArrayLike) -> ComplexArray:
+    """Unit velocity vectors (complex ``u + iv``) of conjugate velocities ``c``; 0 where undefined."""
+    flow = np.conj(_c(c))
+    size = np.abs(flow)
+    good = np.isfinite(size) & (size > TINY)
+    return np.where(good, flow / np.where(good, size, 1.0), 0.0)
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -273,6 +288,29 @@ def moving_disc_ellipse(
     return zhukovsky_parameters(semi_major, semi_minor, np.angle(velocity))
 
 
+def exterior_zeta(
+    zp: ComplexArray, centre: ComplexArray, r: FloatArray, m: ComplexArray, depth_limit: float
+) -> tuple[ComplexArray, NDArray[np.bool_]]:
+    """ζ of points ``zp`` (N, 1) for bodies (M,), and which (point, body) pairs are usable.
+
+    A point slightly inside a body (by less than ``depth_limit``, first-order distance) is evaluated at its
+    mirror image in the ζ-plane circle, ``r^2/conj(ζ)``, just outside: a robot that a discrete step took
+    just inside sees the flow of the nearby exterior, which near the front stagnation point leaves the
+    body (evaluating on the boundary itself would keep only the tangential flow and pin the robot there).
+    Deeper points are marked unusable (the caller drops that body for them): inside a body the images are
+    in the fluid.
+    """
+    zeta = zhukovsky_inverse(zp - centre, m)
+    modulus = np.abs(zeta)
+    inside = modulus < r
+    depth = (r - modulus) * np.abs(zhukovsky_jacobian(zeta, m))
+    shallow = inside & (depth <= depth_limit) & (modulus > TINY)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = np.where(shallow, r * r / np.conj(np.where(shallow, zeta, 1.0)), zeta)
+    usable = ~inside | shallow
+    return zeta, usable
+
+
 def ellipse_sink_velocity_zeta(
     zeta: ArrayLike, zeta_e: ArrayLike, r: ArrayLike, q_e: ArrayLike
 ) -> ComplexArray:
@@ -300,8 +338,25 @@ def ellipse_doublet_velocity_zeta(
     With ``m = 0`` it is the disc doublet of §2.2.
     """
     zeta = _c(zeta)
+    return _doublet_numerator(r, m, velocity) / (zeta * zeta)
+
+
+def ellipse_doublet_velocity(
+    zeta: ArrayLike, r: ArrayLike, m: ArrayLike, velocity: ArrayLike
+) -> ComplexArray:
+    """z-plane conjugate velocity of that doublet, ``D^ell'(ζ)/J(ζ) = (r^2 V - m conj V)/(ζ^2 J)`` (§2.6).
+
+    With ``V`` a uniform stream instead of the body's velocity, ``-D^ell'/J`` is the disturbance of the fixed
+    ellipse in that stream (circle theorem in the ζ-plane).
+    """
+    zeta = _c(zeta)
+    return _doublet_numerator(r, m, velocity) / (zeta * zeta * zhukovsky_jacobian(zeta, m))
+
+
+def _doublet_numerator(r: ArrayLike, m: ArrayLike, velocity: ArrayLike) -> ComplexArray:
+    """``r^2 V - m conj V`` of the ellipse doublet (§2.6 eq 7)."""
     velocity = _c(velocity)
-    return (_f(r) ** 2 * velocity - _c(m) * np.conj(velocity)) / (zeta * zeta)
+    return _f(r) ** 2 * velocity - _c(m) * np.conj(velocity)
 
 
 def ellipse_vortex_velocity(

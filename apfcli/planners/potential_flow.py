@@ -4,93 +4,47 @@ The robot follows the streamlines of a 2-D potential flow: a **sink** at the act
 bodies the flow goes round, **vortices** against stagnation ("local minima"), **doublets** for moving
 obstacles.  Conventions are ALGORITHMS §0 (conjugate velocity ``c = u - iv``, ``Gamma > 0`` clockwise) and
 :mod:`apfcli.flow`.  Every planner plans for the robot centre against obstacles inflated by the robot radius
-plus ``safety_margin`` (§6.1).
+plus ``safety_margin`` (§6.1).  The heading is the flow direction with ``M_W = 1``, so it cannot orbit the
+sink; the speed is ``max_speed * M_W``, ``M_W = 1 - exp(-k1 |z - z_e|^(1+eps))`` (§2.3, §2.9 mode B, §6.5),
+so the robot brakes into each target.  The simulator then applies ``max_accel`` and ``max_turn_rate``.
 
-**Heading and speed** (§2.9 mode B, §6.5): the heading is the flow direction with ``M_W = 1``; the speed is
-``max_speed * M_W``, ``M_W = 1 - exp(-k1 |z - z_e|^(1+eps))`` (§2.3): the robot brakes into each target (its
-sink) and the heading cannot orbit the sink.  The simulator then applies ``max_accel`` and ``max_turn_rate``.
+**Obstacle models** (``obstacle_model``, §6.3).  ``panels`` (:mod:`apfcli.flow.panel_field`): source panels
+on every inflated boundary, walls included, one vortex inside each body, a sink at the target and a
+compensating source at the robot at the start of each leg, one linear system factored once per scenario.
+Every boundary is then a streamline and the field has no interior minima, so every streamline from the
+robot ends at the sink or at a saddle, and the leg departs along the shortest one that reaches the target
+(*shooting*, §6.9).  ``ellipses`` (:mod:`apfcli.flow.ellipse_model`, the paper's own): circles and
+Zhukovsky ellipses round the convex pieces of polygons (bodies that touch merged), superposed with the
+weights λ of §2.8, and a short-range wall barrier (§6.2).  ``panels`` is **the default** because its
+boundaries are exact: cups, rooms and corridors are solved, whereas the weighted superposition leaks into
+bodies that touch, so with ``ellipses`` a room whose door faces away from the goal stays a trap.
 
-**Obstacle models** (``obstacle_model``, §6.3):
-
-* ``panels`` (**the default**, measured below): the free space (the box shrunk by the inflation minus the
-  union of the inflated static obstacles, concave corners rounded by ``corner_radius``; obstacles fused with
-  a wall become part of the outer boundary, §6.9) is bounded by constant-strength source panels
-  (:class:`apfcli.flow.panels.PanelModel`, exact flux collocation) with one point vortex inside each free
-  body, a sink at the target and a compensating source at the robot's position at the start of each leg.
-  The coupled system is LU-factored once at construction; a leg costs one back-substitution
-  (``set_target``), a step one vectorized sum over the panels.  Every inflated boundary, walls included, is
-  a streamline and the field is harmonic, so it has no interior minima: every streamline leaving the robot
-  ends at the sink or at one of finitely many saddles.  The leg's departure direction is chosen by
-  *shooting* (§6.9): ``shooting_directions`` streamlines are integrated from the source at once and the
-  robot leaves along the shortest one that reaches the target (a symmetric start no longer rides the
-  dividing streamline into a stagnation point, and a door facing away is found).  Panels are graded along
-  long straight edges (``panel_length`` at corners and arcs, up to 8x in the middle of walls), and a large
-  scene gets longer panels (``max_panels``), so that set-up stays below a second.
-* ``ellipses`` (the paper's own model): circles stay cylinders (circle theorem, §2.1); a static polygon is
-  split into convex pieces (Hertel-Mehlhorn, :mod:`apfcli.flow.decompose`), each inflated piece gets its
-  minimum-area enclosing ellipse (§2.6, a Zhukovsky ellipse); model ellipses whose real shapes touch once
-  inflated (no passage between them) are merged into one enclosing ellipse (§2.8 limitation: otherwise the
-  flow leaks through the union) unless the merge would swallow the start or a target; ellipses with a real
-  passage between them stay apart, so the passage stays open.  The pieces of one polygon always touch, so
-  in practice a polygon ends up as one ellipse, and stays in pieces only where that ellipse would swallow
-  the start or a target (a cup round the robot): the split is what makes that exception possible.  The bodies are superposed with the weights
-  λ of §2.8 eq 11-12 (the sink counted once).  Walls (§6.2): a short-range barrier removes the flow's
-  component towards a wall within ``wall_range`` of it (the sink alone always points into the box, so only
-  obstacle and vortex terms are ever cut; images of the sink would change nothing at a plain wall and leak
-  where obstacles touch it).  A point just inside a body (a discrete step) sees the flow of its mirror
-  point outside; deeper points leave that body out.
-
-**Moving discs**, both models (§2.2, §2.4, §2.6): a Zhukovsky ellipse with ``B = r_j + robot radius +
-margin`` and ``A = B + u_j T_h`` along the disc's velocity, rebuilt every step from the present state only
-(a point inside the look-ahead ellipse but outside the inflated disc sees the disc as a circle of radius
-B).  In ``ellipses`` it is one more body of the weighted superposition, with the sink's image and the exact
-translating-ellipse doublet of eq 7-8 times the chasing-domain correction ``M_D`` (continuous γ taper).
-In ``panels`` it is the exact flow round an ellipse moving at ``U`` through a uniform stream ``V``, with
-``V`` the panel field at its centre: ``d_V - M_D d_U`` (circle theorem of the stream plus the paper's
-doublet).  ``chasing_domain: false`` drops ``M_D``: the robot is drawn into the obstacle's wake (Fig. 4a).
+**Moving discs** (both models, :mod:`apfcli.flow.moving`; §2.2, §2.4, §2.6): Zhukovsky ellipses elongated
+along their velocity (``look_ahead``), rebuilt every step from the present state, with the doublet of a
+translating ellipse times the chasing-domain correction ``M_D`` (``chasing_domain: false`` draws the robot
+into the obstacle's wake, the paper's Fig. 4a).
 
 **Vortices** (§2.7, §6.4; ``vortex: auto | always | off``; explicit ``circulations`` per obstacle index,
-always on, for the paper's Fig. 3; the field is ``i Gamma/(L (z - z_c))``).  ``auto``: in ``ellipses`` the
-rear-shadow rule of §2.7 (robot within ``shadow_angle`` of a body's rear axis and closer than
-``shadow_range`` half-widths, or the flow stagnating); in ``panels`` a body's circulation (the vortex of
-§6.3) is switched on where stagnation actually occurs (escapes, below) or, on the rare leg whose shooting
-finds no streamline to the target, §6.9's rule (the bodies that block the straight line); shooting breaks
-the symmetric stagnation that §6.9 used circulation for, without bending every streamline.  Automatic
-vortices are latched until the robot has passed the body.  Sign: towards the side with more free space
-(sphere-traced gaps in the real geometry; ties go left, ``Gamma > 0``).  Strength ``f * 2 U a`` (``U`` the
-sink speed at the body, ``a`` its half-width across the line, ``f = circulation_fraction``): below ``2 U a``
-the stagnation points stay on the body and no closed streamline forms.  A merged body takes the mean of its
-members' explicit Γ (the λ-weighted sum of §2.8 gives touching bodies about that effective strength).
+always on, for the paper's Fig. 3, the field ``i Gamma/(L (z - z_c))``; a merged body takes the mean of its
+members' explicit Γ).  ``auto`` switches one on where stagnation threatens or occurs: ``ellipses`` by the
+rear-shadow rule of §2.7, both models on a stagnation escape, ``panels`` also on the bodies that block the
+line when no shot reaches the target (§6.9).  An automatic vortex is latched until the robot has passed the
+body, and dropped once the robot has turned round it ``max_winding`` times (an orbit).  Sign: towards the
+side with more free space (ties go left, ``Gamma > 0``); strength ``f * 2 U a`` (``U`` the sink speed at
+the body, ``a`` its half-width across the line, ``f = circulation_fraction``): below ``2 U a`` the
+stagnation points stay on the body and no closed streamline forms.  Stagnation (a slow flow, an oscillation
+in place or a robot pinned by the guard, over ``stagnation_time``) triggers an escape: ``panels`` first
+relaunches the leg from the robot (new source, new shot), then puts a vortex on the nearest body;
+``ellipses`` puts one there (freer side first, then the other side, then stronger).  Modes: ``attract``, or
+``vortex`` while an automatic vortex or an escape is active.
 
-**Safety at run time** (§2.9 overshoot, §6.9): a guard acts on the desired velocity against the real static
-geometry (every circle, polygon edge and wall): the approach towards each inflated boundary is capped at
-half the remaining gap per step (with ``max_accel``, also at the braking speed), so the robot slides along
-the boundary instead of crossing it; moving discs cap the relative approach speed at the gap over
-``moving_guard_time`` (when a disc pushes the robot against a wall, a fan search finds the velocity that
-slips out sideways); the static constraints always win, and the step is capped at half the true
-clearance, so the swept step keeps half of it: a static collision is impossible by construction, whatever
-the field does.  With turn-rate or acceleration limits the guard checks the velocity the simulator's
-limits will actually produce (the robot's known kinematics) and scales the wish down until that keeps the
-constraints.  Stagnation (flow speed below ``stagnation_ratio`` of the sink's own for half of
-``stagnation_time``, or over that window an oscillation in place or a robot pinned by the guard) triggers
-an escape, mode ``vortex``: ``panels`` first relaunches the leg from the robot (new source, new shot), then
-puts a vortex on the nearest body; ``ellipses`` puts a vortex on the nearest body (freer side first, then
-the other side, then stronger).  A winding counter drops an automatic vortex round which the robot has
-turned more than ``max_winding`` times (an orbit).  Modes: ``attract``, or ``vortex`` while a vortex or an
-escape is active.
+**Safety** (:mod:`apfcli.planners.flow_guard`, §2.9, §6.9): a run-time guard caps the approach to every
+inflated static boundary at half the gap per step and the step at half the clearance, so a static collision
+is impossible whatever the field does (best effort under acceleration or turn-rate limits); moving discs
+cap the relative approach speed.
 
-**Default model, by measurement.**  On the 48 bundled scenarios (each with its own parameters, the model
-switched): ``panels`` reaches 48, median path-length ratio 1.05 (mean 1.07), no collision, never inside an
-inflated obstacle; ``ellipses`` reaches 46, median 1.065 (mean 1.09), no collision: both rooms whose door
-faces away from the goal stay stuck (their touching walls could only merge into one ellipse round the
-robot, so they stay apart, and the weighted superposition leaks into the walls).  On the random scenes of
-``benchmarks/potential_flow_robustness.py`` (seed 0): 200 static scenes, ``panels`` 100 % reached, median
-ratio 1.045, ``ellipses`` 95 %, 1.047; 100 scenes with 3-7 moving discs, ``panels`` 100 %, 1.054,
-``ellipses`` 100 %, 1.044; no collision of either kind.  Set-up (panels) is at most ~0.7 s on the bundled
-scenes (mostly the LU of up to ~2000 panels, plus the first leg's shooting, ~0.1 s); a step is a few
-vectorized operations over the panels (~40 µs at 1000 panels) and the guard.  With acceleration or
-turn-rate limits the guard is best effort (the robot cannot always brake or turn in time): on 60 limited
-random runs no static collision, at worst 1.3 cm into the 0.1 m margin.
+Measurements (success, path quality, set-up and step cost): ``benchmarks/potential_flow_robustness.py`` and
+``benchmarks/step_cost.py``.
 """
 
 from __future__ import annotations
@@ -103,21 +57,15 @@ import numpy as np
 from pydantic import Field
 
 from apfcli.flow import elements as fe
+from apfcli.flow.ellipse_model import EllipseModel
+from apfcli.flow.moving import MovingEllipses, moving_ellipses
+from apfcli.flow.panel_field import PanelField
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
-from apfcli.world import point_segment_distance
+from apfcli.planners.flow_guard import Guard, StaticQuery
 
 if TYPE_CHECKING:  # pragma: no cover
-    from apfcli.flow.panels import PanelModel
     from apfcli.scenario import Scenario
     from apfcli.world import World
-
-_TINY = 1e-12
-_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
-# Panels along long straight edges grow up to this many times `panel_length` (graded_ring).
-_GRADE = 8.0
-# Segments per quarter circle when inflated pieces are drawn for their ellipses (vertices on the arcs are
-# pushed out by 1/cos(pi/(4*_QUAD)), 2 % of the inflation, so the chords lie outside the true rounded shape).
-_QUAD = 4
 
 
 class PotentialFlowParams(PlannerParams):
@@ -253,627 +201,6 @@ class PotentialFlowParams(PlannerParams):
     )
 
 
-def _project(
-    v: np.ndarray, normals: np.ndarray, bounds: np.ndarray, sweeps: int, hard: bool = False
-) -> np.ndarray:
-    """Cyclic projection of ``v`` onto ``{v : n_k . v >= b_k}``, most violated constraint first.
-
-    ``hard``: if the constraints are still violated after ``sweeps`` projections (they conflict, e.g. in a
-    concave corner being pushed into), stop: ``v = 0`` satisfies every constraint with ``b <= 0``, i.e.
-    every boundary the robot is not already inside.
-    """
-    for _ in range(sweeps):
-        excess = bounds - normals @ v
-        k = int(np.argmax(excess))
-        if excess[k] <= 1e-12:
-            return v
-        v = v + excess[k] * normals[k]
-    if hard and np.max(bounds - normals @ v) > 1e-9:
-        return np.zeros(2)
-    return v
-
-
-def _fan_search(
-    desired: np.ndarray,
-    static_n: np.ndarray,
-    static_b: np.ndarray,
-    moving_n: np.ndarray,
-    moving_b: np.ndarray,
-    max_speed: float,
-    directions: int = 48,
-) -> np.ndarray:
-    """Best velocity among a fan of candidates (48 directions x 4 speeds, the desired one, rest): first the
-    static constraints (hard), then the least violation of the moving-disc ones, then the nearest to the
-    desired velocity.  A disc pushing the robot against a wall then makes it slip out sideways instead
-    of stopping (where the cyclic projection, static constraints winning, would stop it)."""
-    angles = 2.0 * np.pi * np.arange(directions) / directions
-    ring = np.column_stack([np.cos(angles), np.sin(angles)])
-    speeds = max_speed * np.array([1.0, 0.6, 0.3, 0.1])
-    candidates = np.concatenate(
-        [(ring[None] * speeds[:, None, None]).reshape(-1, 2), desired[None], np.zeros((1, 2))]
-    )
-    static_ok = np.all(candidates @ static_n.T >= static_b - 1e-9, axis=1)
-    violation = np.maximum(moving_b[None, :] - candidates @ moving_n.T, 0.0).sum(axis=1)
-    distance = np.hypot(*(candidates - desired).T)
-    score = np.where(static_ok, 0.0, 1e6) + 1e3 * np.round(violation, 6) + distance
-    return candidates[int(np.argmin(score))]
-
-
-def _unit(c: np.ndarray) -> np.ndarray:
-    """Unit velocity vectors (complex ``u + iv``) of conjugate velocities ``c``; 0 where undefined."""
-    flow = np.conj(c)
-    size = np.abs(flow)
-    good = np.isfinite(size) & (size > _TINY)
-    return np.where(good, flow / np.where(good, size, 1.0), 0.0)
-
-
-# ------------------------------------------------------------------------------------------------------------
-# static geometry queries shared by the guard, the bodies and the shooting
-# ------------------------------------------------------------------------------------------------------------
-
-
-class StaticQuery:
-    """The real static geometry (circles, polygon edges, walls) as constraint pieces, vectorized.
-
-    One call per step gives every piece's distance and outward unit normal at the robot; the per-obstacle
-    distances (columns: circles then polygons, the world's order) follow by a reduction.
-    """
-
-    def __init__(self, world: World):
-        static = world.static
-        self.centres = static.circle_centers
-        self.radii = static.circle_radii
-        self.edge_start = static.edge_start
-        self.edge_end = static.edge_end
-        self.polygon_first = static.polygon_edges[:, 0] if static.n_polygons else np.empty(0, dtype=int)
-        self.n_circles = static.n_circles
-        self.n_polygons = static.n_polygons
-        self.bounds = world.bounds
-        self.static = static
-
-    def pieces(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Distances (K,), outward normals (K, 2) of every circle, edge and wall, and per-obstacle
-        distances (C + P,) at one point."""
-        gaps, normals = [], []
-        per_obstacle = []
-        if self.n_circles:
-            diff = position - self.centres
-            norm = np.hypot(diff[:, 0], diff[:, 1])
-            gap = norm - self.radii
-            gaps.append(gap)
-            normals.append(diff / np.maximum(norm, _TINY)[:, None])
-            per_obstacle.append(gap)
-        if len(self.edge_start):
-            d, closest = point_segment_distance(position[None], self.edge_start, self.edge_end)
-            diff = position - closest[0]
-            gaps.append(d[0])
-            normals.append(diff / np.maximum(d[0], _TINY)[:, None])
-            per_obstacle.append(np.minimum.reduceat(d[0], self.polygon_first))
-        xmin, ymin, xmax, ymax = self.bounds
-        x, y = position
-        gaps.append(np.array([x - xmin, xmax - x, y - ymin, ymax - y]))
-        normals.append(_WALL_NORMALS)
-        obstacles = np.concatenate(per_obstacle) if per_obstacle else np.empty(0)
-        return np.concatenate(gaps), np.concatenate(normals), obstacles
-
-    def min_distance(self, points: np.ndarray) -> np.ndarray:
-        """Signed distance (N,) from points to the nearest static obstacle or wall."""
-        return self.static.min_distance(points)
-
-
-# ------------------------------------------------------------------------------------------------------------
-# bodies: the static model shapes that can carry a vortex
-# ------------------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class Bodies:
-    """Static bodies of an obstacle model: centre (vortex point), boundary ring, obstacle indices.
-
-    ``columns`` are the bodies' obstacles as columns of :meth:`StaticQuery.pieces`'s per-obstacle
-    distances, so a body's distance is that of its nearest member in the real geometry.
-    """
-
-    centres: np.ndarray  # (B,) complex
-    rings: list[np.ndarray]  # (K, 2) each
-    members: list[list[int]]  # obstacle indices in the file
-    column_of: dict[int, int]  # obstacle index -> per-obstacle distance column
-    axes: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # ellipses: semi-axes and orientation
-    table: np.ndarray = field(init=False)
-
-    def __post_init__(self) -> None:
-        columns = [[self.column_of[i] for i in m if i in self.column_of] for m in self.members]
-        width = max((len(c) for c in columns), default=0)
-        pad = len(self.column_of)  # an extra +inf column
-        self.table = np.full((len(columns), max(width, 1)), pad, dtype=int)
-        for b, c in enumerate(columns):
-            self.table[b, : len(c)] = c
-
-    def __len__(self) -> int:
-        return len(self.rings)
-
-    def distance(self, per_obstacle: np.ndarray) -> np.ndarray:
-        """Distance (B,) of each body's nearest member obstacle, from per-obstacle distances."""
-        if not len(self):
-            return np.empty(0)
-        return np.append(per_obstacle, np.inf)[self.table].min(axis=1)
-
-    def half_width(self, index: int, direction: complex) -> float:
-        """Half the extent of body ``index`` across the unit ``direction``."""
-        ring = self.rings[index]
-        w = (ring[:, 0] + 1j * ring[:, 1]) * np.conj(direction)
-        return 0.5 * float(np.ptp(w.imag))
-
-    def half_widths(self, indices: np.ndarray, directions: np.ndarray) -> np.ndarray:
-        """:meth:`half_width` of several bodies, each across its own unit direction (analytic for
-        ellipses: the support function ``sqrt((A n.u1)^2 + (B n.u2)^2)`` with ``n`` across the direction)."""
-        if self.axes is not None:
-            semi_major, semi_minor, orientation = (a[indices] for a in self.axes)
-            across = 1j * directions * np.exp(-1j * orientation)  # the normal in the ellipse's own frame
-            return np.hypot(semi_major * across.real, semi_minor * across.imag)
-        return np.array(
-            [self.half_width(int(b), complex(d)) for b, d in zip(indices, directions, strict=True)]
-        )
-
-    def extents(self, index: int, origin: complex, direction: complex) -> tuple[float, float, float, float]:
-        """Extent of the body in the frame (along, left) of ``direction`` at ``origin``."""
-        ring = self.rings[index]
-        w = ((ring[:, 0] + 1j * ring[:, 1]) - origin) * np.conj(direction)
-        return float(w.real.min()), float(w.real.max()), float(w.imag.min()), float(w.imag.max())
-
-
-# ------------------------------------------------------------------------------------------------------------
-# moving obstacles (both models)
-# ------------------------------------------------------------------------------------------------------------
-
-
-@dataclass
-class MovingEllipses:
-    """Zhukovsky ellipses of the moving discs at one instant (§2.6), with the circle fallback radius."""
-
-    centre: np.ndarray  # (M,) complex
-    velocity: np.ndarray  # (M,) complex
-    r: np.ndarray  # (M,) ζ-plane radius of the ellipse
-    m: np.ndarray  # (M,) complex
-    b: np.ndarray  # (M,) inflated radius B (the circle inside the ellipse)
-
-    def __len__(self) -> int:
-        return int(self.centre.shape[0])
-
-
-_NO_MOVING = MovingEllipses(
-    *(np.zeros(0, dtype=np.complex128),) * 2, np.zeros(0), np.zeros(0, dtype=np.complex128), np.zeros(0)
-)
-
-
-def moving_ellipses(
-    positions: np.ndarray, velocities: np.ndarray, radii: np.ndarray, inflation: float, horizon: float
-) -> MovingEllipses:
-    """§2.6 / §6.3: ``B = r_j + inflation``, ``A = B + |u_j| T_h`` along the velocity, centred on the disc."""
-    if not len(radii):
-        return _NO_MOVING
-    centre = positions[:, 0] + 1j * positions[:, 1]
-    velocity = velocities[:, 0] + 1j * velocities[:, 1]
-    r, m = fe.moving_disc_ellipse(radii, inflation, velocity, horizon)
-    return MovingEllipses(centre, velocity, np.atleast_1d(r), np.atleast_1d(m), radii + inflation)
-
-
-def _exterior_zeta(
-    zp: np.ndarray, centre: np.ndarray, r: np.ndarray, m: np.ndarray, depth_limit: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """ζ of points ``zp`` (N, 1) for bodies (M,), and which (point, body) pairs are usable.
-
-    A point slightly inside a body (by less than ``depth_limit``, first-order distance) is evaluated at its
-    mirror image in the ζ-plane circle, ``r^2/conj(ζ)``, just outside: a robot that a discrete step took
-    just inside sees the flow of the nearby exterior, which near the front stagnation point leaves the
-    body (evaluating on the boundary itself would keep only the tangential flow and pin the robot there).
-    Deeper points are marked unusable (the caller drops that body for them): inside a body the images are
-    in the fluid.
-    """
-    zeta = fe.zhukovsky_inverse(zp - centre, m)
-    modulus = np.abs(zeta)
-    inside = modulus < r
-    depth = (r - modulus) * np.abs(fe.zhukovsky_jacobian(zeta, m))
-    shallow = inside & (depth <= depth_limit) & (modulus > _TINY)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zeta = np.where(shallow, r * r / np.conj(np.where(shallow, zeta, 1.0)), zeta)
-    usable = ~inside | shallow
-    return zeta, usable
-
-
-def _moving_disturbance(
-    zp: np.ndarray, moving: MovingEllipses, stream: np.ndarray, params: PotentialFlowParams, depth: float
-) -> np.ndarray:
-    """``Σ_j (d_{V_j} - M_D d_{U_j})``: each moving ellipse in the local stream ``V_j`` (velocity vectors, the
-    static field at its centre), translating at ``U_j`` (module docstring, ``panels``), at points (N, 1).
-
-    ``d_X = -(r^2 X - m conj X)/(ζ^2 J)`` is the disturbance of the fixed ellipse in a uniform stream X
-    (circle theorem in the ζ-plane) and ``-d_U`` the exact translating-ellipse doublet of §2.6 eq 7; their
-    sum is the exact flow round an ellipse moving through a uniform stream.  Points inside the elongated
-    ellipse see the inflated disc (a circle of radius B); points inside that are left out.
-    """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zeta_m = fe.zhukovsky_inverse(zp - moving.centre, moving.m)
-        in_ellipse = np.abs(zeta_m) < moving.r
-        r_eff = np.where(in_ellipse, moving.b, moving.r)
-        m_eff = np.where(in_ellipse, 0.0, moving.m)
-        zeta, usable = _exterior_zeta(zp, moving.centre, r_eff, m_eff, depth)
-        denominator = zeta * zeta * fe.zhukovsky_jacobian(zeta, m_eff)
-        still = -(r_eff**2 * stream - m_eff * np.conj(stream)) / denominator
-        doublet = (r_eff**2 * moving.velocity - m_eff * np.conj(moving.velocity)) / denominator
-        if params.chasing_domain:
-            doublet = doublet * fe.chasing_correction(
-                zp, moving.centre, np.angle(moving.velocity), math.radians(params.chasing_taper)
-            )
-        doublet = np.where(moving.velocity != 0, doublet, 0.0)
-        disturbance = np.where(usable, still + doublet, 0.0)
-    return np.sum(disturbance, axis=1)
-
-
-# ------------------------------------------------------------------------------------------------------------
-# the `ellipses` model
-# ------------------------------------------------------------------------------------------------------------
-
-
-class EllipseModel:
-    """The paper's model: static circles/ellipses + moving ellipses, weighted superposition (§2.8 eq 12)."""
-
-    def __init__(self, planner: PotentialFlowPlanner):
-        from shapely.geometry import Point
-        from shapely.geometry import Polygon as ShapelyPolygon
-
-        from apfcli.flow.decompose import MERGE_TOLERANCE, convex_pieces, ellipse_contains, merge_ellipses
-
-        self.planner = planner
-        self.params = planner.params
-        world, inflation = planner.world, planner.inflation
-        static = world.static
-        ellipses: list[fe.Ellipse] = []
-        members: list[list[int]] = []
-        for k in range(static.n_circles):
-            c = static.circle_centers[k]
-            radius = float(static.circle_radii[k]) + inflation
-            ellipses.append(fe.Ellipse(complex(c[0], c[1]), radius, radius, 0.0))
-            members.append([int(static.circle_sources[k])])
-        grow = inflation / math.cos(math.pi / (4 * _QUAD))  # chords of the buffered arcs outside the arcs
-        for k, polygon in enumerate(static.polygons):
-            for piece in convex_pieces(polygon):
-                outline = ShapelyPolygon(piece).buffer(grow, quad_segs=_QUAD)
-                ellipses.append(fe.fit_ellipse(np.asarray(outline.exterior.coords)[:-1], tol=MERGE_TOLERANCE))
-                members.append([int(static.polygon_sources[k])])
-        keep_out = np.vstack([planner.start[None], planner.targets])
-
-        def swallows(candidate: fe.Ellipse) -> bool:
-            return bool(ellipse_contains(candidate, keep_out).any())
-
-        # real shapes that touch once inflated leave no passage: those bodies are merged (§2.8 limitation)
-        shapes = {
-            int(static.circle_sources[k]): Point(*static.circle_centers[k]).buffer(static.circle_radii[k])
-            for k in range(static.n_circles)
-        }
-        shapes.update(
-            {int(static.polygon_sources[k]): ShapelyPolygon(p) for k, p in enumerate(static.polygons)}
-        )
-
-        def touching(first: list[int], second: list[int]) -> bool:
-            return any(
-                a == b or shapes[a].distance(shapes[b]) < 2.0 * inflation for a in first for b in second
-            )
-
-        ellipses, members = merge_ellipses(ellipses, members, refuse=swallows, touching=touching)
-        self.ellipses = ellipses
-        count = len(ellipses)
-        self.centre = np.array([e.centre for e in ellipses], dtype=np.complex128).reshape(count)
-        rm = [e.zhukovsky() for e in ellipses]
-        self.r = np.array([v[0] for v in rm], dtype=float).reshape(count)
-        self.m = np.array([v[1] for v in rm], dtype=np.complex128).reshape(count)
-        rings = [fe.ellipse_polygon(e, 64, circumscribed=False) for e in ellipses]
-        axes = tuple(
-            np.array([getattr(e, name) for e in ellipses], dtype=float).reshape(count)
-            for name in ("semi_major", "semi_minor", "orientation")
-        )
-        self.bodies = Bodies(
-            self.centre.copy(), rings, [sorted(set(m)) for m in members], planner.column_of, axes
-        )
-        self.bounds = world.bounds
-        self.depth_limit = 0.5 * inflation
-
-    def target_mask(self, z_e: complex) -> np.ndarray:
-        """Static bodies usable for a leg to ``z_e``: those that do not contain it (§2.1 requirement)."""
-        if not len(self.centre):
-            return np.zeros(0, dtype=bool)
-        zeta_e = fe.zhukovsky_inverse(z_e - self.centre, self.m)
-        return np.abs(zeta_e) > self.r
-
-    def conjugate_velocity(
-        self,
-        z: np.ndarray,
-        z_e: complex,
-        strengths: np.ndarray,
-        usable_static: np.ndarray,
-        moving: MovingEllipses,
-    ) -> np.ndarray:
-        """``c(z)`` of §2.8 eq 12 with ``M_W = 1`` (the heading field, §6.5), walls' barrier applied.
-
-        ``c = S' + Σ_j λ_j [I_j' + M_D,j D_j' + i G_j/(ζ_j J_j)]`` over the static and moving ellipses, with
-        the ζ-plane forms of :mod:`apfcli.flow.elements` (:func:`~apfcli.flow.elements.superposed_velocity`
-        is the same sum; here points inside a body or a target inside one are handled, see
-        :func:`_exterior_zeta`).
-        """
-        params = self.params
-        q = params.q_e
-        zp = z.reshape(-1, 1)
-        n_static = len(self.centre)
-        centre = np.concatenate([self.centre, moving.centre])
-        r = np.concatenate([self.r, moving.r])
-        m = np.concatenate([self.m, moving.m])
-        velocity = np.concatenate([np.zeros(n_static, dtype=np.complex128), moving.velocity])
-        strength = np.concatenate([strengths, np.zeros(len(moving))])
-        with np.errstate(divide="ignore", invalid="ignore"):
-            delta_e = zp[:, 0] - z_e
-            at_target = delta_e == 0
-            sink = -q / np.where(at_target, 1.0, delta_e)
-            if len(centre) == 0:
-                c = sink
-            else:
-                # Moving ellipses: points inside the elongated ellipse but outside its inflated disc see the disc
-                # as a plain circle of radius B (the ellipse is a look-ahead, not a body).
-                n = zp.shape[0]
-                r_eff = np.broadcast_to(r, (n, len(r))).copy()
-                m_eff = np.broadcast_to(m, (n, len(m))).copy()
-                if len(moving):
-                    zeta_m = fe.zhukovsky_inverse(zp - moving.centre, moving.m)
-                    in_ellipse = np.abs(zeta_m) < moving.r
-                    r_eff[:, n_static:] = np.where(in_ellipse, moving.b, moving.r)
-                    m_eff[:, n_static:] = np.where(in_ellipse, 0.0, moving.m)
-                zeta, usable = _exterior_zeta(zp, centre, r_eff, m_eff, self.depth_limit)
-                zeta_e = fe.zhukovsky_inverse(z_e - centre, m_eff)
-                usable &= np.abs(zeta_e) > r_eff  # a target inside a body breaks its image system
-                usable[:, :n_static] &= usable_static
-                jac = fe.zhukovsky_jacobian(zeta, m_eff)
-                distance = np.where(usable, fe.ellipse_distance(zeta, r_eff, m_eff), np.inf)
-                lam = np.nan_to_num(np.where(usable, fe.obstacle_weights(distance, params.weight_floor), 0.0))
-                terms = fe.ellipse_induced_velocity(zeta, zeta_e, r_eff, m_eff, q)
-                if len(moving):
-                    doublet = (r_eff**2 * velocity - m_eff * np.conj(velocity)) / (zeta * zeta * jac)
-                    if params.chasing_domain:
-                        doublet = doublet * fe.chasing_correction(
-                            zp, centre, np.angle(velocity), math.radians(params.chasing_taper)
-                        )
-                    terms = terms + np.where(velocity != 0, doublet, 0.0)
-                if np.any(strength != 0):
-                    terms = terms + 1j * strength / (zeta * jac)
-                terms = np.where(usable, terms, 0.0)
-                c = sink + np.sum(lam * terms, axis=1)
-            c = np.where(at_target, 0.0, c)
-        return self._wall_barrier(zp[:, 0], c)
-
-    def _wall_barrier(self, z: np.ndarray, c: np.ndarray) -> np.ndarray:
-        """§6.2, short-range barrier: within ``wall_range`` of a wall (inflated), the flow's component into
-        that wall is scaled by ``(gap/range)^2`` (0 at the wall, so the robot slides along it)."""
-        inflation = self.planner.inflation
-        xmin, ymin, xmax, ymax = self.bounds
-        reach = self.params.wall_range
-        u, v = c.real.copy(), -c.imag
-        for gap, sign, axis in (
-            (z.real - (xmin + inflation), -1.0, 0),
-            ((xmax - inflation) - z.real, 1.0, 0),
-            (z.imag - (ymin + inflation), -1.0, 1),
-            ((ymax - inflation) - z.imag, 1.0, 1),
-        ):
-            keep = np.clip(gap / reach, 0.0, 1.0) ** 2
-            component = u if axis == 0 else v
-            scaled = np.where(component * sign > 0, component * keep, component)
-            if axis == 0:
-                u = scaled
-            else:
-                v = scaled
-        return u - 1j * v
-
-
-# ------------------------------------------------------------------------------------------------------------
-# the `panels` model
-# ------------------------------------------------------------------------------------------------------------
-
-
-class PanelField:
-    """The `panels` model of §6.3/§6.9 built once for the scenario; legs set the sink and the source."""
-
-    def __init__(self, planner: PotentialFlowPlanner):
-        from shapely.geometry import Point
-        from shapely.geometry import Polygon as ShapelyPolygon
-
-        from apfcli.flow.panels import Boundary, PanelModel, free_space, graded_ring, round_concave_corners
-
-        self.planner = planner
-        params = planner.params
-        world, inflation = planner.world, planner.inflation
-        static = world.static
-        polygons = [ShapelyPolygon(p) for p in static.polygons]
-        circles = [
-            (float(c[0]), float(c[1]), float(r))
-            for c, r in zip(static.circle_centers, static.circle_radii, strict=True)
-        ]
-        bounds = tuple(float(b) for b in world.bounds)
-        start = complex(*planner.start)
-        h = params.panel_length if params.panel_length is not None else max(0.1, inflation / 3.0)
-        for _attempt in range(6):
-            space = free_space(bounds, polygons, inflation, circles, panel_length=h)
-            keep = [start] + [complex(*t) for t in planner.targets]
-            keep = [p for p in keep if space.covers(Point(p.real, p.imag))]
-            radius = 4.0 * h if params.corner_radius is None else params.corner_radius
-            rounded, self.corner_radius = round_concave_corners(space, radius, keep, panel_length=h)
-            component = self._component(rounded, start)
-            rings = [np.asarray(component.exterior.coords)] + [
-                np.asarray(i.coords) for i in component.interiors
-            ]
-            graded = [graded_ring(ring, h, _GRADE * h) for ring in rings]
-            count = sum(len(g) for g in graded)
-            if count <= params.max_panels:
-                break
-            h *= math.sqrt(count / params.max_panels) * 1.05  # coarser panels for a large scene
-        self.panel_length = h
-        self.space = component
-        boundaries = [Boundary(graded[0], outer=True)] + [Boundary(g) for g in graded[1:]]
-        self.model: PanelModel = PanelModel(boundaries, panel_length=_GRADE * h * 1.0001)
-        # which obstacles each free body (hole) stands for
-        shapes = {int(static.polygon_sources[k]): polygon for k, polygon in enumerate(polygons)}
-        for k, (x, y, radius) in enumerate(circles):
-            shapes[int(static.circle_sources[k])] = Point(x, y).buffer(radius)
-        from shapely import STRtree
-
-        keys = list(shapes)
-        tree = STRtree([shapes[k] for k in keys])
-        members = []
-        for ring in self.model.body_rings:
-            hole = ShapelyPolygon(ring).buffer(1e-6)
-            members.append(sorted(keys[i] for i in tree.query(hole, predicate="intersects")))
-        self.bodies = Bodies(
-            self.model.vortex_points.copy(), list(self.model.body_rings), members, planner.column_of
-        )
-        self.sinks = [self.fluid_point(complex(*t)) for t in planner.targets]
-        self._leg_key: tuple[complex, complex | None] | None = None
-
-    @staticmethod
-    def _component(space, start: complex):
-        from shapely.geometry import Point
-
-        parts = [p for p in getattr(space, "geoms", [space]) if not p.is_empty and p.area > 0]
-        point = Point(start.real, start.imag)
-        return min(parts, key=lambda p: p.distance(point))
-
-    def fluid_point(self, z: complex) -> complex:
-        """``z`` if it lies in the model's fluid, else the nearest fluid point a panel length inside (a
-        target or a start closer to an obstacle than the inflation). A point on (or a hair from) a panel
-        counts as outside: a point source there would be singular."""
-        from shapely.geometry import Point
-        from shapely.ops import nearest_points
-
-        clear = self.space.boundary.distance(Point(z.real, z.imag)) > 1e-3 * self.panel_length
-        if clear and self.model.contains(np.array([z]))[0]:
-            return z
-
-        # Strictly inside: a panel length in, or less where the fluid is thinner than that (a small pocket).
-        for depth in (1.0, 0.1, 0.01):
-            inner = self.space.buffer(-depth * self.panel_length)
-            if not inner.is_empty:
-                _, nearest = nearest_points(Point(z.real, z.imag), inner)
-                return complex(nearest.x, nearest.y)
-        centre = self.space.representative_point()
-        return complex(centre.x, centre.y)
-
-    def set_leg(self, sink: complex, source: complex | None) -> None:
-        """The sink and compensating source of a leg: one back-substitution, only when they change."""
-        key = (sink, source)
-        if key != self._leg_key:
-            self.model.set_target(sink, self.planner.params.q_e, source)
-            self._leg_key = key
-
-    def conjugate_velocity(
-        self, z: np.ndarray, gammas: np.ndarray, moving: MovingEllipses, include_source: bool = True
-    ) -> np.ndarray:
-        """Panel field plus the moving ellipses' disturbances (:func:`_moving_disturbance`)."""
-        flat = z.reshape(-1)
-        if len(moving) and flat.size <= 4:
-            # the disturbance of a disc decays like its size squared over the distance squared: at the robot
-            # (one point) only discs within 8 semi-major axes (+2 m) are worth a panel evaluation at their
-            # centre; field plots (many points) take them all
-            semi_major = moving.r + np.abs(moving.m) / moving.r
-            reach = np.min(np.abs(flat[:, None] - moving.centre[None, :]), axis=0)
-            near = reach < 8.0 * semi_major + 2.0
-            if not near.all():
-                moving = MovingEllipses(
-                    *(a[near] for a in (moving.centre, moving.velocity, moving.r, moving.m, moving.b))
-                )
-        count = len(moving)
-        points = np.concatenate([flat, moving.centre]) if count else flat
-        base = self.model.conjugate_velocity(points, gammas, include_source)
-        c = base[: flat.size]
-        if count:
-            stream = np.conj(base[flat.size :])  # velocity vectors of the static flow at the discs' centres
-            stream = np.where(np.isfinite(stream), stream, 0.0)
-            c = c + _moving_disturbance(
-                flat[:, None], moving, stream, self.planner.params, 0.5 * self.planner.inflation
-            )
-        return c.reshape(z.shape)
-
-    def shoot(self, source: complex, sink: complex, gammas: np.ndarray, tolerance: float) -> complex | None:
-        """§6.9 "shooting": the departure direction from the compensating source whose streamline reaches
-        the sink soonest, or None when none does.
-
-        Every streamline leaving the source ends at the sink or at a saddle, so the direction chosen at the
-        source picks the streamline.  ``shooting_directions`` streamlines of the static field (moving discs
-        are transient) are integrated at once (midpoint rule, steps of half the inflated clearance between
-        0.1 and 1 m for the usual robot, so the cost is a few dozen vectorized evaluations); a streamline fails when it turns
-        back on itself (a saddle, where the robot would oscillate), crosses a boundary or grows longer than
-        the best so far.  Among the successes, those whose two neighbours also succeed are preferred, so
-        that the robot is not sent along a streamline next to a dividing one.
-        """
-        planner = self.planner
-        count = planner.params.shooting_directions
-        if count <= 0:
-            return None
-        angles = 2.0 * np.pi * np.arange(count) / count
-        radius = max(self.panel_length, 0.05)
-        departure = np.exp(1j * angles)
-        z = source + radius * departure
-        inflation = planner.inflation
-
-        def gap(points: np.ndarray) -> np.ndarray:
-            return planner.query.min_distance(np.column_stack([points.real, points.imag])) - inflation
-
-        h_min, h_max = max(0.1, inflation / 3.0), max(1.0, 4.0 * inflation)
-
-        alive = gap(z) > -1e-9
-        length = np.full(count, radius)
-        result = np.full(count, np.inf)
-        previous = departure.copy()
-        xmin, ymin, xmax, ymax = planner.world.bounds
-        limit = 3.0 * (xmax - xmin + ymax - ymin)
-        best = np.inf
-        model = self.model
-        for _ in range(800):
-            index = np.flatnonzero(alive)
-            if not len(index):
-                break
-            zi = z[index]
-            clearance = gap(zi)
-            to_sink = np.abs(zi - sink)
-            h = np.clip(0.5 * clearance, h_min, h_max)
-            h = np.minimum(h, np.maximum(0.5 * to_sink, 0.02))
-            d1 = _unit(model.conjugate_velocity(zi, gammas))
-            d2 = _unit(model.conjugate_velocity(zi + 0.5 * h * d1, gammas))
-            step = h * d2
-            new = zi + step
-            length[index] += h
-            # success: the step passes within the tolerance of the sink
-            along = np.clip(
-                np.real((sink - zi) * np.conj(step)) / np.maximum(np.abs(step) ** 2, _TINY), 0.0, 1.0
-            )
-            reached = np.abs(zi + along * step - sink) <= tolerance
-            turned = np.real(d2 * np.conj(previous[index])) < -0.2
-            failed = (
-                ~np.isfinite(new)
-                | (np.abs(d2) < 0.5)
-                | turned
-                | (gap(new) < -0.02)
-                | (length[index] > min(limit, best))
-            )
-            result[index[reached]] = length[index[reached]]
-            if reached.any():
-                best = min(best, float(result.min()))
-            alive[index[reached | failed]] = False
-            z[index] = new
-            previous[index] = d2
-        ok = np.isfinite(result)
-        if not ok.any():
-            return None
-        safe = ok & np.roll(ok, 1) & np.roll(ok, -1)
-        pool = safe if safe.any() else ok
-        choice = int(np.argmin(np.where(pool, result, np.inf)))
-        return complex(departure[choice])
-
-
 # ------------------------------------------------------------------------------------------------------------
 # leg state
 # ------------------------------------------------------------------------------------------------------------
@@ -896,7 +223,7 @@ class Leg:
     usable: np.ndarray  # (B,) bodies usable for this target (ellipses: not containing it)
     departure: complex | None = None  # unit direction of the leg's first steps (panels' shooting)
     departure_radius: float = 0.0  # the departure direction holds until the robot is this far from the source
-    history: list = field(default_factory=list)  # (position, commanded travel) over the progress window
+    history: list = field(default_factory=list)  # (position, commanded, allowed travel) over the window
     slow_steps: int = 0
     relaunches: int = 0
     escape_steps: int = 0  # steps left in the escape mode after a relaunch
@@ -927,6 +254,16 @@ class PotentialFlowPlanner(Planner):
         self.column_of = {int(s): k for k, s in enumerate(static.circle_sources)}
         self.column_of.update({int(s): static.n_circles + k for k, s in enumerate(static.polygon_sources)})
         self._radii = world.moving.radii
+        self._guard = Guard(
+            dt=self.dt,
+            inflation=self.inflation,
+            robot_radius=self.robot_radius,
+            max_speed=self.max_speed,
+            max_accel=self.max_accel,
+            max_turn=self.max_turn,
+            moving_radii=self._radii,
+            moving_guard_time=params.moving_guard_time,
+        )
         if params.obstacle_model == "panels":
             self.panels: PanelField | None = PanelField(self)
             self.ellipses: EllipseModel | None = None
@@ -987,8 +324,6 @@ class PotentialFlowPlanner(Planner):
     # --------------------------------------------------------------------------------------------------------
 
     def _moving(self, positions: np.ndarray, velocities: np.ndarray) -> MovingEllipses:
-        if not len(self._radii):
-            return _NO_MOVING
         return moving_ellipses(
             np.asarray(positions, dtype=float).reshape(-1, 2),
             np.asarray(velocities, dtype=float).reshape(-1, 2),
@@ -1078,7 +413,7 @@ class PotentialFlowPlanner(Planner):
         if self.leg is not None and self.panels is not None:
             self.panels.set_leg(self.leg.sink, self.leg.source)  # restore the running leg's solution
         speed = self.max_speed * fe.speed_correction(z, leg.target, self.params.k1, self.params.eps)
-        velocity = _unit(c) * speed
+        velocity = fe.unit_velocity(c) * speed
         return np.column_stack([velocity.real, velocity.imag])
 
     # --------------------------------------------------------------------------------------------------------
@@ -1089,8 +424,8 @@ class PotentialFlowPlanner(Planner):
         """``f * 2 U a`` with the sign towards the freer side (module docstring)."""
         centre = self.bodies.centres[body]
         travel = sink - z
-        direction = travel / abs(travel) if abs(travel) > _TINY else 1.0 + 0j
-        speed = self.params.q_e / max(abs(centre - sink), _TINY)
+        direction = travel / abs(travel) if abs(travel) > fe.TINY else 1.0 + 0j
+        speed = self.params.q_e / max(abs(centre - sink), fe.TINY)
         magnitude = self.params.circulation_fraction * 2.0 * speed * self.bodies.half_width(body, direction)
         if sign is None:
             sign = self._freer_side(body, z, direction)
@@ -1151,7 +486,7 @@ class PotentialFlowPlanner(Planner):
         leg.banned |= orbit
         leg.strengths[on & ~leg.fixed & passed] = 0.0  # released once the robot has passed the body
         if rear_rule:
-            direction = axis / np.maximum(np.abs(axis), _TINY)
+            direction = axis / np.maximum(np.abs(axis), fe.TINY)
             shadow = np.abs(fe.wrap_angle(bearing - np.angle(direction))) < math.radians(
                 self.params.shadow_angle
             )
@@ -1181,7 +516,7 @@ class PotentialFlowPlanner(Planner):
             return False
         b = int(candidates[np.argmin(distances[candidates])])
         travel = leg.sink - z
-        direction = travel / abs(travel) if abs(travel) > _TINY else 1.0 + 0j
+        direction = travel / abs(travel) if abs(travel) > fe.TINY else 1.0 + 0j
         first = self._freer_side(b, z, direction)
         count = int(leg.escapes[b])
         sign = first if count % 2 == 0 else -first
@@ -1202,121 +537,13 @@ class PotentialFlowPlanner(Planner):
         return True
 
     # --------------------------------------------------------------------------------------------------------
-    # the guard
-    # --------------------------------------------------------------------------------------------------------
-
-    def _guard(
-        self,
-        position: np.ndarray,
-        velocity: np.ndarray,
-        pieces: tuple[np.ndarray, np.ndarray],
-        moving_positions: np.ndarray,
-        moving_velocities: np.ndarray,
-        state: tuple[np.ndarray, float] | None = None,
-    ) -> np.ndarray:
-        """Slide along inflated boundaries and cap the step at half the clearance (§2.9, §6.9).
-
-        Constraints ``n_k . v >= b_k`` (``n_k`` the unit normal from the nearest point of obstacle piece
-        ``k`` to the robot): for every static circle, polygon edge and wall, the approach speed is at most
-        half the remaining gap to its inflated boundary per step, ``b = -gap/(2 dt)``; for every moving disc
-        the *relative* approach speed is at most the gap over ``moving_guard_time``, ``b = n.U - gap/τ``
-        (earlier, because a disc can close in faster than one step reveals).  They are enforced by cyclic
-        projection onto the most violated one, moving discs first and the static ones last and hard (the
-        static constraints win a conflict), then the step is capped at half the static clearance, which
-        alone makes a static collision impossible (the swept step keeps at least half of the clearance).  ``state`` (the robot's velocity and
-        heading) lets the check account for turn-rate and acceleration limits (:meth:`_within_kinematics`).
-        """
-        distance, normal = pieces
-        clearance = float(distance.min()) - self.robot_radius
-        dt = self.dt
-        gap = distance - self.inflation
-        bound = -gap / (2.0 * dt)
-        if self.max_accel is not None:
-            # approach no faster than the robot can still stop before the boundary, one step of latency
-            # included: v dt + v^2/(2a) <= gap
-            a = self.max_accel
-            braking = a * (np.sqrt(dt * dt + 2.0 * np.maximum(gap, 0.0) / a) - dt)
-            bound = np.maximum(bound, -braking)
-        v = velocity
-        if len(moving_positions):
-            diff = position - moving_positions
-            norm = np.hypot(diff[:, 0], diff[:, 1])
-            n_moving = diff / np.maximum(norm, _TINY)[:, None]
-            gap_moving = norm - self._radii - self.inflation
-            horizon = max(self.params.moving_guard_time, 2.0 * dt)
-            b_moving = np.einsum("ij,ij->i", n_moving, moving_velocities) - gap_moving / horizon
-            all_n, all_b = np.concatenate([n_moving, normal]), np.concatenate([b_moving, bound])
-            projected = _project(v, all_n, all_b, 12)
-            if np.max(all_b - all_n @ projected) > 1e-9 or math.hypot(*projected) > self.max_speed:
-                # the projection fails (a disc pushing the robot against a wall) or asks for more than the
-                # robot can do: search the feasible velocities instead
-                projected = _fan_search(v, normal, bound, n_moving, b_moving, self.max_speed)
-            v = projected
-        v = _project(v, normal, bound, 8, hard=True)
-        cap = max(clearance, 0.0) / (2.0 * dt)
-        if self.max_accel is not None:
-            cap = min(cap, math.sqrt(self.max_accel * max(clearance, 0.0)))
-        speed = math.hypot(v[0], v[1])
-        if speed > cap:
-            v = v * (cap / speed)
-        if state is not None and (self.max_turn is not None or self.max_accel is not None):
-            v = self._within_kinematics(v, state, normal, bound, cap)
-        return v
-
-    def _within_kinematics(
-        self,
-        v: np.ndarray,
-        state: tuple[np.ndarray, float],
-        normal: np.ndarray,
-        bound: np.ndarray,
-        cap: float,
-    ) -> np.ndarray:
-        """With a turn-rate or acceleration limit the robot does not take the desired velocity but what
-        the simulator's limits make of it (``apfcli.sim.apply_limits``, the robot's known kinematics); the
-        desired velocity is scaled down (bisection) until that velocity also keeps the static constraints
-        and the clearance cap.  Best effort with an acceleration limit (a robot cannot stop at once; the
-        ``sqrt(a c)`` cap above keeps it able to brake in time)."""
-        from apfcli.sim import apply_limits
-
-        previous, heading = state
-        dt = self.dt
-
-        def feasible(scale: float) -> bool:
-            actual, _ = apply_limits(
-                v * scale, previous, heading, dt, self.max_speed, self.max_accel, self.max_turn
-            )
-            return bool(np.all(normal @ actual >= bound - 1e-9)) and math.hypot(*actual) <= cap + 1e-12
-
-        if feasible(1.0):
-            return v
-        if not feasible(0.0):
-            # no scaling of the wish works (the robot cannot brake or turn enough): ask for the least change of
-            # the present velocity that meets the constraints, so the limited acceleration goes into braking
-            # along the boundary normals rather than into a turn
-            fallback = _project(previous.copy(), normal, bound, 8)
-            speed = math.hypot(fallback[0], fallback[1])
-            return fallback * (cap / speed) if speed > cap else fallback
-        low, high = 0.0, 1.0
-        for _ in range(12):
-            middle = 0.5 * (low + high)
-            if feasible(middle):
-                low = middle
-            else:
-                high = middle
-        if low == 0.0:
-            # Not even a little of the wish is feasible now: the heading points into the boundary. Ask for the
-            # wish's direction at a negligible speed, so that the simulator turns the robot towards it
-            # (it turns only while some speed is asked for) instead of leaving it frozen there for good.
-            speed = math.hypot(v[0], v[1])
-            return v * (1e-9 / speed) if speed > 0 else v
-        return v * low
-
-    # --------------------------------------------------------------------------------------------------------
     # one step
     # --------------------------------------------------------------------------------------------------------
 
     def _desired(self, leg: Leg, z: complex, moving: MovingEllipses) -> tuple[np.ndarray, float]:
         """The field's desired velocity at the robot and the flow-speed ratio to the sink's own speed."""
+        # M_W of fe.speed_correction in scalar math (one point): numpy's complex abs and expm1 round
+        # differently from Python's in the last bit for some inputs, so calling it would change recorded runs
         target_distance = abs(z - leg.target)
         speed = self.max_speed * -math.expm1(-self.params.k1 * target_distance ** (1.0 + self.params.eps))
         if leg.departure is not None and abs(z - leg.source) < leg.departure_radius:
@@ -1329,7 +556,7 @@ class PotentialFlowPlanner(Planner):
             flow = c.conjugate()
             size = abs(flow)
             ratio = size * abs(z - leg.sink) / self.params.q_e if math.isfinite(size) else 0.0
-            direction = flow / size if math.isfinite(size) and size > _TINY else 0j
+            direction = flow / size if math.isfinite(size) and size > fe.TINY else 0j
         return np.array([direction.real * speed, direction.imag * speed]), ratio
 
     def command(self, obs: Observation) -> Command:

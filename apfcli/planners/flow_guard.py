@@ -1,0 +1,244 @@
+"""The run-time guard of the `potential-flow` planner (ALGORITHMS §2.9 overshoot, §6.9).
+
+The guard acts on the field's desired velocity against the real static geometry (every circle, polygon edge
+and wall, :class:`StaticQuery`) and the moving discs, whatever the field does: the approach towards each
+inflated boundary is capped at half the remaining gap per step (with ``max_accel``, also at the braking
+speed), so the robot slides along the boundary instead of crossing it; moving discs cap the relative
+approach speed at the gap over ``moving_guard_time`` (when a disc pushes the robot against a wall, a fan
+search finds the velocity that slips out sideways); the static constraints always win, and the step is
+capped at half the true clearance, so the swept step keeps half of it: a static collision is impossible by
+construction.  With turn-rate or acceleration limits the guard checks the velocity the simulator's limits
+will actually produce (the robot's known kinematics) and scales the wish down until that keeps the
+constraints; there it is best effort (the robot cannot always brake or turn in time).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from apfcli.flow.elements import TINY
+from apfcli.world import point_segment_distance
+
+if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.world import World
+
+_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
+
+
+class StaticQuery:
+    """The real static geometry (circles, polygon edges, walls) as constraint pieces, vectorized.
+
+    One call per step gives every piece's distance and outward unit normal at the robot; the per-obstacle
+    distances (columns: circles then polygons, the world's order) follow by a reduction.
+    """
+
+    def __init__(self, world: World):
+        static = world.static
+        self.centres = static.circle_centers
+        self.radii = static.circle_radii
+        self.edge_start = static.edge_start
+        self.edge_end = static.edge_end
+        self.polygon_first = static.polygon_edges[:, 0] if static.n_polygons else np.empty(0, dtype=int)
+        self.n_circles = static.n_circles
+        self.n_polygons = static.n_polygons
+        self.bounds = world.bounds
+
+    def pieces(self, position: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Distances (K,), outward normals (K, 2) of every circle, edge and wall, and per-obstacle
+        distances (C + P,) at one point."""
+        gaps, normals = [], []
+        per_obstacle = []
+        if self.n_circles:
+            diff = position - self.centres
+            norm = np.hypot(diff[:, 0], diff[:, 1])
+            gap = norm - self.radii
+            gaps.append(gap)
+            normals.append(diff / np.maximum(norm, TINY)[:, None])
+            per_obstacle.append(gap)
+        if len(self.edge_start):
+            d, closest = point_segment_distance(position[None], self.edge_start, self.edge_end)
+            diff = position - closest[0]
+            gaps.append(d[0])
+            normals.append(diff / np.maximum(d[0], TINY)[:, None])
+            per_obstacle.append(np.minimum.reduceat(d[0], self.polygon_first))
+        xmin, ymin, xmax, ymax = self.bounds
+        x, y = position
+        gaps.append(np.array([x - xmin, xmax - x, y - ymin, ymax - y]))
+        normals.append(_WALL_NORMALS)
+        obstacles = np.concatenate(per_obstacle) if per_obstacle else np.empty(0)
+        return np.concatenate(gaps), np.concatenate(normals), obstacles
+
+
+def _project(
+    v: np.ndarray, normals: np.ndarray, bounds: np.ndarray, sweeps: int, hard: bool = False
+) -> np.ndarray:
+    """Cyclic projection of ``v`` onto ``{v : n_k . v >= b_k}``, most violated constraint first.
+
+    ``hard``: if the constraints are still violated after ``sweeps`` projections (they conflict, e.g. in a
+    concave corner being pushed into), stop: ``v = 0`` satisfies every constraint with ``b <= 0``, i.e.
+    every boundary the robot is not already inside.
+    """
+    for _ in range(sweeps):
+        excess = bounds - normals @ v
+        k = int(np.argmax(excess))
+        if excess[k] <= 1e-12:
+            return v
+        v = v + excess[k] * normals[k]
+    if hard and np.max(bounds - normals @ v) > 1e-9:
+        return np.zeros(2)
+    return v
+
+
+def _fan_search(
+    desired: np.ndarray,
+    static_n: np.ndarray,
+    static_b: np.ndarray,
+    moving_n: np.ndarray,
+    moving_b: np.ndarray,
+    max_speed: float,
+    directions: int = 48,
+) -> np.ndarray:
+    """Best velocity among a fan of candidates (48 directions x 4 speeds, the desired one, rest): first the
+    static constraints (hard), then the least violation of the moving-disc ones, then the nearest to the
+    desired velocity.  A disc pushing the robot against a wall then makes it slip out sideways instead
+    of stopping (where the cyclic projection, static constraints winning, would stop it)."""
+    angles = 2.0 * np.pi * np.arange(directions) / directions
+    ring = np.column_stack([np.cos(angles), np.sin(angles)])
+    speeds = max_speed * np.array([1.0, 0.6, 0.3, 0.1])
+    candidates = np.concatenate(
+        [(ring[None] * speeds[:, None, None]).reshape(-1, 2), desired[None], np.zeros((1, 2))]
+    )
+    static_ok = np.all(candidates @ static_n.T >= static_b - 1e-9, axis=1)
+    violation = np.maximum(moving_b[None, :] - candidates @ moving_n.T, 0.0).sum(axis=1)
+    distance = np.hypot(*(candidates - desired).T)
+    score = np.where(static_ok, 0.0, 1e6) + 1e3 * np.round(violation, 6) + distance
+    return candidates[int(np.argmin(score))]
+
+
+@dataclass(frozen=True, eq=False)
+class Guard:
+    """The guard of one robot (module docstring): its time step, inflation and kinematic limits.
+
+    Called once per step with the desired velocity and the static constraint pieces of
+    :meth:`StaticQuery.pieces`; returns the velocity to command.
+    """
+
+    dt: float
+    inflation: float
+    robot_radius: float
+    max_speed: float
+    max_accel: float | None
+    max_turn: float | None  # rad/s
+    moving_radii: np.ndarray  # (M,) radii of the moving discs
+    moving_guard_time: float
+
+    def __call__(
+        self,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        pieces: tuple[np.ndarray, np.ndarray],
+        moving_positions: np.ndarray,
+        moving_velocities: np.ndarray,
+        state: tuple[np.ndarray, float] | None = None,
+    ) -> np.ndarray:
+        """Slide along inflated boundaries and cap the step at half the clearance (§2.9, §6.9).
+
+        Constraints ``n_k . v >= b_k`` (``n_k`` the unit normal from the nearest point of obstacle piece
+        ``k`` to the robot): for every static circle, polygon edge and wall, the approach speed is at most
+        half the remaining gap to its inflated boundary per step, ``b = -gap/(2 dt)``; for every moving disc
+        the *relative* approach speed is at most the gap over ``moving_guard_time``, ``b = n.U - gap/τ``
+        (earlier, because a disc can close in faster than one step reveals).  They are enforced by cyclic
+        projection onto the most violated one, moving discs first and the static ones last and hard (the
+        static constraints win a conflict), then the step is capped at half the static clearance, which
+        alone makes a static collision impossible (the swept step keeps at least half of the clearance).
+        ``state`` (the robot's velocity and heading) lets the check account for turn-rate and acceleration
+        limits (:meth:`_within_kinematics`).
+        """
+        distance, normal = pieces
+        clearance = float(distance.min()) - self.robot_radius
+        dt = self.dt
+        gap = distance - self.inflation
+        bound = -gap / (2.0 * dt)
+        if self.max_accel is not None:
+            # approach no faster than the robot can still stop before the boundary, one step of latency
+            # included: v dt + v^2/(2a) <= gap
+            a = self.max_accel
+            braking = a * (np.sqrt(dt * dt + 2.0 * np.maximum(gap, 0.0) / a) - dt)
+            bound = np.maximum(bound, -braking)
+        v = velocity
+        if len(moving_positions):
+            diff = position - moving_positions
+            norm = np.hypot(diff[:, 0], diff[:, 1])
+            n_moving = diff / np.maximum(norm, TINY)[:, None]
+            gap_moving = norm - self.moving_radii - self.inflation
+            horizon = max(self.moving_guard_time, 2.0 * dt)
+            b_moving = np.einsum("ij,ij->i", n_moving, moving_velocities) - gap_moving / horizon
+            all_n, all_b = np.concatenate([n_moving, normal]), np.concatenate([b_moving, bound])
+            projected = _project(v, all_n, all_b, 12)
+            if np.max(all_b - all_n @ projected) > 1e-9 or math.hypot(*projected) > self.max_speed:
+                # the projection fails (a disc pushing the robot against a wall) or asks for more than the
+                # robot can do: search the feasible velocities instead
+                projected = _fan_search(v, normal, bound, n_moving, b_moving, self.max_speed)
+            v = projected
+        v = _project(v, normal, bound, 8, hard=True)
+        cap = max(clearance, 0.0) / (2.0 * dt)
+        if self.max_accel is not None:
+            cap = min(cap, math.sqrt(self.max_accel * max(clearance, 0.0)))
+        speed = math.hypot(v[0], v[1])
+        if speed > cap:
+            v = v * (cap / speed)
+        if state is not None and (self.max_turn is not None or self.max_accel is not None):
+            v = self._within_kinematics(v, state, normal, bound, cap)
+        return v
+
+    def _within_kinematics(
+        self,
+        v: np.ndarray,
+        state: tuple[np.ndarray, float],
+        normal: np.ndarray,
+        bound: np.ndarray,
+        cap: float,
+    ) -> np.ndarray:
+        """With a turn-rate or acceleration limit the robot does not take the desired velocity but what
+        the simulator's limits make of it (``apfcli.sim.apply_limits``, the robot's known kinematics); the
+        desired velocity is scaled down (bisection) until that velocity also keeps the static constraints
+        and the clearance cap.  Best effort with an acceleration limit (a robot cannot stop at once; the
+        ``sqrt(a c)`` cap above keeps it able to brake in time)."""
+        from apfcli.sim import apply_limits
+
+        previous, heading = state
+        dt = self.dt
+
+        def feasible(scale: float) -> bool:
+            actual, _ = apply_limits(
+                v * scale, previous, heading, dt, self.max_speed, self.max_accel, self.max_turn
+            )
+            return bool(np.all(normal @ actual >= bound - 1e-9)) and math.hypot(*actual) <= cap + 1e-12
+
+        if feasible(1.0):
+            return v
+        if not feasible(0.0):
+            # no scaling of the wish works (the robot cannot brake or turn enough): ask for the least change
+            # of the present velocity that meets the constraints, so the limited acceleration goes into
+            # braking along the boundary normals rather than into a turn
+            fallback = _project(previous.copy(), normal, bound, 8)
+            speed = math.hypot(fallback[0], fallback[1])
+            return fallback * (cap / speed) if speed > cap else fallback
+        low, high = 0.0, 1.0
+        for _ in range(12):
+            middle = 0.5 * (low + high)
+            if feasible(middle):
+                low = middle
+            else:
+                high = middle
+        if low == 0.0:
+            # Not even a little of the wish is feasible now: the heading points into the boundary. Ask for the
+            # wish's direction at a negligible speed, so that the simulator turns the robot towards it
+            # (it turns only while some speed is asked for) instead of leaving it frozen there for good.
+            speed = math.hypot(v[0], v[1])
+            return v * (1e-9 / speed) if speed > 0 else v
+        return v * low
