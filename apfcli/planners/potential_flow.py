@@ -72,10 +72,10 @@ class PotentialFlowParams(PlannerParams):
     obstacle_model: Literal["panels", "ellipses"] = Field(
         "panels",
         description="How static obstacles enter the flow (ALGORITHMS 6.3). `panels`: source panels on every "
-        "inflated boundary, one LU per geometry, exact streamlines, no interior minima (default, measured: "
-        "every bundled scenario and all 300 random ones of the robustness benchmark reached). `ellipses`: the "
-        "paper's circles and Zhukovsky ellipses (convex pieces of polygons), weighted superposition (2.8); "
-        "stuck in rooms whose door faces away, 95 % of the random static scenes.",
+        "inflated boundary, one LU per geometry, exact streamlines, no interior minima (the default: it "
+        "measures best, see benchmarks/potential_flow_robustness.py). `ellipses`: the paper's circles and "
+        "Zhukovsky ellipses (convex pieces of polygons), weighted superposition (2.8); it can stall in rooms "
+        "whose door faces away from the goal.",
     )
     q_e: float = Field(1.0, gt=0, description="Sink strength Q_e at the active target (paper: Q_e = 1).")
     k1: float = Field(
@@ -157,7 +157,7 @@ class PotentialFlowParams(PlannerParams):
         2000,
         ge=100,
         description="`panels`: upper bound on the panel count; a larger scene gets proportionally longer "
-        "panels (set-up time grows like the cube of the count: ~0.4 s at 2000).",
+        "panels (the LU's set-up time grows like the cube of the count).",
     )
     corner_radius: float | None = Field(
         None,
