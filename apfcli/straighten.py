@@ -15,7 +15,7 @@ Long segments are then cut into pieces no longer than ``max_segment_length`` for
 "cutting the long route into short ones"), which adds points on the straight segments, not folds.
 
 Every clearance test is vectorized over the candidate segments and the obstacles at once (exact
-segment-segment and segment-point distances, the same primitives as ``apfcli.world``), in chunks that
+segment-segment and segment-point distances, the kernels of :mod:`apfcli.engine.geometry`), in chunks that
 bound the memory.
 """
 
@@ -26,14 +26,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from apfcli.world import StaticGeometry
+from apfcli.engine.geometry import segments_edges_parts, segments_points_distance
+from apfcli.engine.world import StaticGeometry
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.scenario import Scenario
     from apfcli.sim import Run
 
 STRAIGHTENED_FILE = "trajectory_straightened.csv"
-_EPS = 1e-12
 _CHUNK_ELEMENTS = 2_000_000  # segments x obstacle elements per vectorized block
 _DUPLICATE = 1e-9  # consecutive input points closer than this (m) are one point (the robot stood still)
 
@@ -47,38 +47,6 @@ class StraightenedPath:
     fold_indices: np.ndarray  # (F,) index of each fold point in the input path
     length: float
     input_length: float
-
-
-def _segment_edge_distances(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (M, E) between segments p0-p1 (M, 2) and segments a-b (E, 2); 0 where they cross.
-
-    Two segments that do not cross are closest at an end point of one of them (as in
-    ``apfcli.world.segment_segment_distance``, here for many robot segments at once).
-    """
-
-    def point_to_segments(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
-        # points (M, E, 2) or broadcastable; start/end (M or 1, E or 1, 2)
-        direction = end - start
-        length2 = np.maximum(np.einsum("...j,...j->...", direction, direction), _EPS)
-        rel = points - start
-        s = np.clip(np.einsum("...j,...j->...", rel, direction) / length2, 0.0, 1.0)
-        gap = rel - s[..., None] * direction
-        return np.sqrt(np.einsum("...j,...j->...", gap, gap))
-
-    P0, P1 = p0[:, None, :], p1[:, None, :]
-    A, B = a[None, :, :], b[None, :, :]
-    ends = np.minimum(point_to_segments(P0, A, B), point_to_segments(P1, A, B))
-    edge_ends = np.minimum(point_to_segments(A, P0, P1), point_to_segments(B, P0, P1))
-
-    def cross(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
-
-    edge = B - A
-    robot = P1 - P0
-    crossing = (cross(edge, P0 - A) * cross(edge, P1 - A) < 0) & (
-        cross(robot, A - P0) * cross(robot, B - P0) < 0
-    )
-    return np.where(crossing, 0.0, np.minimum(ends, edge_ends))
 
 
 def segments_clearance(p0: np.ndarray, p1: np.ndarray, static: StaticGeometry) -> np.ndarray:
@@ -105,15 +73,10 @@ def segments_clearance(p0: np.ndarray, p1: np.ndarray, static: StaticGeometry) -
         rows = slice(first, first + chunk)
         a, b = p0[rows], p1[rows]
         if static.n_circles:
-            direction = b - a
-            length2 = np.maximum(np.einsum("ij,ij->i", direction, direction), _EPS)
-            rel = static.circle_centers[None] - a[:, None]  # (m, C, 2)
-            s = np.clip(np.einsum("mcj,mj->mc", rel, direction) / length2[:, None], 0.0, 1.0)
-            gap = rel - s[..., None] * direction[:, None]
-            circles = np.sqrt(np.einsum("mcj,mcj->mc", gap, gap)) - static.circle_radii
+            circles = segments_points_distance(a, b, static.circle_centers) - static.circle_radii
             best[rows] = np.minimum(best[rows], circles.min(axis=1))
         if len(static.edge_start):
-            edges = _segment_edge_distances(a, b, static.edge_start, static.edge_end)
+            edges, _ = segments_edges_parts(a, b, static.edge_start, static.edge_end)
             best[rows] = np.minimum(best[rows], edges.min(axis=1))
     return best
 

@@ -6,25 +6,35 @@ a validated Scenario and its own validated Params) and never draws (plots call `
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+from apfcli.engine.geometry import wrap_angle
+
 if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.engine.world import World
     from apfcli.scenario import Scenario
-    from apfcli.world import World
+
+__all__ = [
+    "ESCAPE_MODES",
+    "BatchCommand",
+    "BatchObservation",
+    "BatchPlanner",
+    "Command",
+    "Observation",
+    "PerRobotPlanners",
+    "Planner",
+    "PlannerParams",
+    "wrap_angle",
+]
 
 # Modes in which a planner has left plain attraction to get out of a trap; `escapes` counts entries.
 ESCAPE_MODES = frozenset({"vortex", "follow_wall", "boot_point"})
-
-
-def wrap_angle(angle: float) -> float:
-    """Angle wrapped to [-pi, pi)."""
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class PlannerParams(BaseModel):
@@ -61,6 +71,68 @@ class Command:
     velocity: np.ndarray
     mode: str = "attract"
     readings: np.ndarray | None = None  # range-sensor readings, recorded when a planner uses sensors
+
+
+@dataclass(frozen=True)
+class BatchObservation:
+    """What R robots of a batch may know at one instant (rows: the active robots only).
+
+    ``robots`` names each row's robot in the batch (0..count-1), so that a planner keeping per-robot
+    state finds it. ``static_distances`` gives the signed distances (R, S) and unit gradients (R, S, 2) of
+    the robots to every static column (:meth:`apfcli.engine.world.StaticGeometry.distances`), computed at
+    most once per step and shared with the simulator's swept check.
+    """
+
+    t: float
+    robots: np.ndarray  # (R,) int
+    positions: np.ndarray  # (R, 2)
+    velocities: np.ndarray  # (R, 2)
+    headings: np.ndarray  # (R,) rad
+    target_indices: np.ndarray  # (R,) int
+    targets: np.ndarray  # (R, 2) each robot's active target
+    moving_positions: np.ndarray  # (M, 2) now, never the future
+    moving_velocities: np.ndarray  # (M, 2)
+    _static_distances: Callable[[], tuple[np.ndarray, np.ndarray]] = field(repr=False, compare=False)
+
+    def __len__(self) -> int:
+        return len(self.robots)
+
+    def static_distances(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._static_distances()
+
+    def row(self, k: int) -> Observation:
+        """Row ``k`` as the one-robot :class:`Observation`."""
+        return Observation(
+            t=self.t,
+            position=self.positions[k].copy(),
+            velocity=self.velocities[k].copy(),
+            heading=float(self.headings[k]),
+            target_index=int(self.target_indices[k]),
+            target=self.targets[k],
+            moving_positions=self.moving_positions,
+            moving_velocities=self.moving_velocities,
+        )
+
+
+@dataclass(frozen=True)
+class BatchCommand:
+    """Desired velocities (R, 2), what each robot's planner is doing, and sensor readings (R, K) if any."""
+
+    velocities: np.ndarray
+    modes: Sequence[str]
+    readings: np.ndarray | None = None
+
+
+class BatchPlanner(ABC):
+    """A planner for every robot of a batch: prepared once, one call commands all active robots."""
+
+    params: PlannerParams
+    escape_modes: frozenset[str]
+    reading_names: tuple[str, ...]
+
+    @abstractmethod
+    def command_many(self, obs: BatchObservation) -> BatchCommand:
+        """Desired velocities for the rows of ``obs``; per-robot state is kept by robot index."""
 
 
 class Planner(ABC):
@@ -100,3 +172,82 @@ class Planner(ABC):
     @abstractmethod
     def command(self, obs: Observation) -> Command:
         """The desired velocity for one robot at one instant; stateful behaviour lives here."""
+
+    @classmethod
+    def for_batch(
+        cls, world: World, scenario: Scenario, params: PlannerParams, starts: np.ndarray, headings: np.ndarray
+    ) -> BatchPlanner:
+        """A planner for robots starting at ``starts`` (R, 2) with ``headings`` (R,) rad in ``scenario``.
+
+        The default is :class:`PerRobotPlanners`, one instance of this class per robot, which makes every
+        planner (a plug-in's too) work in a batch. A planner with a vectorized path overrides this.
+        """
+        return PerRobotPlanners(cls, world, scenario, params, starts, headings)
+
+
+class PerRobotPlanners(BatchPlanner):
+    """The per-robot adapter: one planner instance per robot, each commanded with its own Observation.
+
+    Every instance sees a copy of the scenario whose robot starts where that robot starts (planners such
+    as potential-flow prepare their first leg from the start), and all share one World (read-only).
+    """
+
+    def __init__(
+        self,
+        planner_class: type[Planner],
+        world: World,
+        scenario: Scenario,
+        params: PlannerParams,
+        starts: np.ndarray,
+        headings: np.ndarray,
+    ):
+        self.planner_class = planner_class
+        self.world = world
+        self.scenario = scenario
+        self.params = params
+        self.escape_modes = planner_class.escape_modes
+        self._starts = np.asarray(starts, dtype=float)
+        self._headings = np.asarray(headings, dtype=float)
+        self._instances: list[Planner | None] = [None] * len(self._starts)
+        first = self.instance(0)  # built now: its construction errors surface before the run starts
+        self.reading_names = tuple(first.reading_names)
+
+    def instance(self, robot: int) -> Planner:
+        """Robot ``robot``'s planner, built on first use (a batch may hold many robots)."""
+        planner = self._instances[robot]
+        if planner is None:
+            scenario = robot_scenario(self.scenario, self._starts[robot], self._headings[robot])
+            planner = self.planner_class(self.world, scenario, self.params)
+            self._instances[robot] = planner
+        return planner
+
+    def command_many(self, obs: BatchObservation) -> BatchCommand:
+        count = len(obs)
+        velocities = np.empty((count, 2))
+        modes: list[str] = []
+        readings: list[np.ndarray | None] = []
+        for k in range(count):
+            command = self.instance(int(obs.robots[k])).command(obs.row(k))
+            velocity = np.asarray(command.velocity, dtype=float)
+            velocities[k] = velocity if velocity.shape == (2,) else np.nan
+            modes.append(command.mode)
+            readings.append(None if command.readings is None else np.asarray(command.readings, dtype=float))
+        stacked = None
+        if count and all(r is not None for r in readings):
+            stacked = np.stack(readings)  # type: ignore[arg-type]
+        return BatchCommand(velocities, modes, stacked)
+
+
+def robot_scenario(scenario: Scenario, start: np.ndarray, heading: float) -> Scenario:
+    """``scenario`` with the robot starting at ``start`` with ``heading`` (rad), the same object when
+    nothing changes."""
+    import math
+
+    same_start = np.array_equal(np.asarray(scenario.robot.start, dtype=float), start)
+    file_heading = None if scenario.robot.heading is None else math.radians(scenario.robot.heading)
+    if same_start and (file_heading is None or file_heading == heading):
+        return scenario
+    robot = scenario.robot.model_copy(
+        update={"start": [float(start[0]), float(start[1])], "heading": math.degrees(float(heading))}
+    )
+    return scenario.model_copy(update={"robot": robot})

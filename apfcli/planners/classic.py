@@ -15,7 +15,15 @@ from __future__ import annotations
 import numpy as np
 from pydantic import Field
 
-from apfcli.planners.base import Command, Observation, Planner, PlannerParams
+from apfcli.planners.base import (
+    BatchCommand,
+    BatchObservation,
+    BatchPlanner,
+    Command,
+    Observation,
+    Planner,
+    PlannerParams,
+)
 
 # Below this clearance (m) the repulsion is evaluated as if at this clearance, to keep it finite.
 _RHO_FLOOR = 1e-3
@@ -29,7 +37,9 @@ class ClassicParams(PlannerParams):
     )
 
 
-class ClassicPlanner(Planner):
+class ClassicPlanner(Planner, BatchPlanner):
+    """Stateless, so one instance commands a whole batch (:meth:`command_many`)."""
+
     name = "classic"
     summary = "Khatib's attractive/repulsive potential field: the baseline that gets stuck in local minima."
     Params = ClassicParams
@@ -37,7 +47,10 @@ class ClassicPlanner(Planner):
 
     def repulsion(self, points: np.ndarray, t: float) -> np.ndarray:
         """Sum of Khatib's repulsive forces (N, 2) of every obstacle and wall."""
-        distance, gradient = self.world.distances(points, t)
+        return self._repulsion(*self.world.distances(points, t))
+
+    def _repulsion(self, distance: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """Khatib's repulsion (N, 2) from signed distances (N, K) and unit gradients (N, K, 2)."""
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         rho0 = self.params.rho0
         magnitude = np.where(rho <= rho0, self.params.eta * (1.0 / rho - 1.0 / rho0) / rho**2, 0.0)
@@ -51,3 +64,21 @@ class ClassicPlanner(Planner):
     def command(self, obs: Observation) -> Command:
         force = self.field(obs.position[None], obs.t, obs.target_index)[0]
         return Command(force, "attract")
+
+    @classmethod
+    def for_batch(cls, world, scenario, params, starts, headings) -> BatchPlanner:
+        # The vectorized path reproduces ClassicPlanner.command; a subclass with its own (stateful) command
+        # gets the per-robot adapter.
+        if cls.command is not ClassicPlanner.command:
+            return super().for_batch(world, scenario, params, starts, headings)
+        return cls(world, scenario, params)
+
+    def command_many(self, obs: BatchObservation) -> BatchCommand:
+        """Every robot's force at once, from the step's shared static distance table."""
+        distance, gradient = obs.static_distances()
+        if len(obs.moving_positions):
+            distance, gradient = self.world.with_moving(
+                obs.positions, distance, gradient, obs.moving_positions
+            )
+        force = -self.params.k * (obs.positions - obs.targets) + self._repulsion(distance, gradient)
+        return BatchCommand(force, ["attract"] * len(obs))

@@ -20,13 +20,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from apfcli.flow.elements import TINY
-from apfcli.world import point_segment_distance
+from apfcli.engine.geometry import EPS, point_segment_distance
+from apfcli.engine.kinematics import apply_limits
+from apfcli.engine.world import WALL_NORMALS
 
 if TYPE_CHECKING:  # pragma: no cover
-    from apfcli.world import World
-
-_WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
+    from apfcli.engine.world import World
 
 
 class StaticQuery:
@@ -57,18 +56,18 @@ class StaticQuery:
             norm = np.hypot(diff[:, 0], diff[:, 1])
             gap = norm - self.radii
             gaps.append(gap)
-            normals.append(diff / np.maximum(norm, TINY)[:, None])
+            normals.append(diff / np.maximum(norm, EPS)[:, None])
             per_obstacle.append(gap)
         if len(self.edge_start):
             d, closest = point_segment_distance(position[None], self.edge_start, self.edge_end)
             diff = position - closest[0]
             gaps.append(d[0])
-            normals.append(diff / np.maximum(d[0], TINY)[:, None])
+            normals.append(diff / np.maximum(d[0], EPS)[:, None])
             per_obstacle.append(np.minimum.reduceat(d[0], self.polygon_first))
         xmin, ymin, xmax, ymax = self.bounds
         x, y = position
         gaps.append(np.array([x - xmin, xmax - x, y - ymin, ymax - y]))
-        normals.append(_WALL_NORMALS)
+        normals.append(WALL_NORMALS)
         obstacles = np.concatenate(per_obstacle) if per_obstacle else np.empty(0)
         return np.concatenate(gaps), np.concatenate(normals), obstacles
 
@@ -173,7 +172,7 @@ class Guard:
         if len(moving_positions):
             diff = position - moving_positions
             norm = np.hypot(diff[:, 0], diff[:, 1])
-            n_moving = diff / np.maximum(norm, TINY)[:, None]
+            n_moving = diff / np.maximum(norm, EPS)[:, None]
             gap_moving = norm - self.moving_radii - self.inflation
             horizon = max(self.moving_guard_time, 2.0 * dt)
             b_moving = np.einsum("ij,ij->i", n_moving, moving_velocities) - gap_moving / horizon
@@ -204,12 +203,10 @@ class Guard:
         cap: float,
     ) -> np.ndarray:
         """With a turn-rate or acceleration limit the robot does not take the desired velocity but what
-        the simulator's limits make of it (``apfcli.sim.apply_limits``, the robot's known kinematics); the
+        the simulator's limits make of it (:func:`apfcli.engine.kinematics.apply_limits`, the robot's known kinematics); the
         desired velocity is scaled down (bisection) until that velocity also keeps the static constraints
         and the clearance cap.  Best effort with an acceleration limit (a robot cannot stop at once; the
         ``sqrt(a c)`` cap above keeps it able to brake in time)."""
-        from apfcli.sim import apply_limits
-
         previous, heading = state
         dt = self.dt
 

@@ -1,0 +1,236 @@
+"""What a batch run keeps: every state of every robot (:class:`TrajectoryRecorder`, the :class:`Run` of
+`apf run`), or only each robot's outcome (:class:`OutcomeRecorder`, so that 10 000 robots over thousands of
+steps need not be stored).
+
+The simulator calls ``record`` once per step with the rows of the robots that were active in it; a robot
+that finished in the step records its final (possibly partial) step and then no more.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from apfcli.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Collision:
+    t: float
+    position: tuple[float, float]
+    obstacle: str  # e.g. "obstacles[2] (circle)" or "wall xmax"
+
+
+@dataclass
+class Run:
+    """Everything one simulation produced. Arrays have one entry per recorded state (steps + 1)."""
+
+    scenario: Scenario
+    planner_name: str  # the planner's display name: its compare label, else its registered name
+    planner_params: dict
+    status: str
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray  # rad
+    speed: np.ndarray
+    target: np.ndarray  # active target index at each state
+    mode: list[str]  # what the planner was doing at each state
+    clearance: np.ndarray  # clearance at each recorded state
+    swept_static: np.ndarray  # minimum static clearance over each step (steps,)
+    swept_moving: np.ndarray  # minimum moving-disc clearance over each step (steps,), inf without discs
+    targets_reached: int
+    collision: Collision | None
+    planner_time: float  # s spent in the planner
+    sim_time: float  # s spent in limits, collision checks and recording
+    wall_time: float
+    escape_modes: frozenset[str]
+    readings: np.ndarray | None = None  # (states, sensors) when the planner used range sensors
+    planner_type: str = ""  # the registered planner name (differs from planner_name for labelled entries)
+    reading_names: tuple[str, ...] = ()
+
+    @property
+    def steps(self) -> int:
+        return len(self.t) - 1
+
+    @property
+    def reached(self) -> bool:
+        return self.status == "reached"
+
+    @property
+    def positions(self) -> np.ndarray:
+        return np.stack([self.x, self.y], axis=1)
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One step of the active robots ``rows`` (arrays over those rows): their state at the step's end."""
+
+    rows: np.ndarray  # (A,) robot indices
+    t: np.ndarray  # (A,) time at the end of the step (earlier than the step's end for a finished robot)
+    positions: np.ndarray  # (A, 2)
+    headings: np.ndarray  # (A,)
+    speeds: np.ndarray  # (A,)
+    targets: np.ndarray  # (A,) active target index (the last one once reached)
+    clearances: np.ndarray  # (A,) clearance at the end point
+    swept_static: np.ndarray  # (A,) least static clearance over the step
+    swept_moving: np.ndarray  # (A,) least moving-disc clearance over the step (inf without discs)
+    modes: list[str]  # what each planner did in the step
+    readings: np.ndarray | None  # (A, K)
+
+
+class TrajectoryRecorder:
+    """Every state of every robot, in arrays that grow by doubling (nothing is preallocated for the
+    worst case of ``max_time / dt`` steps)."""
+
+    def __init__(self, count: int, reading_count: int | None):
+        self.count = count
+        self.reading_count = reading_count
+        self._size = 0
+        self._capacity = 0
+        self._arrays: dict[str, np.ndarray] = {}
+        self.modes: list[list[str]] = [[] for _ in range(count)]
+        self.readings: list[list[np.ndarray]] = [[] for _ in range(count)]
+        self.length = np.zeros(count, dtype=int)  # states recorded per robot
+
+    def _grow(self) -> None:
+        capacity = max(64, 2 * self._capacity)
+        shapes = {
+            "t": (),
+            "xy": (2,),
+            "heading": (),
+            "speed": (),
+            "target": (),
+            "clearance": (),
+            "swept_static": (),
+            "swept_moving": (),
+        }
+        for name, tail in shapes.items():
+            dtype = int if name == "target" else float
+            grown = np.zeros((capacity, self.count, *tail), dtype=dtype)
+            if self._size:
+                grown[: self._size] = self._arrays[name][: self._size]
+            self._arrays[name] = grown
+        self._capacity = capacity
+
+    def start(self, positions: np.ndarray, headings: np.ndarray, targets: np.ndarray, clearances: np.ndarray):
+        self._grow()
+        a = self._arrays
+        a["t"][0] = 0.0
+        a["xy"][0] = positions
+        a["heading"][0] = headings
+        a["target"][0] = targets
+        a["clearance"][0] = clearances
+        self._size = 1
+        self.length[:] = 1
+
+    def record(self, step: StepRecord) -> None:
+        if self._size == self._capacity:
+            self._grow()
+        a, k, rows = self._arrays, self._size, step.rows
+        a["t"][k, rows] = step.t
+        a["xy"][k, rows] = step.positions
+        a["heading"][k, rows] = step.headings
+        a["speed"][k, rows] = step.speeds
+        a["target"][k, rows] = step.targets
+        a["clearance"][k, rows] = step.clearances
+        a["swept_static"][k - 1, rows] = step.swept_static
+        a["swept_moving"][k - 1, rows] = step.swept_moving
+        for j, robot in enumerate(rows):
+            self.modes[robot].append(step.modes[j])
+            if step.readings is not None:
+                self.readings[robot].append(step.readings[j])
+        self.length[rows] = k + 1
+        self._size = k + 1
+
+    def robot_arrays(self, robot: int) -> dict:
+        """Robot ``robot``'s recorded arrays (copies), states 0..n."""
+        n = int(self.length[robot])
+        a = self._arrays
+        arrays = {
+            "t": a["t"][:n, robot].copy(),
+            "x": a["xy"][:n, robot, 0].copy(),
+            "y": a["xy"][:n, robot, 1].copy(),
+            "heading": a["heading"][:n, robot].copy(),
+            "speed": a["speed"][:n, robot].copy(),
+            "target": a["target"][:n, robot].copy(),
+            "clearance": a["clearance"][:n, robot].copy(),
+            "swept_static": a["swept_static"][: n - 1, robot].copy(),
+            "swept_moving": a["swept_moving"][: n - 1, robot].copy(),
+        }
+        modes = list(self.modes[robot])
+        modes.append(modes[-1] if modes else "attract")  # the final state keeps the last step's mode
+        arrays["mode"] = modes
+        readings = self.readings[robot]
+        arrays["readings"] = np.stack([*readings, readings[-1]]) if readings else None
+        return arrays
+
+
+@dataclass
+class Outcomes:
+    """Each robot's outcome of a batch run, arrays (R,) (what `apf basin` and repetitions need)."""
+
+    starts: np.ndarray  # (R, 2)
+    status: np.ndarray  # (R,) str: reached, collision, stuck or timeout
+    time: np.ndarray  # (R,) s at the end of the run
+    targets_reached: np.ndarray  # (R,) int
+    path_length: np.ndarray  # (R,) m
+    min_clearance_static: np.ndarray  # (R,) m, swept
+    min_clearance_moving: np.ndarray  # (R,) m, swept; inf without moving discs
+    escapes: np.ndarray  # (R,) int: entries into an escape mode
+    steps: np.ndarray  # (R,) int
+    collisions: list[Collision | None]
+    planner_time: float  # s, all robots
+    sim_time: float  # s, all robots
+    wall_time: float
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    @property
+    def reached(self) -> np.ndarray:
+        return self.status == "reached"
+
+    @property
+    def min_clearance(self) -> np.ndarray:
+        return np.minimum(self.min_clearance_static, self.min_clearance_moving)
+
+    @property
+    def robot_steps(self) -> int:
+        return int(self.steps.sum())
+
+
+class OutcomeRecorder:
+    """Each robot's outcome only: running sums and minima, updated per step."""
+
+    def __init__(self, count: int, escape_modes: frozenset[str]):
+        self.escape_modes = escape_modes
+        self.path_length = np.zeros(count)
+        self.min_static = np.full(count, np.inf)
+        self.min_moving = np.full(count, np.inf)
+        self.escapes = np.zeros(count, dtype=int)
+        self.escaping = np.zeros(count, dtype=bool)
+        self.steps = np.zeros(count, dtype=int)
+        self._last = np.zeros((count, 2))
+        self.first_clearance = np.zeros(count)
+
+    def start(self, positions: np.ndarray, headings: np.ndarray, targets: np.ndarray, clearances: np.ndarray):
+        self._last = positions.copy()
+        self.first_clearance = clearances.copy()
+
+    def record(self, step: StepRecord) -> None:
+        rows = step.rows
+        moved = step.positions - self._last[rows]
+        self.path_length[rows] += np.hypot(moved[:, 0], moved[:, 1])
+        self._last[rows] = step.positions
+        self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
+        self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
+        inside = np.fromiter((mode in self.escape_modes for mode in step.modes), dtype=bool, count=len(rows))
+        self.escapes[rows] += inside & ~self.escaping[rows]
+        self.escaping[rows] = inside
+        self.steps[rows] += 1
+
+    def min_clearance_static(self) -> np.ndarray:
+        # A robot that made no step has only its start.
+        return np.where(self.steps > 0, self.min_static, self.first_clearance)

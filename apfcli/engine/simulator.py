@@ -1,0 +1,440 @@
+"""The lockstep simulator: R independent robots in one scene, stepped together; one robot is the batch of
+one.
+
+Each step has named phases over the active robots' arrays (:meth:`Lockstep.step`):
+
+    observe -> command -> limits -> sweep -> contact -> targets -> record -> stuck / timeout
+
+The simulator, not the planner, enforces the robots' limits (:mod:`apfcli.engine.kinematics`), follows
+the targets in order (several in one step if need be, and only before a contact), checks every step
+continuously for collisions (the swept segment against the static geometry, the exact closest approach to
+every moving disc) and decides how each robot's run ends: ``reached`` (the last target), ``collision``
+(the first contact, found by bisection along the step), ``timeout`` (``sim.max_time``) or ``stuck`` (the
+centre stayed within ``stuck_radius`` of the window's centre for ``stuck_time`` seconds).
+
+Robot i of a batch gives the same result as a run of robot i alone: every array operation is row-wise
+(tests/test_engine.py checks it for every planner).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from apfcli.engine.kinematics import Limits, apply_limits_many
+from apfcli.engine.recorders import (
+    Collision,
+    OutcomeRecorder,
+    Outcomes,
+    Run,
+    StepRecord,
+    TrajectoryRecorder,
+)
+from apfcli.engine.world import World
+from apfcli.planners import load_planner_class
+from apfcli.planners.base import BatchObservation, BatchPlanner, Planner
+from apfcli.scenario import PlannerSpec, Scenario
+
+STUCK_CHECK_EVERY = 5  # steps between stuck checks (the window moves by this much between checks)
+
+
+class PlannerFailure(RuntimeError):
+    """A planner returned something the simulator cannot use (a bug in the planner, reported as such)."""
+
+
+def make_planner(scenario: Scenario, world: World, spec: PlannerSpec | None = None) -> Planner:
+    """One robot's planner for ``scenario`` (the file's planner unless ``spec`` says otherwise)."""
+    spec = spec or scenario.planner_spec
+    planner_class = load_planner_class(spec.name)
+    return planner_class.from_spec(world, scenario, spec.params)
+
+
+def _resolve(scenario: Scenario, planner: PlannerSpec | str | None) -> PlannerSpec:
+    if isinstance(planner, str):
+        return scenario.planner_spec_for(planner)
+    return planner or scenario.planner_spec
+
+
+def default_headings(scenario: Scenario, starts: np.ndarray) -> np.ndarray:
+    """The file's heading for every robot, else each robot facing the first target (rad)."""
+    if scenario.robot.heading is not None:
+        return np.full(len(starts), math.radians(scenario.robot.heading))
+    first = np.asarray(scenario.targets[0].position, dtype=float)
+    return np.array([math.atan2(first[1] - y, first[0] - x) for x, y in starts], dtype=float)
+
+
+def _first_within_many(
+    start: np.ndarray, direction: np.ndarray, tolerance: np.ndarray, s_min: np.ndarray, s_max: np.ndarray
+) -> np.ndarray:
+    """Per row, the least s in [s_min, s_max] at which ``start + s direction`` is within ``tolerance`` of
+    the origin (start: the step's start relative to the target), or NaN."""
+    point = start + s_min[:, None] * direction
+    inside = np.einsum("ij,ij->i", point, point) <= tolerance**2
+    a = np.einsum("ij,ij->i", direction, direction)
+    b = 2.0 * np.einsum("ij,ij->i", start, direction)
+    c = np.einsum("ij,ij->i", start, start) - tolerance**2
+    discriminant = b * b - 4 * a * c
+    ok = (a > 0) & (discriminant >= 0)
+    entry = np.where(ok, (-b - np.sqrt(np.where(ok, discriminant, 0.0))) / np.where(ok, 2 * a, 1.0), np.nan)
+    entry = np.where(ok & (entry >= s_min) & (entry <= s_max), entry, np.nan)
+    return np.where(inside, s_min, entry)
+
+
+def _within_circles(window: np.ndarray, radius: float) -> np.ndarray:
+    """Per robot, whether its window of points (R, 2, W) fits in a circle of ``radius``: tried about the
+    points' mean and their bounding-box centre (either fitting proves the points fit)."""
+    fits = np.zeros(len(window), dtype=bool)
+    for centre in (window.mean(axis=2), 0.5 * (window.min(axis=2) + window.max(axis=2))):
+        gaps = window - centre[:, :, None]
+        fits |= (gaps[:, 0] ** 2 + gaps[:, 1] ** 2).max(axis=1) <= radius * radius
+    return fits
+
+
+@dataclass
+class _Timers:
+    planner: float = 0.0
+    sim: float = 0.0
+
+
+class Lockstep:
+    """R robots of one scenario with one planner, stepped together until every robot's run has ended."""
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        spec: PlannerSpec,
+        starts: np.ndarray,
+        headings: np.ndarray | None = None,
+        world: World | None = None,
+    ):
+        self.scenario = scenario
+        self.spec = spec
+        self.world = world or World(scenario)
+        starts = np.atleast_2d(np.asarray(starts, dtype=float))
+        self.count = len(starts)
+        robot, sim = scenario.robot, scenario.sim
+        self.limits = Limits(
+            dt=sim.dt,
+            max_speed=robot.max_speed,
+            max_accel=robot.max_accel,
+            max_turn=math.radians(robot.max_turn_rate) if robot.max_turn_rate is not None else None,
+        )
+        self.dt = sim.dt
+        self.max_steps = max(1, int(math.ceil(sim.max_time / sim.dt - 1e-9)))
+        self.targets = np.array([t.position for t in scenario.targets], dtype=float)
+        self.tolerances = np.array([scenario.target_tolerance(i) for i in range(len(self.targets))])
+        self.stuck_window = (
+            max(1, int(math.ceil(sim.stuck_time / sim.dt - 1e-9))) if sim.stuck_time is not None else None
+        )
+        self.stuck_radius = scenario.stuck_radius
+
+        headings = default_headings(scenario, starts) if headings is None else np.asarray(headings, float)
+        planner_class = load_planner_class(spec.name)
+        params = planner_class.Params.model_validate(spec.params or {})
+        self.planner_class = planner_class
+        self.planner: BatchPlanner = planner_class.for_batch(self.world, scenario, params, starts, headings)
+
+        self.position = starts.copy()
+        self.velocity = np.zeros((self.count, 2))
+        self.heading = np.mod(headings + math.pi, 2 * math.pi) - math.pi
+        self.target = np.zeros(self.count, dtype=int)
+        for index in range(len(self.targets)):  # targets the robots start within are reached at once
+            gap = self.position - self.targets[index]
+            within = (self.target == index) & (np.hypot(gap[:, 0], gap[:, 1]) <= self.tolerances[index])
+            self.target[within] = index + 1
+        self.status = np.where(self.target >= len(self.targets), "reached", "").astype(object)
+        self.end_time = np.zeros(self.count)
+        self.collisions: list[Collision | None] = [None] * self.count
+        self.t = 0.0
+        self.n = 0
+        self.timers = _Timers()
+        window = self.stuck_window or 0
+        self._history = np.zeros((self.count, 2, window + 1)) if window else None
+        if self._history is not None:
+            self._history[:, :, 0] = self.position
+
+    # ------------------------------------------------------------------------------------------------------
+    # running
+
+    def run(self, recorder, progress: Callable[[float, float], None] | None = None) -> None:
+        recorder.start(
+            self.position,
+            self.heading,
+            np.minimum(self.target, len(self.targets) - 1),
+            self.world.clearance(self.position, 0.0),
+        )
+        report_every = max(1, int(round(1.0 / self.dt)))
+        while True:
+            active = np.flatnonzero(self.status == "")
+            if not len(active):
+                break
+            self.step(active, recorder)
+            if progress is not None and self.n % report_every == 0:
+                progress(self.t, self.scenario.sim.max_time)
+
+    def step(self, rows: np.ndarray, recorder) -> None:
+        """One step of the robots ``rows``: the phases of the module docstring."""
+        world, dt, t = self.world, self.dt, self.t
+        p0 = self.position[rows]
+        moving_positions, moving_velocities = world.moving.state(t)
+        table: list[tuple[np.ndarray, np.ndarray]] = []
+
+        def static_distances() -> tuple[np.ndarray, np.ndarray]:
+            if not table:
+                table.append(world.static.distances(p0))
+            return table[0]
+
+        # observe, command
+        target = self.target[rows]
+        obs = BatchObservation(
+            t=t,
+            robots=rows,
+            positions=p0,
+            velocities=self.velocity[rows],
+            headings=self.heading[rows],
+            target_indices=target,
+            targets=self.targets[target],
+            moving_positions=moving_positions,
+            moving_velocities=moving_velocities,
+            _static_distances=static_distances,
+        )
+        clock = time.perf_counter()
+        command = self.planner.command_many(obs)
+        now = time.perf_counter()
+        self.timers.planner += now - clock
+        clock = now
+        desired = np.asarray(command.velocities, dtype=float)
+        self._check_command(desired, rows, p0)
+
+        # limits
+        velocity, heading = apply_limits_many(desired, self.velocity[rows], self.heading[rows], self.limits)
+        p1 = p0 + velocity * dt
+
+        # sweep: only obstacles that can be nearest to some point of the step matter (module docstring of
+        # apfcli.engine.world: distances are 1-Lipschitz, so an obstacle further than the nearest one plus
+        # twice the step at the start is neither the nearest on the step nor at its end)
+        start_distances = table[0][0] if table else world.static.column_distances(p0)
+        step_length = np.hypot(velocity[:, 0], velocity[:, 1]) * dt
+        reach = start_distances.min(axis=1) + 2.0 * step_length + 1e-9
+        near = (start_distances <= reach[:, None]).any(axis=0)
+        sweep = world.sweep_many(p0, p1, t, t + dt, near)
+        clearance = sweep.end_clearance
+        swept_static, swept_moving = sweep.static_clearance, sweep.moving_clearance
+
+        # contact: where the step first touches something (bisection, only for the robots that touch)
+        contact = np.ones(len(rows))
+        touching = np.flatnonzero(sweep.clearance < 0) if (sweep.clearance < 0).any() else ()
+        for k in touching:
+            contact[k] = world.first_contact(p0[k], p1[k], t, t + dt)
+
+        # targets: reached when the centre comes within tolerance during the step, in order, several in
+        # one step if need be, and only before a contact
+        fraction = np.zeros(len(rows))
+        direction = p1 - p0
+        # only robots whose active target is within reach of this step can reach it (most steps: none)
+        open_target = np.minimum(target, len(self.targets) - 1)
+        gap = p0 - self.targets[open_target]
+        advancing = (target < len(self.targets)) & (
+            np.hypot(gap[:, 0], gap[:, 1]) <= self.tolerances[open_target] + step_length + 1e-9
+        )
+        advanced = False
+        while advancing.any():
+            candidates = np.flatnonzero(advancing & (target < len(self.targets)))
+            if not len(candidates):
+                break
+            advanced = True
+            goal = target[candidates]
+            reached_at = _first_within_many(
+                p0[candidates] - self.targets[goal],
+                direction[candidates],
+                self.tolerances[goal],
+                fraction[candidates],
+                contact[candidates],
+            )
+            hit = ~np.isnan(reached_at)
+            advancing[candidates[~hit]] = False
+            fraction[candidates[hit]] = reached_at[hit]
+            target[candidates[hit]] += 1
+
+        step_t = np.full(len(rows), dt)
+        status = np.full(len(rows), "", dtype=object)
+        finished_goal = np.flatnonzero(target >= len(self.targets)) if advanced else ()
+        for k in finished_goal:  # the run ends where the goal was reached, before any later contact
+            status[k] = "reached"
+            p1[k] = p0[k] + fraction[k] * (p1[k] - p0[k])
+            step_t[k] = fraction[k] * dt
+            part = world.sweep(p0[k], p1[k], t, t + step_t[k])
+            clearance[k], swept_static[k], swept_moving[k] = (
+                part.end_clearance,
+                part.static_clearance,
+                part.moving_clearance,
+            )
+        for k in touching:
+            if status[k]:
+                continue
+            p1[k] = p0[k] + contact[k] * (p1[k] - p0[k])
+            step_t[k] = contact[k] * dt
+            part = world.sweep(p0[k], p1[k], t, t + step_t[k])
+            # Name what was touched first: the obstacle nearest along the step up to the contact, not the
+            # one the full planned step would have gone deepest into.
+            column = (
+                part.static_column
+                if part.static_clearance <= part.moving_clearance
+                else world.n_static + part.moving_index
+            )
+            robot = int(rows[k])
+            self.collisions[robot] = Collision(
+                t + step_t[k], (float(p1[k][0]), float(p1[k][1])), world.column_label(column)
+            )
+            status[k] = "collision"
+            # the run ends at the contact: record what happened, not the planned step, and the end point's
+            # clearance measured properly (it may be inside)
+            swept_static[k], swept_moving[k] = part.static_clearance, part.moving_clearance
+            clearance[k] = world.clearance(p1[k][None], t + step_t[k])[0]
+
+        # record
+        self.n += 1
+        self.t = t + dt
+        end_t = t + step_t
+        self.position[rows] = p1
+        self.velocity[rows] = velocity
+        self.heading[rows] = heading
+        self.target[rows] = target
+        recorder.record(
+            StepRecord(
+                rows=rows,
+                t=end_t,
+                positions=p1,
+                headings=heading,
+                speeds=np.hypot(velocity[:, 0], velocity[:, 1]),
+                targets=np.minimum(target, len(self.targets) - 1),
+                clearances=clearance,
+                swept_static=swept_static,
+                swept_moving=swept_moving,
+                modes=list(command.modes),
+                readings=None if command.readings is None else np.asarray(command.readings, dtype=float),
+            )
+        )
+
+        # stuck, timeout
+        n = self.n
+        if self._history is not None:
+            window = self.stuck_window
+            self._history[rows, :, n % (window + 1)] = p1
+            if n >= window and n % STUCK_CHECK_EVERY == 0:
+                open_rows = np.flatnonzero(status == "")
+                if len(open_rows):
+                    stuck = _within_circles(self._history[rows[open_rows]], self.stuck_radius)
+                    status[open_rows[stuck]] = "stuck"
+        if n >= self.max_steps:
+            status[status == ""] = "timeout"
+        ended = status != ""
+        self.status[rows[ended]] = status[ended]
+        self.end_time[rows[ended]] = end_t[ended]
+        self.timers.sim += time.perf_counter() - clock
+
+    def _check_command(self, desired: np.ndarray, rows: np.ndarray, positions: np.ndarray) -> None:
+        if desired.shape != (len(rows), 2) or not np.all(np.isfinite(desired)):
+            bad = 0
+            if desired.shape == (len(rows), 2):
+                bad = int(np.flatnonzero(~np.all(np.isfinite(desired), axis=1))[0])
+            shown = desired[bad].tolist() if desired.ndim == 2 and len(desired) > bad else desired.tolist()
+            robot = f" for robot {int(rows[bad])}" if self.count > 1 else ""
+            raise PlannerFailure(
+                f"planner {self.spec.name!r} returned the velocity {shown!r}{robot} at t = {self.t:.3f} s, "
+                f"position {positions[bad].round(4).tolist()}"
+            )
+
+
+# ----------------------------------------------------------------------------------------------------------
+# entry points
+
+
+def simulate(
+    scenario: Scenario,
+    planner: PlannerSpec | str | None = None,
+    *,
+    progress: Callable[[float, float], None] | None = None,
+) -> Run:
+    """Simulate ``scenario`` with ``planner`` (a name, a spec, or the scenario's own planner): the batch of
+    one robot, from the scenario's start, with its full trajectory."""
+    return simulate_many(scenario, None, planner, record="full", progress=progress)[0]
+
+
+def simulate_many(
+    scenario: Scenario,
+    starts: np.ndarray | None = None,
+    planner: PlannerSpec | str | None = None,
+    *,
+    headings: np.ndarray | None = None,
+    record: str = "outcome",
+    progress: Callable[[float, float], None] | None = None,
+    world: World | None = None,
+) -> Outcomes | list[Run]:
+    """Simulate robots from ``starts`` (R, 2) (default: the scenario's start) in lockstep.
+
+    ``record="outcome"`` returns :class:`Outcomes` (arrays over the robots); ``record="full"`` returns
+    one :class:`Run` per robot. ``headings`` (R,) in rad; default the file's heading, else facing the
+    first target.
+    """
+    if record not in ("outcome", "full"):
+        raise ValueError(f"record must be 'outcome' or 'full', not {record!r}")
+    wall_start = time.perf_counter()
+    spec = _resolve(scenario, planner)
+    if starts is None:
+        starts = np.array([scenario.robot.start], dtype=float)
+    engine = Lockstep(scenario, spec, starts, headings, world)
+    count = engine.count
+    if record == "full":
+        recorder = TrajectoryRecorder(count, len(engine.planner.reading_names) or None)
+    else:
+        recorder = OutcomeRecorder(count, engine.planner.escape_modes)
+    engine.run(recorder, progress)
+    wall_time = time.perf_counter() - wall_start
+    targets_reached = np.minimum(engine.target, len(engine.targets))
+    if record == "outcome":
+        return Outcomes(
+            starts=engine.position[:0].copy()
+            if count == 0
+            else np.atleast_2d(np.asarray(starts, float)).copy(),
+            status=engine.status.astype(str),
+            time=engine.end_time.copy(),
+            targets_reached=targets_reached,
+            path_length=recorder.path_length,
+            min_clearance_static=recorder.min_clearance_static(),
+            min_clearance_moving=recorder.min_moving,
+            escapes=recorder.escapes,
+            steps=recorder.steps,
+            collisions=engine.collisions,
+            planner_time=engine.timers.planner,
+            sim_time=engine.timers.sim,
+            wall_time=wall_time,
+        )
+    params = engine.planner.params.model_dump(mode="json")
+    runs = []
+    for robot in range(count):
+        arrays = recorder.robot_arrays(robot)
+        readings = arrays.pop("readings")
+        runs.append(
+            Run(
+                scenario=scenario,
+                planner_name=spec.display_name,
+                planner_type=spec.name,
+                planner_params=params,
+                status=str(engine.status[robot]),
+                targets_reached=int(targets_reached[robot]),
+                collision=engine.collisions[robot],
+                planner_time=engine.timers.planner / count,
+                sim_time=engine.timers.sim / count,
+                wall_time=wall_time / count,
+                escape_modes=engine.planner.escape_modes,
+                readings=readings,
+                reading_names=tuple(engine.planner.reading_names) if readings is not None else (),
+                **arrays,
+            )
+        )
+    return runs

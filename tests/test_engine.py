@@ -1,0 +1,254 @@
+"""The lockstep engine: robot i of a batch is the run of robot i alone, for every planner; the batched
+swept check is exact (shapely); the outcome recorder agrees with the full trajectory; kinematic limits
+for many robots equal the one-robot law."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import make_scenario, star_polygon
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import LineString, Point, box
+from shapely.geometry import Polygon as ShapelyPolygon
+
+from apfcli.engine.kinematics import Limits, apply_limits, apply_limits_many
+from apfcli.engine.world import World
+from apfcli.planners.base import robot_scenario
+from apfcli.scenario import load_scenario
+from apfcli.sim import simulate, simulate_many
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+PLANNERS = ["classic", "follow-wall", "boot-point", "potential-flow"]
+# Scenes that between them have circles, polygons, constant, bouncing and waypoint discs, several targets.
+EQUIVALENCE_SCENES = [
+    "u-cup.yaml",
+    "crossing-disc.yaml",
+    "waypoint-disc.yaml",
+    "room-door-away.yaml",
+    "papers/potential-flow-fig5-complex.yaml",
+]
+
+
+def free_starts(scenario, count: int, seed: int, margin: float = 0.4) -> np.ndarray:
+    """``count`` random starts whose robot disc clears every obstacle (moving discs at t = 0) by ``margin``."""
+    rng = np.random.default_rng(seed)
+    world = World(scenario)
+    xmin, ymin, xmax, ymax = scenario.workspace.bounds
+    found: list[np.ndarray] = []
+    while len(found) < count:
+        points = np.column_stack([rng.uniform(xmin, xmax, 64), rng.uniform(ymin, ymax, 64)])
+        clear = world.clearance(points, 0.0) > margin
+        found.extend(points[clear])
+    return np.array(found[:count])
+
+
+def short(scenario, max_time: float = 30.0):
+    """The scenario with its time limit capped, so that a test of many runs stays quick."""
+    sim = scenario.sim.model_copy(update={"max_time": min(scenario.sim.max_time, max_time)})
+    return scenario.model_copy(update={"sim": sim})
+
+
+def scene(name: str):
+    path = SCENARIOS / name
+    if not path.exists():
+        pytest.skip(f"{name} is not bundled")
+    return short(load_scenario(path))
+
+
+@pytest.mark.parametrize("planner", PLANNERS)
+@pytest.mark.parametrize("name", EQUIVALENCE_SCENES)
+def test_robot_i_of_a_batch_is_the_run_of_robot_i_alone(name: str, planner: str) -> None:
+    scenario = scene(name)
+    starts = np.concatenate([[scenario.robot.start], free_starts(scenario, 3, seed=len(name))])
+    batch = simulate_many(scenario, starts, planner)
+    assert len(batch) == len(starts)
+    for i, start in enumerate(starts):
+        heading = batch_heading(scenario, start)
+        alone = simulate(robot_scenario(scenario, start, heading), planner)
+        assert batch.status[i] == alone.status, (i, start)
+        assert batch.targets_reached[i] == alone.targets_reached
+        assert batch.time[i] == pytest.approx(alone.t[-1], abs=1e-9)
+        assert batch.steps[i] == alone.steps
+        length = float(np.hypot(*np.diff(alone.positions, axis=0).T).sum())
+        assert batch.path_length[i] == pytest.approx(length, abs=1e-9)
+        assert batch.min_clearance_static[i] == pytest.approx(float(alone.swept_static.min()), abs=1e-12)
+
+
+def batch_heading(scenario, start: np.ndarray) -> float:
+    if scenario.robot.heading is not None:
+        return math.radians(scenario.robot.heading)
+    goal = scenario.targets[0].position
+    return math.atan2(goal[1] - start[1], goal[0] - start[0])
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000))
+def test_classic_batches_of_random_free_starts_equal_single_runs(seed: int) -> None:
+    scenario = short(
+        make_scenario(
+            obstacles=[
+                {"type": "circle", "center": [8, 5], "radius": 1.5},
+                {
+                    "type": "polygon",
+                    "points": star_polygon((14, 4), [1.0, 0.6, 1.2, 0.7, 1.1], [0, 0.3, 0.1, 0.5, 0.2]),
+                },
+                {
+                    "type": "moving_disc",
+                    "radius": 0.4,
+                    "start": [10, 1],
+                    "velocity": [0.2, 0.5],
+                    "bounce": True,
+                },
+            ]
+        ),
+        20.0,
+    )
+    starts = free_starts(scenario, 5, seed)
+    batch = simulate_many(scenario, starts, "classic", record="full")
+    for i, start in enumerate(starts):
+        alone = simulate(robot_scenario(scenario, start, batch_heading(scenario, start)), "classic")
+        assert batch[i].status == alone.status
+        np.testing.assert_array_equal(batch[i].positions, alone.positions)
+        np.testing.assert_array_equal(batch[i].clearance, alone.clearance)
+
+
+def test_the_outcome_recorder_agrees_with_the_full_trajectories() -> None:
+    scenario = scene("crossing-disc.yaml")
+    starts = free_starts(scenario, 6, seed=3)
+    outcomes = simulate_many(scenario, starts, "classic")
+    runs = simulate_many(scenario, starts, "classic", record="full")
+    for i, run in enumerate(runs):
+        assert outcomes.status[i] == run.status
+        assert outcomes.steps[i] == run.steps
+        assert outcomes.time[i] == run.t[-1]
+        assert outcomes.path_length[i] == pytest.approx(
+            np.hypot(*np.diff(run.positions, axis=0).T).sum(), abs=1e-9
+        )
+        moving = float(run.swept_moving.min()) if run.swept_moving.size else math.inf
+        assert outcomes.min_clearance_moving[i] == moving
+        assert (outcomes.collisions[i] is None) == (run.collision is None)
+
+
+def test_each_robot_of_a_batch_stops_at_its_own_first_contact(register_planner) -> None:
+    from conftest import ConstantVelocityPlanner
+
+    register_planner("constant", ConstantVelocityPlanner)
+    scenario = make_scenario(
+        obstacles=[{"type": "circle", "center": [10, 5], "radius": 1.0}],
+        targets=[[19, 9.5]],
+        sim={"max_time": 40.0},
+    )
+    starts = np.array([[2.0, 5.0], [2.0, 8.0], [2.0, 5.9]])
+    runs = simulate_many(scenario, starts, "constant", record="full")
+    # straight along +x at 1 m/s: into the circle's front (x = 10 - 1 - 0.2), the xmax wall (x = 20 - 0.2),
+    # and the circle's flank at height 0.9 above its centre (x = 10 - sqrt(1.2² - 0.9²))
+    expected = [
+        (8.8 - 2.0, "obstacles[0] (circle)"),
+        (19.8 - 2.0, "wall xmax"),
+        (10 - math.sqrt(1.2**2 - 0.9**2) - 2.0, "obstacles[0] (circle)"),
+    ]
+    for run, (time, label) in zip(runs, expected, strict=True):
+        assert run.status == "collision"
+        assert run.collision.obstacle == label
+        assert run.collision.t == pytest.approx(time, abs=1e-6)
+        assert run.clearance[-1] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_kinematic_limits_for_many_robots_follow_the_one_robot_law() -> None:
+    rng = np.random.default_rng(7)
+    count = 400
+    desired = rng.normal(0, 2, (count, 2))
+    previous = rng.normal(0, 1, (count, 2))
+    previous *= np.minimum(1.0, 0.8 / np.hypot(*previous.T))[:, None]  # a previous velocity obeyed the limits
+    heading = rng.uniform(-math.pi, math.pi, count)
+    for limits in (
+        Limits(0.05, 1.2),
+        Limits(0.05, 1.2, max_accel=2.0),
+        Limits(0.05, 1.2, max_turn=math.radians(90)),
+        Limits(0.1, 0.8, max_accel=1.0, max_turn=math.radians(45)),
+    ):
+        velocity, new_heading = apply_limits_many(desired, previous, heading, limits)
+        for k in range(count):
+            v, h = apply_limits(
+                desired[k],
+                previous[k],
+                heading[k],
+                limits.dt,
+                limits.max_speed,
+                limits.max_accel,
+                limits.max_turn,
+            )
+            np.testing.assert_allclose(velocity[k], v, atol=1e-12)
+            assert math.isclose(math.cos(new_heading[k] - h), 1.0, abs_tol=1e-12)
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        assert (speed <= limits.max_speed + 1e-12).all()
+        if limits.max_accel is not None:
+            change = np.hypot(*(velocity - previous).T)
+            assert (change <= limits.max_accel * limits.dt + 1e-12).all()
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the batched swept check against shapely
+
+BOUNDS = [-10.0, -10.0, 10.0, 10.0]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
+@given(
+    n=st.integers(4, 10),
+    radii=st.lists(st.floats(0.2, 2.0), min_size=10, max_size=10),
+    jitter=st.lists(st.floats(0.0, 0.8), min_size=10, max_size=10),
+    specs=st.lists(
+        st.tuples(st.floats(-2, 2), st.floats(-2, 2), st.floats(0.05, 2.0)), min_size=1, max_size=4
+    ),
+    ends=st.lists(st.floats(-6.0, 6.0), min_size=24, max_size=24),
+    restrict=st.booleans(),
+)
+def test_the_batched_sweep_equals_shapely_for_every_robot(n, radii, jitter, specs, ends, restrict) -> None:
+    vertices = star_polygon((1.0, -1.0), radii[:n], jitter[:n])
+    polygon = ShapelyPolygon(vertices)
+    assume(polygon.is_valid)
+    obstacles = [{"type": "polygon", "points": vertices}] + [
+        {"type": "circle", "center": [x, y], "radius": r} for x, y, r in specs
+    ]
+    radius = 0.15
+    world = World(
+        make_scenario(
+            workspace={"bounds": BOUNDS},
+            robot={"start": [-9.5, -9.5], "radius": radius},
+            targets=[[9.5, 9.5]],
+            obstacles=obstacles,
+        )
+    )
+    points = np.array(ends).reshape(-1, 2)
+    p0, p1 = points[0::2], points[1::2]
+    clear = world.clearance(p0, 0.0) > 0
+    assume(clear.any())
+    p0, p1 = p0[clear], p1[clear]
+    columns = None
+    if restrict:  # the engine's selection: obstacles within reach of the step
+        start = world.static.column_distances(p0)
+        step = np.hypot(*(p1 - p0).T)
+        columns = (start <= (start.min(axis=1) + 2 * step + 1e-9)[:, None]).any(axis=0)
+    sweep = world.sweep_many(p0, p1, 0.0, 0.05, columns)
+    for k in range(len(p0)):
+        segment = LineString([p0[k], p1[k]]) if np.linalg.norm(p1[k] - p0[k]) > 0 else Point(p0[k])
+        expected = min(
+            polygon.distance(segment),
+            *(segment.distance(Point(x, y)) - r for x, y, r in specs),
+            box(*BOUNDS).exterior.distance(segment),
+        )
+        assert sweep.static_clearance[k] == pytest.approx(expected - radius, abs=1e-9)
+        end = Point(p1[k])
+        inside = polygon.contains(end)
+        end_expected = min(
+            -polygon.exterior.distance(end) if inside else polygon.distance(end),
+            *(end.distance(Point(x, y)) - r for x, y, r in specs),
+            box(*BOUNDS).exterior.distance(end),
+        )
+        if sweep.static_clearance[k] >= 0:  # the end distance is exact for a collision-free step
+            assert sweep.end_clearance[k] == pytest.approx(end_expected - radius, abs=1e-9)
