@@ -851,3 +851,11 @@ def _previous_path(csv_path: Path):
     except (OSError, ValueError):
         return None
     return np.column_stack([np.atleast_1d(data["x"]), np.atleast_1d(data["y"])])
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf basin (apfcli/cli_basin.py)
+
+from apfcli.cli_basin import register as _register_basin  # noqa: E402
+
+_register_basin(app)

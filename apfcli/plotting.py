@@ -9,6 +9,7 @@ planner's escape modes highlighted and a collision marked.
 from __future__ import annotations
 
 import io
+import math
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -565,4 +566,74 @@ def field_figure(
     axes.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=3, fontsize=8, frameon=False
     )
+    return figure
+
+
+# ---------------------------------------------------------------------------------------------------------
+# apf basin: outcome maps
+
+BASIN_COLORS = {
+    "stuck": "#f29900",
+    "timeout": "#fdd663",
+    "collision": "#d93025",
+    "blocked": "#5f6368",
+}
+
+
+def basin_figure(basins: Sequence) -> Figure:
+    """One panel per planner: every start cell coloured by its outcome, reached cells shaded by the time
+    to the goal (one shared scale), the scene on top, the scenario's own start marked, and a legend with
+    counts and percentages (of the starts that were run)."""
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap, Normalize
+
+    scenario = basins[0].scenario
+    xmin, ymin, xmax, ymax = scenario.workspace.bounds
+    panels = len(basins)
+    width = 6.4 * min(panels, 3)
+    rows = math.ceil(panels / 3)
+    aspect = (ymax - ymin) / (xmax - xmin)
+    figure = Figure(figsize=(width, rows * (5.6 * aspect + 1.5)), layout="constrained")
+    reached_times = np.concatenate([b.time[b.status == "reached"] for b in basins])
+    top = float(reached_times.max()) if len(reached_times) else 1.0
+    norm = Normalize(vmin=0.0, vmax=max(top, 1e-9))
+    # dark green: quick to the goal; light green (never white, which would read as empty): slow
+    cmap = ListedColormap(colormaps["Greens"](np.linspace(0.95, 0.3, 256)))
+    axes_list = []
+    for k, result in enumerate(basins):
+        axes = figure.add_subplot(rows, min(panels, 3), k + 1)
+        axes_list.append(axes)
+        if result.grid is not None:
+            columns, grid_rows = result.grid
+            image = np.ones((grid_rows, columns, 4))
+            status = result.status.reshape(grid_rows, columns)
+            times = result.time.reshape(grid_rows, columns)
+            reached = status == "reached"
+            image[reached] = cmap(norm(np.where(reached, times, 0.0)))[reached]
+            for outcome, color in BASIN_COLORS.items():
+                image[status == outcome] = matplotlib.colors.to_rgba(color)
+            axes.imshow(
+                image, origin="lower", extent=(xmin, xmax, ymin, ymax), interpolation="nearest", zorder=0
+            )
+        else:
+            colors = [
+                cmap(norm(t)) if s == "reached" else BASIN_COLORS.get(s, "#000000")
+                for s, t in zip(result.status, result.time, strict=True)
+            ]
+            axes.scatter(result.starts[:, 0], result.starts[:, 1], c=colors, s=12, marker="s", zorder=1)
+        draw_scene(axes, scenario, (0.0,), show_inflation=False, moving_labels=False)
+        counts = result.counts()
+        run = len(result.status) - counts["blocked"]
+        handles = []
+        for outcome in ("reached", "stuck", "timeout", "collision", "blocked"):
+            share = f" ({counts[outcome] / run:.0%})" if run and outcome != "blocked" else ""
+            color = cmap(0.35) if outcome == "reached" else BASIN_COLORS[outcome]
+            handles.append(Patch(fc=color, ec="none", label=f"{outcome}: {counts[outcome]}{share}"))
+        axes.legend(
+            handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.1), ncol=3, fontsize=8, frameon=False
+        )
+        axes.set_title(f"{result.planner}: {counts['reached']} of {run} starts reach the goal", fontsize=10)
+    mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+    figure.colorbar(mappable, ax=axes_list, shrink=0.6, label="time to goal (s), reached starts")
+    figure.suptitle(f"{scenario.name}: outcome by start", fontsize=11)
     return figure
