@@ -252,3 +252,16 @@ def test_the_batched_sweep_equals_shapely_for_every_robot(n, radii, jitter, spec
         )
         if sweep.static_clearance[k] >= 0:  # the end distance is exact for a collision-free step
             assert sweep.end_clearance[k] == pytest.approx(end_expected - radius, abs=1e-9)
+
+
+def test_results_do_not_depend_on_the_callers_blas_threads() -> None:
+    # potential-flow factorises its panel system; the engine pins BLAS to one thread, so a caller with
+    # two threads (the parent of a batch) and one with one (a worker) get the same bytes
+    from threadpoolctl import threadpool_limits
+
+    scenario = short(load_scenario(SCENARIOS / "room-door-away.yaml"), 15.0)
+    runs = []
+    for threads in (2, 1):
+        with threadpool_limits(limits=threads, user_api="blas"):
+            runs.append(simulate(scenario, "potential-flow"))
+    np.testing.assert_array_equal(runs[0].positions, runs[1].positions)

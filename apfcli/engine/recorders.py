@@ -226,7 +226,10 @@ class OutcomeRecorder:
         self._last[rows] = step.positions
         self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
         self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
-        inside = np.fromiter((mode in self.escape_modes for mode in step.modes), dtype=bool, count=len(rows))
+        if self.escape_modes.isdisjoint(step.modes):  # the common case, at C speed
+            inside = np.zeros(len(rows), dtype=bool)
+        else:
+            inside = np.fromiter((mode in self.escape_modes for mode in step.modes), bool, count=len(rows))
         self.escapes[rows] += inside & ~self.escaping[rows]
         self.escaping[rows] = inside
         self.steps[rows] += 1

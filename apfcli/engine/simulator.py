@@ -40,6 +40,9 @@ from apfcli.planners.base import BatchObservation, BatchPlanner, Planner
 from apfcli.scenario import PlannerSpec, Scenario
 
 STUCK_CHECK_EVERY = 5  # steps between stuck checks (the window moves by this much between checks)
+# How a robot's run stands, as small integers in the engine's arrays; the names are the statuses.
+RUNNING, REACHED, COLLISION, STUCK, TIMEOUT = range(5)
+STATUS_NAMES = np.array(["", "reached", "collision", "stuck", "timeout"], dtype=object)
 
 
 class PlannerFailure(RuntimeError):
@@ -146,7 +149,7 @@ class Lockstep:
             gap = self.position - self.targets[index]
             within = (self.target == index) & (np.hypot(gap[:, 0], gap[:, 1]) <= self.tolerances[index])
             self.target[within] = index + 1
-        self.status = np.where(self.target >= len(self.targets), "reached", "").astype(object)
+        self.status = np.where(self.target >= len(self.targets), REACHED, RUNNING).astype(np.int8)
         self.end_time = np.zeros(self.count)
         self.collisions: list[Collision | None] = [None] * self.count
         self.t = 0.0
@@ -169,7 +172,7 @@ class Lockstep:
         )
         report_every = max(1, int(round(1.0 / self.dt)))
         while True:
-            active = np.flatnonzero(self.status == "")
+            active = np.flatnonzero(self.status == RUNNING)
             if not len(active):
                 break
             self.step(active, recorder)
@@ -261,10 +264,10 @@ class Lockstep:
             target[candidates[hit]] += 1
 
         step_t = np.full(len(rows), dt)
-        status = np.full(len(rows), "", dtype=object)
+        status = np.zeros(len(rows), dtype=np.int8)
         finished_goal = np.flatnonzero(target >= len(self.targets)) if advanced else ()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact
-            status[k] = "reached"
+            status[k] = REACHED
             p1[k] = p0[k] + fraction[k] * (p1[k] - p0[k])
             step_t[k] = fraction[k] * dt
             part = world.sweep(p0[k], p1[k], t, t + step_t[k])
@@ -290,7 +293,7 @@ class Lockstep:
             self.collisions[robot] = Collision(
                 t + step_t[k], (float(p1[k][0]), float(p1[k][1])), world.column_label(column)
             )
-            status[k] = "collision"
+            status[k] = COLLISION
             # the run ends at the contact: record what happened, not the planned step, and the end point's
             # clearance measured properly (it may be inside)
             swept_static[k], swept_moving[k] = part.static_clearance, part.moving_clearance
@@ -326,13 +329,13 @@ class Lockstep:
             window = self.stuck_window
             self._history[rows, :, n % (window + 1)] = p1
             if n >= window and n % STUCK_CHECK_EVERY == 0:
-                open_rows = np.flatnonzero(status == "")
+                open_rows = np.flatnonzero(status == RUNNING)
                 if len(open_rows):
                     stuck = _within_circles(self._history[rows[open_rows]], self.stuck_radius)
-                    status[open_rows[stuck]] = "stuck"
+                    status[open_rows[stuck]] = STUCK
         if n >= self.max_steps:
-            status[status == ""] = "timeout"
-        ended = status != ""
+            status[status == RUNNING] = TIMEOUT
+        ended = status != RUNNING
         self.status[rows[ended]] = status[ended]
         self.end_time[rows[ended]] = end_t[ended]
         self.timers.sim += time.perf_counter() - clock
@@ -383,17 +386,24 @@ def simulate_many(
     """
     if record not in ("outcome", "full"):
         raise ValueError(f"record must be 'outcome' or 'full', not {record!r}")
+    import scipy.linalg  # noqa: F401  (loads scipy's own BLAS now, so that the limit below reaches it)
+    from threadpoolctl import threadpool_limits
+
     wall_start = time.perf_counter()
     spec = _resolve(scenario, planner)
     if starts is None:
         starts = np.array([scenario.robot.start], dtype=float)
-    engine = Lockstep(scenario, spec, starts, headings, world)
-    count = engine.count
-    if record == "full":
-        recorder = TrajectoryRecorder(count, len(engine.planner.reading_names) or None)
-    else:
-        recorder = OutcomeRecorder(count, engine.planner.escape_modes)
-    engine.run(recorder, progress)
+    # One BLAS thread: a multi-threaded LU or matrix product (potential-flow's panels) rounds differently
+    # from a single-threaded one, and a batch's workers run single-threaded, so every backend and every
+    # -j must compute the same way to give the same bytes.
+    with threadpool_limits(limits=1, user_api="blas"):
+        engine = Lockstep(scenario, spec, starts, headings, world)
+        count = engine.count
+        if record == "full":
+            recorder = TrajectoryRecorder(count, len(engine.planner.reading_names) or None)
+        else:
+            recorder = OutcomeRecorder(count, engine.planner.escape_modes)
+        engine.run(recorder, progress)
     wall_time = time.perf_counter() - wall_start
     targets_reached = np.minimum(engine.target, len(engine.targets))
     if record == "outcome":
@@ -401,7 +411,7 @@ def simulate_many(
             starts=engine.position[:0].copy()
             if count == 0
             else np.atleast_2d(np.asarray(starts, float)).copy(),
-            status=engine.status.astype(str),
+            status=STATUS_NAMES[engine.status].astype(str),
             time=engine.end_time.copy(),
             targets_reached=targets_reached,
             path_length=recorder.path_length,
@@ -425,7 +435,7 @@ def simulate_many(
                 planner_name=spec.display_name,
                 planner_type=spec.name,
                 planner_params=params,
-                status=str(engine.status[robot]),
+                status=str(STATUS_NAMES[engine.status[robot]]),
                 targets_reached=int(targets_reached[robot]),
                 collision=engine.collisions[robot],
                 planner_time=engine.timers.planner / count,

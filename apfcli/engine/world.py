@@ -94,36 +94,35 @@ class StaticGeometry:
     def distances(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (N, S) to every static obstacle and wall, and unit gradients (N, S, 2)."""
         n = len(points)
-        columns_d = []
-        columns_g = []
-        if self.n_circles:
-            diff = points[:, None, :] - self.circle_centers[None]
-            norm = np.sqrt(np.einsum("nkj,nkj->nk", diff, diff))
-            columns_d.append(norm - self.circle_radii)
-            columns_g.append(diff / np.maximum(norm, EPS)[..., None])
-        if self.n_polygons:
+        distance = np.empty((n, self.n_columns))
+        gradient = np.empty((n, self.n_columns, 2))
+        x, y = points[:, 0:1], points[:, 1:2]
+        c, p = self.n_circles, self.n_polygons
+        if c:
+            dx, dy = x - self.circle_centers[:, 0], y - self.circle_centers[:, 1]
+            norm = np.sqrt(dx * dx + dy * dy)
+            distance[:, :c] = norm - self.circle_radii
+            safe = np.maximum(norm, EPS)
+            gradient[:, :c, 0] = dx / safe
+            gradient[:, :c, 1] = dy / safe
+        if p:
             d_edges, closest = point_segment_distance(points, self.edge_start, self.edge_end)
             d_padded = np.concatenate([d_edges, np.full((n, 1), np.inf)], axis=1)
             per_polygon = d_padded[:, self.polygon_edges]  # (N, P, Kmax)
-            best = self.polygon_edges[
-                np.arange(self.n_polygons)[None, :], per_polygon.argmin(axis=2)
-            ]  # (N, P)
+            best = self.polygon_edges[np.arange(p)[None, :], per_polygon.argmin(axis=2)]  # (N, P)
             rows = np.arange(n)[:, None]
-            distance = d_edges[rows, best]  # (N, P)
+            nearest_distance = d_edges[rows, best]  # (N, P)
             nearest = closest[rows, best]  # (N, P, 2)
-            inside = self.polygon_contains(points)
-            sign = np.where(inside, -1.0, 1.0)
+            sign = np.where(self.polygon_contains(points), -1.0, 1.0)
             away = points[:, None, :] - nearest
-            gradient = sign[..., None] * away / np.maximum(distance, EPS)[..., None]
-            columns_d.append(sign * distance)
-            columns_g.append(gradient)
+            gradient[:, c : c + p] = sign[..., None] * away / np.maximum(nearest_distance, EPS)[..., None]
+            distance[:, c : c + p] = sign * nearest_distance
         xmin, ymin, xmax, ymax = self.bounds
-        walls = np.stack(
-            [points[:, 0] - xmin, xmax - points[:, 0], points[:, 1] - ymin, ymax - points[:, 1]], axis=1
-        )
-        columns_d.append(walls)
-        columns_g.append(np.broadcast_to(WALL_NORMALS, (n, 4, 2)))
-        return np.concatenate(columns_d, axis=1), np.concatenate(columns_g, axis=1)
+        walls = distance[:, c + p :]
+        walls[:, 0:1], walls[:, 1:2] = x - xmin, xmax - x
+        walls[:, 2:3], walls[:, 3:4] = y - ymin, ymax - y
+        gradient[:, c + p :] = WALL_NORMALS
+        return distance, gradient
 
     def min_distance(self, points: np.ndarray) -> np.ndarray:
         """Signed distance (N,) to the nearest static obstacle or wall (no gradients: cheaper)."""
