@@ -275,6 +275,7 @@ def compute_metrics(run: Run, reference: ReferencePath | None = None) -> dict[st
         "escapes": escapes(run.mode, run.escape_modes),
         "steps": run.steps,
         "collision": collision,
+        **dynamic_metrics(run),
         "planner_params": run.planner_params,
     }
 
@@ -288,3 +289,95 @@ def timing_metrics(run: Run) -> dict[str, float]:
         "planner_step_us": run.planner_time / steps * 1e6,
         "sim_step_us": run.sim_time / steps * 1e6,
     }
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Dynamic-obstacle and motion metrics (docs/metrics.md)
+
+DEFAULT_DANGER_DISTANCE = 0.5  # m of clearance to a moving disc below which the robot is "in danger"
+
+
+def time_to_collision(
+    relative_position: np.ndarray, relative_velocity: np.ndarray, contact_distance: np.ndarray
+) -> np.ndarray:
+    """Constant-velocity time to collision: the first tau >= 0 with |d + w tau| = contact distance, for
+    relative positions d and velocities w (..., 2) (robot minus disc); 0 when already in contact, inf when
+    the discs never touch on their present courses."""
+    d, w = relative_position, relative_velocity
+    a = np.einsum("...j,...j->...", w, w)
+    b = 2.0 * np.einsum("...j,...j->...", d, w)
+    c = np.einsum("...j,...j->...", d, d) - contact_distance**2
+    discriminant = b * b - 4.0 * a * c
+    meets = (a > 0) & (discriminant >= 0)
+    root = np.where(
+        meets, (-b - np.sqrt(np.where(meets, discriminant, 0.0))) / np.where(a > 0, 2 * a, 1.0), np.inf
+    )
+    ttc = np.where(root >= 0, root, np.inf)
+    return np.where(c <= 0, 0.0, ttc)
+
+
+def velocities(run: Run) -> np.ndarray:
+    """The applied velocity (states, 2) of the step ending at each recorded state (0 at the start)."""
+    return run.speed[:, None] * np.column_stack([np.cos(run.heading), np.sin(run.heading)])
+
+
+def dynamic_metrics(run: Run, danger_distance: float | None = None) -> dict[str, Any]:
+    """Separation, time to collision and danger with respect to the moving discs, target arrivals, and
+    the largest acceleration and jerk, from the recorded states (docs/metrics.md)."""
+    from apfcli.engine.world import World
+
+    if danger_distance is None:
+        danger_distance = getattr(run.scenario.sim, "danger_distance", None) or DEFAULT_DANGER_DISTANCE
+    positions = run.positions
+    velocity = velocities(run)
+    durations = np.diff(run.t)
+    out: dict[str, Any] = {
+        "arrival_times": [
+            None if not np.isfinite(a) else float(a)
+            for a in (run.arrivals if run.arrivals is not None else [])
+        ],
+        "max_acceleration": None,
+        "max_jerk": None,
+        "min_separation": [],
+        "min_ttc": None,
+        "min_ttc_time": None,
+        "time_in_danger": 0.0,
+        "near_misses": 0,
+        "danger_distance": float(danger_distance),
+    }
+    moving_steps = durations > 1e-12
+    if moving_steps.sum() >= 1:
+        acceleration = np.diff(velocity, axis=0)[moving_steps] / durations[moving_steps, None]
+        out["max_acceleration"] = float(np.hypot(acceleration[:, 0], acceleration[:, 1]).max())
+        if len(acceleration) >= 2:
+            jerk = np.diff(acceleration, axis=0) / durations[moving_steps][1:, None]
+            out["max_jerk"] = float(np.hypot(jerk[:, 0], jerk[:, 1]).max())
+    world = World(run.scenario)
+    if not world.moving.count:
+        return out
+    states = [world.moving.state(float(t)) for t in run.t]
+    centres = np.stack([s[0] for s in states])  # (K, M, 2)
+    disc_velocity = np.stack([s[1] for s in states])
+    gap = positions[:, None, :] - centres
+    contact = world.moving.radii + run.scenario.robot.radius
+    separation = np.hypot(gap[..., 0], gap[..., 1]) - contact  # (K, M) clearance to each disc
+    for m in range(world.moving.count):
+        k = int(separation[:, m].argmin())
+        out["min_separation"].append(
+            {
+                "disc": world.column_label(world.n_static + m),
+                "separation": float(separation[k, m]),
+                "t": float(run.t[k]),
+                "x": float(positions[k, 0]),
+                "y": float(positions[k, 1]),
+            }
+        )
+    ttc = time_to_collision(gap, velocity[:, None, :] - disc_velocity, contact)  # (K, M)
+    nearest = ttc.min(axis=1)
+    k = int(nearest.argmin())
+    if np.isfinite(nearest[k]):
+        out["min_ttc"], out["min_ttc_time"] = float(nearest[k]), float(run.t[k])
+    danger = separation.min(axis=1) < danger_distance  # at each state
+    out["time_in_danger"] = float(durations[danger[1:]].sum())
+    out["near_misses"] = int(danger[0]) + int(np.sum(danger[1:] & ~danger[:-1]))
+    return out

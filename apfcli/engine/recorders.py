@@ -49,6 +49,10 @@ class Run:
     readings: np.ndarray | None = None  # (states, sensors) when the planner used range sensors
     planner_type: str = ""  # the registered planner name (differs from planner_name for labelled entries)
     reading_names: tuple[str, ...] = ()
+    commanded: np.ndarray | None = (
+        None  # (states, 2) the planner's desired velocity for the step ending there
+    )
+    arrivals: np.ndarray | None = None  # (targets,) exact time each target was reached; NaN if never
 
     @property
     def steps(self) -> int:
@@ -72,6 +76,7 @@ class StepRecord:
     positions: np.ndarray  # (A, 2)
     headings: np.ndarray  # (A,)
     speeds: np.ndarray  # (A,)
+    commanded: np.ndarray  # (A, 2) the planner's desired velocities
     targets: np.ndarray  # (A,) active target index (the last one once reached)
     clearances: np.ndarray  # (A,) clearance at the end point
     swept_static: np.ndarray  # (A,) least static clearance over the step
@@ -99,6 +104,7 @@ class TrajectoryRecorder:
         shapes = {
             "t": (),
             "xy": (2,),
+            "commanded": (2,),
             "heading": (),
             "speed": (),
             "target": (),
@@ -133,6 +139,7 @@ class TrajectoryRecorder:
         a["xy"][k, rows] = step.positions
         a["heading"][k, rows] = step.headings
         a["speed"][k, rows] = step.speeds
+        a["commanded"][k, rows] = step.commanded
         a["target"][k, rows] = step.targets
         a["clearance"][k, rows] = step.clearances
         a["swept_static"][k - 1, rows] = step.swept_static
@@ -154,6 +161,7 @@ class TrajectoryRecorder:
             "y": a["xy"][:n, robot, 1].copy(),
             "heading": a["heading"][:n, robot].copy(),
             "speed": a["speed"][:n, robot].copy(),
+            "commanded": a["commanded"][:n, robot].copy(),
             "target": a["target"][:n, robot].copy(),
             "clearance": a["clearance"][:n, robot].copy(),
             "swept_static": a["swept_static"][: n - 1, robot].copy(),
@@ -180,6 +188,7 @@ class Outcomes:
     min_clearance_moving: np.ndarray  # (R,) m, swept; inf without moving discs
     escapes: np.ndarray  # (R,) int: entries into an escape mode
     steps: np.ndarray  # (R,) int
+    arrivals: np.ndarray  # (R, targets) exact time each target was reached; NaN if never
     collisions: list[Collision | None]
     planner_time: float  # s, all robots
     sim_time: float  # s, all robots

@@ -113,6 +113,8 @@ class Lockstep:
         starts: np.ndarray,
         headings: np.ndarray | None = None,
         world: World | None = None,
+        actuation_noise: float = 0.0,
+        generators: list[np.random.Generator] | None = None,
     ):
         self.scenario = scenario
         self.spec = spec
@@ -150,6 +152,12 @@ class Lockstep:
             within = (self.target == index) & (np.hypot(gap[:, 0], gap[:, 1]) <= self.tolerances[index])
             self.target[within] = index + 1
         self.status = np.where(self.target >= len(self.targets), REACHED, RUNNING).astype(np.int8)
+        # exact arrival time at each target (NaN: not reached); targets the robots start within: 0
+        self.arrivals = np.where(np.arange(len(self.targets))[None, :] < self.target[:, None], 0.0, np.nan)
+        if actuation_noise > 0 and (generators is None or len(generators) != self.count):
+            raise ValueError("actuation noise needs one random generator per robot")
+        self.actuation_noise = float(actuation_noise)
+        self.generators = generators
         self.end_time = np.zeros(self.count)
         self.collisions: list[Collision | None] = [None] * self.count
         self.t = 0.0
@@ -212,9 +220,15 @@ class Lockstep:
         clock = now
         desired = np.asarray(command.velocities, dtype=float)
         self._check_command(desired, rows, p0)
+        executed = desired
+        if self.actuation_noise > 0:
+            # actuation noise: the robot executes the command with a Gaussian error (each robot its own
+            # stream, so robot i of a batch draws what it would alone); the limits still hold after it
+            error = np.array([self.generators[robot].normal(0.0, self.actuation_noise, 2) for robot in rows])
+            executed = desired + error
 
         # limits
-        velocity, heading = apply_limits_many(desired, self.velocity[rows], self.heading[rows], self.limits)
+        velocity, heading = apply_limits_many(executed, self.velocity[rows], self.heading[rows], self.limits)
         p1 = p0 + velocity * dt
 
         # sweep: only obstacles that can be nearest to some point of the step matter (module docstring of
@@ -261,6 +275,7 @@ class Lockstep:
             hit = ~np.isnan(reached_at)
             advancing[candidates[~hit]] = False
             fraction[candidates[hit]] = reached_at[hit]
+            self.arrivals[rows[candidates[hit]], target[candidates[hit]]] = t + reached_at[hit] * dt
             target[candidates[hit]] += 1
 
         step_t = np.full(len(rows), dt)
@@ -314,6 +329,7 @@ class Lockstep:
                 positions=p1,
                 headings=heading,
                 speeds=np.hypot(velocity[:, 0], velocity[:, 1]),
+                commanded=desired,
                 targets=np.minimum(target, len(self.targets) - 1),
                 clearances=clearance,
                 swept_static=swept_static,
@@ -377,12 +393,15 @@ def simulate_many(
     record: str = "outcome",
     progress: Callable[[float, float], None] | None = None,
     world: World | None = None,
+    actuation_noise: float = 0.0,
+    generators: list[np.random.Generator] | None = None,
 ) -> Outcomes | list[Run]:
     """Simulate robots from ``starts`` (R, 2) (default: the scenario's start) in lockstep.
 
     ``record="outcome"`` returns :class:`Outcomes` (arrays over the robots); ``record="full"`` returns
     one :class:`Run` per robot. ``headings`` (R,) in rad; default the file's heading, else facing the
-    first target.
+    first target. ``actuation_noise`` (m/s, the standard deviation of a Gaussian error added to each
+    command before the limits) needs ``generators``, one per robot.
     """
     if record not in ("outcome", "full"):
         raise ValueError(f"record must be 'outcome' or 'full', not {record!r}")
@@ -397,7 +416,7 @@ def simulate_many(
     # from a single-threaded one, and a batch's workers run single-threaded, so every backend and every
     # -j must compute the same way to give the same bytes.
     with threadpool_limits(limits=1, user_api="blas"):
-        engine = Lockstep(scenario, spec, starts, headings, world)
+        engine = Lockstep(scenario, spec, starts, headings, world, actuation_noise, generators)
         count = engine.count
         if record == "full":
             recorder = TrajectoryRecorder(count, len(engine.planner.reading_names) or None)
@@ -419,6 +438,7 @@ def simulate_many(
             min_clearance_moving=recorder.min_moving,
             escapes=recorder.escapes,
             steps=recorder.steps,
+            arrivals=engine.arrivals,
             collisions=engine.collisions,
             planner_time=engine.timers.planner,
             sim_time=engine.timers.sim,
@@ -444,6 +464,7 @@ def simulate_many(
                 escape_modes=engine.planner.escape_modes,
                 readings=readings,
                 reading_names=tuple(engine.planner.reading_names) if readings is not None else (),
+                arrivals=engine.arrivals[robot].copy(),
                 **arrays,
             )
         )

@@ -1,0 +1,197 @@
+"""Repetitions with controlled noise: the same scenario and planner run N times, each repetition with its
+own random generator from ``numpy.random.SeedSequence(seed).spawn(N)``, so that the same seed gives the
+same bytes and repetition i can be rerun alone (``SeedSequence(seed).spawn(N)[i]``).
+
+What is perturbed (:class:`Noise`, every standard deviation 0 by default, i.e. today's deterministic run):
+the start position (Gaussian, per axis) and heading; each moving disc's phase (a time offset of its whole
+motion) and speed (a factor ~ N(1, sigma)); and the actuation (a Gaussian error on each command before the
+simulator's limits, so the limits still hold). Each repetition draws, in this order: the start (2), the
+heading (1), the discs' phases (M) and speed factors (M), then the actuation errors step by step.
+
+Repetitions whose discs are not perturbed run together in the lockstep engine; perturbed discs make each
+repetition its own scene, run one after another.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from apfcli.scenario import PlannerSpec, Scenario
+
+
+class Noise(BaseModel):
+    """Standard deviations of the perturbations of one repetition (docs/metrics.md, repetitions)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    start: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start position jitter (m, per axis).")
+    heading: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start heading jitter (deg).")
+    disc_phase: float = Field(
+        0.0, ge=0, allow_inf_nan=False, description="Moving-disc phase jitter: a time offset (s) per disc."
+    )
+    disc_speed: float = Field(
+        0.0, ge=0, allow_inf_nan=False, description="Moving-disc speed-factor jitter: factor ~ N(1, sigma)."
+    )
+    actuation: float = Field(
+        0.0, ge=0, allow_inf_nan=False, description="Actuation noise (m/s): Gaussian error on each command."
+    )
+
+    @property
+    def moves_discs(self) -> bool:
+        return self.disc_phase > 0 or self.disc_speed > 0
+
+
+@dataclass
+class Repetitions:
+    """N repetitions of one scenario x planner: per-repetition arrays and the seed that makes them."""
+
+    scenario: Scenario
+    planner: str
+    seed: int
+    starts: np.ndarray  # (N, 2) the perturbed starts
+    headings: np.ndarray  # (N,) rad
+    status: np.ndarray  # (N,) str
+    time: np.ndarray
+    targets_reached: np.ndarray
+    path_length: np.ndarray
+    min_clearance: np.ndarray
+    escapes: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.status)
+
+    def rows(self, shortest_path_length: float | None = None) -> list[dict]:
+        """One row per repetition (scenario, planner, repetition, seed, outcome, ratio when reached)."""
+        out = []
+        for i in range(len(self)):
+            reached = self.status[i] == "reached"
+            ratio = (
+                float(self.path_length[i] / shortest_path_length)
+                if reached and shortest_path_length
+                else None
+            )
+            out.append(
+                {
+                    "scenario": self.scenario.name,
+                    "planner": self.planner,
+                    "repetition": i,
+                    "seed": self.seed,
+                    "status": str(self.status[i]),
+                    "time": float(self.time[i]),
+                    "targets_reached": int(self.targets_reached[i]),
+                    "path_length": float(self.path_length[i]),
+                    "path_length_ratio": ratio,
+                    "min_clearance": float(self.min_clearance[i]),
+                    "escapes": int(self.escapes[i]),
+                    "start_x": float(self.starts[i, 0]),
+                    "start_y": float(self.starts[i, 1]),
+                }
+            )
+        return out
+
+
+def generators(seed: int, count: int) -> list[np.random.Generator]:
+    """One independent generator per repetition (SeedSequence(seed).spawn(count))."""
+    return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(count)]
+
+
+def perturbed_discs(scenario: Scenario, phases: np.ndarray, factors: np.ndarray) -> Scenario:
+    """The scenario with moving disc j's motion shifted by ``phases[j]`` seconds and its speed multiplied by
+    ``factors[j]``: a constant-velocity disc starts where it would be at that time (bounces included), a
+    waypoint disc has its waypoint times scaled by 1/factor and shifted by the phase."""
+    from apfcli.engine.world import MovingDiscs
+
+    discs = scenario.moving_discs()
+    if not discs:
+        return scenario
+    obstacles = list(scenario.obstacles)
+    bounds = np.array(scenario.workspace.bounds, dtype=float)
+    for j, (index, disc) in enumerate(discs):
+        factor = max(float(factors[j]), 0.0)
+        phase = float(phases[j])
+        if disc.waypoints is None:
+            velocity = [v * factor for v in disc.velocity]
+            moved = disc.model_copy(update={"velocity": velocity})
+            # where the sped-up disc is at time `phase`, and how it moves there (the bounce's triangle wave
+            # extends to negative times, so a negative phase is the motion run back)
+            position, now = MovingDiscs([(index, moved)], bounds).state(phase)
+            update = {
+                "start": [float(position[0, 0]), float(position[0, 1])],
+                "velocity": [float(v) for v in now[0]],
+            }
+            obstacles[index] = disc.model_copy(update=update)
+        else:
+            scale = 1.0 / factor if factor > 0 else math.inf
+            waypoints = [[t * scale - phase, x, y] for t, x, y in disc.waypoints]
+            obstacles[index] = disc.model_copy(update={"waypoints": waypoints})
+    return scenario.model_copy(update={"obstacles": obstacles})
+
+
+def repeat(
+    scenario: Scenario,
+    planner: PlannerSpec | str | None,
+    count: int,
+    seed: int = 0,
+    noise: Noise | None = None,
+) -> Repetitions:
+    """Run ``count`` repetitions (module docstring)."""
+    from apfcli.engine.simulator import default_headings, simulate_many
+    from apfcli.engine.world import World
+
+    if count < 1:
+        raise ValueError(f"repetitions: at least 1, not {count}")
+    noise = noise or Noise()
+    spec = (
+        planner
+        if isinstance(planner, PlannerSpec)
+        else (scenario.planner_spec_for(planner) if isinstance(planner, str) else scenario.planner_spec)
+    )
+    rngs = generators(seed, count)
+    start = np.asarray(scenario.robot.start, dtype=float)
+    base_heading = default_headings(scenario, start[None])[0]
+    n_discs = len(scenario.moving_discs())
+    starts = np.empty((count, 2))
+    headings = np.empty(count)
+    scenes: list[Scenario] = []
+    for i, rng in enumerate(rngs):
+        starts[i] = start + rng.normal(0.0, noise.start, 2) if noise.start > 0 else start
+        headings[i] = base_heading + (
+            math.radians(rng.normal(0.0, noise.heading)) if noise.heading > 0 else 0.0
+        )
+        phases = rng.normal(0.0, noise.disc_phase, n_discs) if noise.disc_phase > 0 else np.zeros(n_discs)
+        factors = rng.normal(1.0, noise.disc_speed, n_discs) if noise.disc_speed > 0 else np.ones(n_discs)
+        scenes.append(perturbed_discs(scenario, phases, factors) if noise.moves_discs else scenario)
+    # a jittered start inside an obstacle (or outside the box) is moved back to the nominal start: a
+    # repetition must start where the robot can be
+    clear = World(scenario).clearance(starts, 0.0) > 0
+    starts[~clear] = start
+    fields = ("status", "time", "targets_reached", "path_length", "min_clearance", "escapes")
+    results: dict[str, list] = {name: [] for name in fields}
+    groups = (
+        [(list(range(count)), scenario)]
+        if not noise.moves_discs
+        else [([i], s) for i, s in enumerate(scenes)]
+    )
+    for members, scene in groups:
+        outcomes = simulate_many(
+            scene,
+            starts[members],
+            spec,
+            headings=headings[members],
+            actuation_noise=noise.actuation,
+            generators=[rngs[i] for i in members] if noise.actuation > 0 else None,
+        )
+        for name in fields:
+            results[name].extend(getattr(outcomes, name))
+    return Repetitions(
+        scenario=scenario,
+        planner=spec.display_name,
+        seed=seed,
+        starts=starts,
+        headings=headings,
+        **{name: np.array(values) for name, values in results.items()},
+    )
