@@ -48,6 +48,15 @@ class PlannerParams(BaseModel):
         description="Planning inflation beyond the robot radius (m): the planner keeps the robot centre "
         "this much further from obstacles than contact (ALGORITHMS.md 6.1).",
     )
+    safety_filter: bool | None = Field(
+        None,
+        description="Run the command through the safety filter (potential-flow's guard, docs/algorithms.md "
+        "§6.9): the approach to every inflated static boundary is capped at half the gap per step and the "
+        "step at half the clearance, within the robot's acceleration and turn-rate limits, and moving discs "
+        "are approached no faster than the gap over 0.5 s. Default: the planner's own choice (on for the "
+        "robust variants of follow-wall and boot-point; off for classic, the paper variants and "
+        "potential-flow, which has its guard built in).",
+    )
 
 
 @dataclass(frozen=True)
@@ -155,6 +164,27 @@ class Planner(ABC):
         self.targets = np.array([t.position for t in scenario.targets], dtype=float)
         self.max_speed = scenario.robot.max_speed
 
+    @property
+    def default_safety_filter(self) -> bool:
+        """Whether the safety filter is on when ``safety_filter`` is not given (off unless a planner says)."""
+        return False
+
+    @property
+    def uses_safety_filter(self) -> bool:
+        chosen = self.params.safety_filter
+        return self.default_safety_filter if chosen is None else chosen
+
+    def filtered(self, obs: Observation, velocity: np.ndarray) -> np.ndarray:
+        """``velocity`` through the safety filter (:class:`apfcli.planners.flow_guard.SafetyFilter`)."""
+        safety = self.__dict__.get("_safety_filter")
+        if safety is None:
+            from apfcli.planners.flow_guard import SafetyFilter
+
+            safety = self._safety_filter = SafetyFilter(self.world, self.inflation)
+        return safety(
+            obs.position, velocity, obs.velocity, obs.heading, obs.moving_positions, obs.moving_velocities
+        )
+
     @classmethod
     def from_spec(cls, world: World, scenario: Scenario, params: dict | None = None) -> Planner:
         return cls(world, scenario, cls.Params.model_validate(params or {}))
@@ -227,8 +257,12 @@ class PerRobotPlanners(BatchPlanner):
         modes: list[str] = []
         readings: list[np.ndarray | None] = []
         for k in range(count):
-            command = self.instance(int(obs.robots[k])).command(obs.row(k))
+            planner = self.instance(int(obs.robots[k]))
+            row = obs.row(k)
+            command = planner.command(row)
             velocity = np.asarray(command.velocity, dtype=float)
+            if velocity.shape == (2,) and planner.uses_safety_filter and np.all(np.isfinite(velocity)):
+                velocity = planner.filtered(row, velocity)
             velocities[k] = velocity if velocity.shape == (2,) else np.nan
             modes.append(command.mode)
             readings.append(None if command.readings is None else np.asarray(command.readings, dtype=float))

@@ -239,3 +239,48 @@ class Guard:
             speed = math.hypot(v[0], v[1])
             return v * (1e-9 / speed) if speed > 0 else v
         return v * low
+
+
+class SafetyFilter:
+    """The guard as a safety filter on any planner's command (the planner parameter ``safety_filter``).
+
+    Static constraints from the real geometry (:class:`StaticQuery`), the robot's kinematic limits, and the
+    moving discs' present states: the filtered command never lets a step come closer to a static
+    obstacle than half the clearance it had (a static collision is impossible without acceleration or
+    turn-rate limits, best effort with them), and approaches moving discs no faster than the gap over
+    ``moving_guard_time``.
+    """
+
+    def __init__(self, world: World, inflation: float, moving_guard_time: float = 0.5):
+        scenario = world.scenario
+        robot = scenario.robot
+        self.query = StaticQuery(world)
+        self.guard = Guard(
+            dt=scenario.sim.dt,
+            inflation=inflation,
+            robot_radius=robot.radius,
+            max_speed=robot.max_speed,
+            max_accel=robot.max_accel,
+            max_turn=math.radians(robot.max_turn_rate) if robot.max_turn_rate is not None else None,
+            moving_radii=world.moving.radii,
+            moving_guard_time=moving_guard_time,
+        )
+
+    def __call__(
+        self,
+        position: np.ndarray,
+        desired: np.ndarray,
+        velocity: np.ndarray,
+        heading: float,
+        moving_positions: np.ndarray,
+        moving_velocities: np.ndarray,
+    ) -> np.ndarray:
+        distance, normal, _ = self.query.pieces(position)
+        return self.guard(
+            position,
+            np.asarray(desired, dtype=float),
+            (distance, normal),
+            moving_positions,
+            moving_velocities,
+            (np.asarray(velocity, dtype=float), float(heading)),
+        )
