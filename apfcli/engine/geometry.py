@@ -71,7 +71,9 @@ def segments_points_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray)
     rel_y = points[None, :, 1] - p0[:, 1:2]
     dx, dy = direction[:, 0:1], direction[:, 1:2]
     safe = np.where(length2 < EPS, 1.0, length2)[:, None]
-    s = np.where(length2[:, None] < EPS, 0.0, np.clip((rel_x * dx + rel_y * dy) / safe, 0.0, 1.0))
+    s = np.where(
+        length2[:, None] < EPS, 0.0, np.minimum(np.maximum((rel_x * dx + rel_y * dy) / safe, 0.0), 1.0)
+    )
     return np.hypot(rel_x - s * dx, rel_y - s * dy)
 
 
@@ -119,7 +121,7 @@ def _points_to_edges(px: np.ndarray, py: np.ndarray, a: np.ndarray, b: np.ndarra
     ex, ey = (b - a)[:, 0], (b - a)[:, 1]
     length2 = np.maximum(ex * ex + ey * ey, EPS)
     rx, ry = px - a[:, 0], py - a[:, 1]
-    s = np.clip((rx * ex + ry * ey) / length2, 0.0, 1.0)
+    s = np.minimum(np.maximum((rx * ex + ry * ey) / length2, 0.0), 1.0)
     return np.hypot(rx - s * ex, ry - s * ey)
 
 
@@ -139,7 +141,7 @@ def segments_edges_parts(
     sides = []
     for corner in (a, b):
         rx, ry = corner[:, 0] - x0, corner[:, 1] - y0  # (R, E)
-        s = np.where(length2 < EPS, 0.0, np.clip((rx * dx + ry * dy) / safe, 0.0, 1.0))
+        s = np.where(length2 < EPS, 0.0, np.minimum(np.maximum((rx * dx + ry * dy) / safe, 0.0), 1.0))
         d = np.hypot(rx - s * dx, ry - s * dy)
         edges_to_segment = d if edges_to_segment is None else np.minimum(edges_to_segment, d)
         sides.append(dx * ry - dy * rx)

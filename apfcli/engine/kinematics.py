@@ -92,7 +92,9 @@ def apply_limits_many(
         moving = speed > REST_SPEED
         wanted = np.arctan2(vy, vx)
         max_turn = limits.max_turn * dt
-        turned = wrap_angles(heading + np.clip(wrap_angles(wanted - heading), -max_turn, max_turn))
+        turned = wrap_angles(
+            heading + np.minimum(np.maximum(wrap_angles(wanted - heading), -max_turn), max_turn)
+        )
         new_heading = np.where(moving, turned, heading)
         aligned = np.where(moving, speed * np.maximum(np.cos(wrap_angles(wanted - turned)), 0.0), 0.0)
         vx, vy = aligned * np.cos(new_heading), aligned * np.sin(new_heading)
@@ -106,4 +108,6 @@ def apply_limits_many(
         vy = np.where(over, previous[:, 1] + cy * factor, vy)
     speed = np.hypot(vx, vy)
     new_heading = np.where(speed > REST_SPEED, np.arctan2(vy, vx), new_heading)
-    return np.stack([vx, vy], axis=1), new_heading
+    velocity = np.empty((len(vx), 2))
+    velocity[:, 0], velocity[:, 1] = vx, vy
+    return velocity, new_heading

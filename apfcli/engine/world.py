@@ -202,15 +202,11 @@ class StaticGeometry:
         """
         xmin, ymin, xmax, ymax = self.bounds
         x0, y0, x1, y1 = p0[:, 0], p0[:, 1], p1[:, 0], p1[:, 1]
-        walls = np.stack(
-            [
-                np.minimum(x0, x1) - xmin,
-                xmax - np.maximum(x0, x1),
-                np.minimum(y0, y1) - ymin,
-                ymax - np.maximum(y0, y1),
-            ],
-            axis=1,
-        )
+        walls = np.empty((len(p0), 4))
+        walls[:, 0] = np.minimum(x0, x1) - xmin
+        walls[:, 1] = xmax - np.maximum(x0, x1)
+        walls[:, 2] = np.minimum(y0, y1) - ymin
+        walls[:, 3] = ymax - np.maximum(y0, y1)
         wall = walls.argmin(axis=1)
         rows = np.arange(len(p0))
         best = walls[rows, wall]
@@ -254,6 +250,11 @@ class StaticGeometry:
 
 # ---------------------------------------------------------------------------------------------------------
 # Moving discs
+
+
+_NO_DISCS = (np.empty((0, 2)), np.empty((0, 2)))
+for _array in _NO_DISCS:
+    _array.flags.writeable = False
 
 
 class MovingDiscs:
@@ -305,6 +306,8 @@ class MovingDiscs:
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities (M, 2) of every disc at time t (read-only arrays)."""
+        if not self.count:
+            return _NO_DISCS
         cached = self._cache.get(t)
         if cached is None:
             cached = self._state(t)
@@ -541,7 +544,9 @@ class World:
             change_x = (robot_b[:, 0:1] - robot_a[:, 0:1]) - (centres_b[:, 0] - centres_a[:, 0])
             change_y = (robot_b[:, 1:2] - robot_a[:, 1:2]) - (centres_b[:, 1] - centres_a[:, 1])
             length2 = change_x * change_x + change_y * change_y
-            s = np.clip(-(start_x * change_x + start_y * change_y) / np.maximum(length2, EPS), 0.0, 1.0)
+            s = np.minimum(
+                np.maximum(-(start_x * change_x + start_y * change_y) / np.maximum(length2, EPS), 0.0), 1.0
+            )
             gap = np.hypot(start_x + s * change_x, start_y + s * change_y) - self.moving.radii
             best = np.minimum(best, gap)
             centres_a = centres_b
