@@ -77,6 +77,29 @@ class Basin:
             "median_time_reached": _median(self.time[self.status == "reached"]),
         }
 
+    def rows(self) -> list[dict]:
+        """One row per start: the columns of basin.csv (None where blocked)."""
+        blocked = self.status == "blocked"
+        return [
+            {
+                "x": float(self.starts[k, 0]),
+                "y": float(self.starts[k, 1]),
+                "status": str(self.status[k]),
+                "time": None if blocked[k] else float(self.time[k]),
+                "path_length": None if blocked[k] else float(self.path_length[k]),
+                "targets_reached": None if blocked[k] else int(self.targets_reached[k]),
+                "min_clearance": None if blocked[k] else float(self.min_clearance[k]),
+                "escapes": None if blocked[k] else int(self.escapes[k]),
+            }
+            for k in range(len(self.status))
+        ]
+
+    def to_dataframe(self):
+        """:meth:`rows` as a pandas DataFrame (pandas is needed for this only)."""
+        from apfcli.frames import dataframe
+
+        return dataframe(self.rows())
+
     def csv_text(self) -> str:
         buffer = io.StringIO()
         writer = csv.writer(buffer, lineterminator="\n")

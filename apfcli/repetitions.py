@@ -64,6 +64,12 @@ class Repetitions:
     def __len__(self) -> int:
         return len(self.status)
 
+    def to_dataframe(self, shortest_path_length: float | None = None):
+        """:meth:`rows` as a pandas DataFrame (pandas is needed for this only)."""
+        from apfcli.frames import dataframe
+
+        return dataframe(self.rows(shortest_path_length))
+
     def rows(self, shortest_path_length: float | None = None) -> list[dict]:
         """One row per repetition (scenario, planner, repetition, seed, outcome, ratio when reached)."""
         out = []

@@ -74,3 +74,13 @@ def test_a_negative_standard_deviation_is_refused(field: str) -> None:
 def test_at_least_one_repetition() -> None:
     with pytest.raises(ValueError):
         repeat(make_scenario(), "classic", 0)
+
+
+def test_results_become_dataframes_with_the_same_numbers() -> None:
+    pandas = pytest.importorskip("pandas", reason="pandas is in the test extra: pip install -e '.[test]'")
+    scenario = make_scenario(obstacles=[{"type": "circle", "center": [10, 5], "radius": 1.0}])
+    runs = repeat(scenario, "classic", 4, seed=5, noise=Noise(start=0.2))
+    frame = runs.to_dataframe()
+    assert isinstance(frame, pandas.DataFrame) and len(frame) == 4
+    assert frame["time"].tolist() == runs.time.tolist()
+    assert (frame["seed"] == 5).all() and frame["repetition"].tolist() == [0, 1, 2, 3]

@@ -209,6 +209,30 @@ class Outcomes:
     def robot_steps(self) -> int:
         return int(self.steps.sum())
 
+    def rows(self) -> list[dict]:
+        """One plain row per robot (start, outcome, metrics)."""
+        return [
+            {
+                "start_x": float(self.starts[i, 0]),
+                "start_y": float(self.starts[i, 1]),
+                "status": str(self.status[i]),
+                "time": float(self.time[i]),
+                "targets_reached": int(self.targets_reached[i]),
+                "path_length": float(self.path_length[i]),
+                "min_clearance_static": float(self.min_clearance_static[i]),
+                "min_clearance_moving": float(self.min_clearance_moving[i]),
+                "escapes": int(self.escapes[i]),
+                "steps": int(self.steps[i]),
+            }
+            for i in range(len(self))
+        ]
+
+    def to_dataframe(self):
+        """The rows as a pandas DataFrame (pandas is needed for this only)."""
+        from apfcli.frames import dataframe
+
+        return dataframe(self.rows())
+
 
 class OutcomeRecorder:
     """Each robot's outcome only: running sums and minima, updated per step."""
