@@ -32,7 +32,9 @@ OBSTACLE_EDGE = "#3c4043"
 MOVING_COLOR = "#d93025"
 TARGET_COLOR = "#1a73e8"
 MODE_COLORS = {"vortex": "#f29900", "follow_wall": "#a142f4", "boot_point": "#e52592"}
-PLANNER_COLORS = ("#1a73e8", "#d93025", "#188038", "#f29900", "#a142f4", "#12b5cb", "#e52592", "#5f6368")
+# Planner colours never include the moving discs' red; line styles tell planners apart in print too.
+PLANNER_COLORS = ("#1a73e8", "#188038", "#a142f4", "#f29900", "#12b5cb", "#e52592", "#5f6368", "#795548")
+PLANNER_STYLES = ("-", "--", "-.", (0, (1, 1)), (0, (5, 1, 1, 1, 1, 1)), (0, (3, 1)), "-", "--")
 _SVG_SALT = "apf"
 
 
@@ -309,27 +311,70 @@ STATUS_MARKERS = {"reached": "o", "collision": "X", "stuck": "s", "timeout": "D"
 
 
 def compare_figure(
-    scenario: Scenario, runs: Sequence, metrics: Sequence[dict], reference_points: np.ndarray | None = None
+    scenario: Scenario,
+    runs: Sequence,
+    metrics: Sequence[dict],
+    reference_points: np.ndarray | None = None,
+    straightened: Sequence[np.ndarray | None] | None = None,
 ) -> Figure:
-    """Every planner's path over the same scene, one colour per planner, the end marked by status."""
+    """Every planner's path over the same scene, one colour and line style per planner, the end marked
+    by status, numbered markers on every path at the instants the moving discs are drawn (so that who
+    passed where when can be read off), and straightened paths dashed."""
     figure, axes = new_figure(scenario)
     duration = max(float(run.t[-1]) for run in runs) if runs else 0.0
-    draw_scene(axes, scenario, instants_for(duration))
+    instants = instants_for(duration)
+    draw_scene(axes, scenario, instants)
     handles = scene_legend_handles(scenario)
     if reference_points is not None and len(reference_points) > 1:
         axes.plot(reference_points[:, 0], reference_points[:, 1], color="#5f6368", lw=0.9, ls=(0, (1, 2)))
         handles.append(
             Line2D([], [], color="#5f6368", lw=0.9, ls=(0, (1, 2)), label="shortest path (reference)")
         )
+    timed = bool(scenario.moving_discs()) and len(instants) > 1
     for k, (run, m) in enumerate(zip(runs, metrics, strict=True)):
         color = PLANNER_COLORS[k % len(PLANNER_COLORS)]
-        axes.plot(run.x, run.y, color=color, lw=1.8, alpha=0.9)
+        style = PLANNER_STYLES[k % len(PLANNER_STYLES)]
+        axes.plot(run.x, run.y, color=color, lw=1.8, ls=style, alpha=0.9)
+        if timed:
+            for number, t in enumerate(instants):
+                if t > float(run.t[-1]) + 1e-9:
+                    break
+                index = min(int(np.searchsorted(run.t, t)), len(run.t) - 1)
+                axes.plot(
+                    run.x[index],
+                    run.y[index],
+                    marker="o",
+                    ms=4.5,
+                    color=color,
+                    mec="black",
+                    mew=0.5,
+                    ls="none",
+                    zorder=4,
+                )
+                axes.annotate(
+                    str(number),
+                    (run.x[index], run.y[index]),
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                    fontsize=6,
+                    color=color,
+                )
+        lines = straightened[k] if straightened is not None and k < len(straightened) else None
+        if lines is not None and len(lines) > 1:
+            axes.plot(lines[:, 0], lines[:, 1], color=color, lw=1.1, ls=(0, (4, 2)), alpha=0.8)
         marker = STATUS_MARKERS.get(run.status, "o")
         axes.plot(run.x[-1], run.y[-1], marker=marker, color=color, mec="black", ms=9, ls="none", zorder=5)
         ratio = m.get("path_length_ratio")
         ratio_text = f", ×{ratio:.2f}" if ratio is not None and run.reached else ""
         label = f"{run.planner_name}: {run.status} ({m['path_length']:.1f} m{ratio_text})"
-        handles.append(Line2D([], [], color=color, lw=1.8, marker=marker, mec="black", label=label))
+        handles.append(Line2D([], [], color=color, lw=1.8, ls=style, marker=marker, mec="black", label=label))
+    if timed:
+        times = ", ".join(f"{n}: {t:.0f} s" for n, t in enumerate(instants))
+        handles.append(
+            Line2D([], [], marker="o", color="black", ms=4.5, ls="none", label=f"robots and discs at {times}")
+        )
+    if straightened is not None and any(p is not None and len(p) > 1 for p in straightened):
+        handles.append(Line2D([], [], color="black", lw=1.1, ls=(0, (4, 2)), label="straightened path"))
     axes.set_title(f"{scenario.name} — {len(runs)} planner(s) compared", fontsize=10)
     axes.legend(
         handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=2, fontsize=8, frameon=False
@@ -636,4 +681,86 @@ def basin_figure(basins: Sequence) -> Figure:
     mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
     figure.colorbar(mappable, ax=axes_list, shrink=0.6, label="time to goal (s), reached starts")
     figure.suptitle(f"{scenario.name}: outcome by start", fontsize=11)
+    return figure
+
+
+# ---------------------------------------------------------------------------------------------------------
+# time series of one run (timeseries.png / timeseries.svg)
+
+
+def timeseries_figure(run, width: float = 8.0) -> Figure:
+    """Speed (commanded and applied), static and moving clearance, and time to collision against time,
+    with the target arrivals and the escape modes marked (docs/metrics.md defines each series)."""
+    from apfcli.engine.world import World
+    from apfcli.metrics import time_to_collision, velocities
+
+    scenario = run.scenario
+    world = World(scenario)
+    moving = world.moving.count > 0
+    panels = 3 if moving else 2
+    figure = Figure(figsize=(width, 1.9 * panels + 0.6), layout="constrained")
+    axes = figure.subplots(panels, 1, sharex=True)
+    t = run.t
+    speed_axes, clearance_axes = axes[0], axes[1]
+    if run.commanded is not None:
+        commanded = np.hypot(run.commanded[1:, 0], run.commanded[1:, 1])
+        speed_axes.step(t[1:], commanded, where="pre", color="#5f6368", lw=1.0, ls="--", label="commanded")
+    speed_axes.plot(t, run.speed, color="#1a73e8", lw=1.4, label="applied")
+    speed_axes.axhline(scenario.robot.max_speed, color="black", lw=0.6, ls=":", label="max_speed")
+    speed_axes.set_ylabel("speed (m/s)")
+    static = world.static.min_distance(run.positions) - scenario.robot.radius
+    clearance_axes.plot(t, static, color="#3c4043", lw=1.4, label="static")
+    if moving:
+        states = [world.moving.state(float(v)) for v in t]
+        centres = np.stack([c for c, _ in states])
+        disc_velocity = np.stack([v for _, v in states])
+        gap = run.positions[:, None, :] - centres
+        contact = world.moving.radii + scenario.robot.radius
+        clearance_axes.plot(
+            t,
+            (np.hypot(gap[..., 0], gap[..., 1]) - contact).min(axis=1),
+            color=MOVING_COLOR,
+            lw=1.4,
+            label="moving discs",
+        )
+        ttc = time_to_collision(gap, velocities(run)[:, None, :] - disc_velocity, contact).min(axis=1)
+        axes[2].plot(t, np.where(np.isfinite(ttc), ttc, np.nan), color=MOVING_COLOR, lw=1.2)
+        axes[2].set_ylabel("time to collision (s)")
+        axes[2].set_yscale("log")
+    clearance_axes.axhline(0.0, color="black", lw=0.6)
+    clearance_axes.set_ylabel("clearance (m)")
+    modes = np.array(run.mode)
+    escaping = np.array([mode in run.escape_modes for mode in modes])
+    for ax in axes:
+        if escaping.any():
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], escaping.astype(int), [0]])))
+            for start, stop in zip(edges[0::2], edges[1::2], strict=True):
+                ax.axvspan(
+                    t[start],
+                    t[min(stop, len(t) - 1)],
+                    color=MODE_COLORS.get(modes[start], "#f29900"),
+                    alpha=0.15,
+                    lw=0,
+                )
+        for arrival in run.arrivals if run.arrivals is not None else []:
+            if np.isfinite(arrival):
+                ax.axvline(arrival, color=TARGET_COLOR, lw=0.8, ls="--")
+        ax.grid(True, lw=0.3, alpha=0.5)
+    for index, arrival in enumerate(run.arrivals if run.arrivals is not None else []):
+        if np.isfinite(arrival):
+            speed_axes.annotate(
+                f"T{index + 1}",
+                (arrival, speed_axes.get_ylim()[1]),
+                xytext=(2, -10),
+                textcoords="offset points",
+                fontsize=7,
+                color=TARGET_COLOR,
+            )
+    handles, _ = speed_axes.get_legend_handles_labels()
+    if escaping.any():
+        handles.append(Patch(fc="#f29900", alpha=0.3, label="escape mode"))
+    speed_axes.legend(handles=handles, fontsize=7, loc="lower right", frameon=False, ncol=4)
+    clearance_axes.legend(fontsize=7, loc="upper right", frameon=False)
+    axes[-1].set_xlabel("time (s)")
+    figure.suptitle(f"{scenario.name} · {run.planner_name}: {run.status} at {t[-1]:.1f} s", fontsize=10)
     return figure

@@ -21,6 +21,7 @@ bound the memory.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -87,11 +88,14 @@ def straighten_path(
     *,
     margin: float = 0.1,
     max_segment_length: float | None = None,
+    folds_at: Sequence[int] = (),
 ) -> StraightenedPath:
     """Straighten a path (N, 2) among the scenario's static obstacles (see the module docstring).
 
     ``margin`` is the clearance kept beyond the robot radius on shortcuts; ``max_segment_length`` (m)
     cuts longer segments for tracking (default: 5 robot radii; ``inf`` keeps only the folds).
+    ``folds_at`` are input indices that must stay fold points (where the path reached an intermediate
+    target: a shortcut past them would skip the target).
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     steps = np.hypot(*np.diff(points, axis=0).T) if len(points) > 1 else np.empty(0)
@@ -104,10 +108,15 @@ def straighten_path(
     static = StaticGeometry(scenario)
     needed = scenario.robot.radius + margin
 
+    # input indices that must stay folds, as indices into `path` (the last kept point at or before each)
+    required = sorted(
+        {int(np.searchsorted(keep, k, side="right")) - 1 for k in folds_at if 0 < k < len(points)}
+    )
     folds = [0]
     i = 0
     while i < len(path) - 1:
-        j = _furthest_visible(path, i, static, needed)
+        limit = next((r for r in required if r > i), len(path) - 1)
+        j = _furthest_visible(path[: limit + 1], i, static, needed)
         folds.append(j)
         i = j
     fold_indices = keep[np.array(folds, dtype=int)] if len(path) else np.empty(0, dtype=int)
@@ -156,4 +165,10 @@ def straighten_run(
     """Straighten a run's trajectory; ``margin`` defaults to the planner's own safety margin (0.1)."""
     if margin is None:
         margin = float(run.planner_params.get("safety_margin", 0.1))
-    return straighten_path(run.positions, run.scenario, margin=margin, max_segment_length=max_segment_length)
+    # Where an intermediate target was reached (the step that entered its tolerance, both ends), so that
+    # the straightened path still visits every target in order.
+    reached = np.flatnonzero(np.diff(run.target) > 0) + 1
+    folds_at = sorted({int(k) for k in reached} | {int(k) - 1 for k in reached})
+    return straighten_path(
+        run.positions, run.scenario, margin=margin, max_segment_length=max_segment_length, folds_at=folds_at
+    )

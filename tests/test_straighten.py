@@ -187,3 +187,22 @@ def test_straighten_run_returns_both_lengths_and_the_csv_has_the_points(tmp_path
 
     assert result.input_length == pytest.approx(path_length(run.positions), rel=1e-12)
     assert result.length < result.input_length
+
+
+def test_the_straightened_path_still_visits_every_target_in_order() -> None:
+    # In an open field the line of sight from the start to the goal is clear; a shortcut there would skip
+    # the sub-target the robot went round by.
+    from conftest import make_scenario
+
+    from apfcli.sim import simulate
+
+    scenario = make_scenario(targets=[[10, 7.5], [17, 5]], planner={"name": "classic"})
+    run = simulate(scenario, "classic")
+    assert run.reached
+    result = straighten_run(run, max_segment_length=math.inf)
+    distances = [np.hypot(*(result.points - np.array(t.position)).T) for t in scenario.targets]
+    # the polyline's own points come within each target's tolerance, the first before the second
+    first = int(np.flatnonzero(distances[0] <= scenario.target_tolerance(0) + 1e-9)[0])
+    second = int(np.flatnonzero(distances[1] <= scenario.target_tolerance(1) + 1e-9)[0])
+    assert first < second
+    assert result.length <= result.input_length + 1e-9

@@ -1,0 +1,53 @@
+"""Figures: time series of a run, compare overlays whose planner colours never look like a moving disc,
+deterministic bytes."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib.colors as mcolors
+
+from apfcli.metrics import compute_metrics
+from apfcli.plotting import (
+    MOVING_COLOR,
+    PLANNER_COLORS,
+    PLANNER_STYLES,
+    compare_figure,
+    figure_bytes,
+    timeseries_figure,
+)
+from apfcli.scenario import load_scenario
+from apfcli.sim import simulate
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def test_planner_colours_and_styles_are_distinct_and_never_the_discs_red() -> None:
+    assert len(set(PLANNER_COLORS)) == len(PLANNER_COLORS)
+    red = mcolors.to_rgb(MOVING_COLOR)
+    for color in PLANNER_COLORS:
+        rgb = mcolors.to_rgb(color)
+        assert sum((a - b) ** 2 for a, b in zip(rgb, red, strict=True)) > 0.1, color
+    assert len({str(s) for s in PLANNER_STYLES[:4]}) == 4  # the first planners differ in line style too
+
+
+def test_timeseries_has_a_panel_per_series_and_is_deterministic() -> None:
+    scenario = load_scenario(SCENARIOS / "crossing-disc.yaml")
+    run = simulate(scenario, "classic")
+    figure = timeseries_figure(run)
+    labels = [axes.get_ylabel() for axes in figure.axes]
+    assert labels == ["speed (m/s)", "clearance (m)", "time to collision (s)"]
+    assert figure_bytes(figure)["svg"] == figure_bytes(timeseries_figure(run))["svg"]
+
+
+def test_a_static_scene_has_no_time_to_collision_panel() -> None:
+    run = simulate(load_scenario(SCENARIOS / "u-cup.yaml"), "classic")
+    assert [a.get_ylabel() for a in timeseries_figure(run).axes] == ["speed (m/s)", "clearance (m)"]
+
+
+def test_compare_overlay_marks_the_robots_at_the_discs_instants() -> None:
+    scenario = load_scenario(SCENARIOS / "crossing-disc.yaml")
+    runs = [simulate(scenario, name) for name in ("classic", "potential-flow")]
+    figure = compare_figure(scenario, runs, [compute_metrics(r) for r in runs])
+    legend = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
+    assert any(text.startswith("robots and discs at 0: 0 s") for text in legend)
