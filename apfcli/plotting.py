@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import io
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import matplotlib
@@ -39,9 +40,11 @@ _SVG_SALT = "apf"
 
 
 def new_figure(scenario: Scenario, width: float = 9.0) -> tuple[Figure, object]:
+    width = layout_width(width)
     xmin, ymin, xmax, ymax = scenario.workspace.bounds
     aspect = (ymax - ymin) / (xmax - xmin)
-    height = min(max(width * aspect * 0.92 + 1.2, 3.5), 12.0)
+    # room for the legend below the axes: one column of entries on a narrow (one-column) figure
+    height = min(max(width * aspect * 0.92 + (1.2 if width >= 5 else 2.4), 3.5), 12.0)
     figure = Figure(figsize=(width, height), layout="constrained")
     axes = figure.add_subplot()
     return figure, axes
@@ -220,7 +223,9 @@ def path_figure(
         lines = LineCollection(segments, cmap="viridis", linewidths=2.0)
         lines.set_array(run.t[1:])
         axes.add_collection(lines)
-        colorbar = figure.colorbar(lines, ax=axes, shrink=0.8, pad=0.01)
+        colorbar = figure.colorbar(
+            lines, ax=axes, shrink=0.8 if figure.get_figwidth() >= 5 else 0.45, pad=0.01
+        )
         colorbar.set_label("time (s)")
     handles.append(
         Line2D([], [], color=matplotlib.colormaps["viridis"](0.6), lw=2, label=f"path ({run.planner_name})")
@@ -249,9 +254,13 @@ def path_figure(
             Line2D([], [], marker="X", color="#d93025", mec="black", ms=10, ls="none", label="collision")
         )
 
-    axes.set_title(_title(run, metrics), fontsize=10)
+    axes.set_title(_title(run, metrics))
     axes.legend(
-        handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=3, fontsize=8, frameon=False
+        handles=handles,
+        loc="upper left",
+        bbox_to_anchor=(0.0, -0.09),
+        ncol=legend_columns(figure, 3),
+        frameon=False,
     )
     return figure
 
@@ -272,13 +281,62 @@ def _segments(positions: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.stack([positions[:-1][keep], positions[1:][keep]], axis=1)
 
 
-def figure_bytes(figure: Figure, dpi: int = 130) -> dict[str, bytes]:
-    """PNG and SVG bytes of a figure with fixed metadata, so reruns give identical SVG bytes."""
+FORMATS = ("png", "svg", "pdf")
+# Fixed metadata per format: no dates, no versions, so that reruns give identical bytes.
+_METADATA = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None},
+}
+# Figure widths (inches): a screen, a paper's full text width, one column of a two-column paper.
+WIDTHS = {"screen": 9.0, "two-column": 7.0, "one-column": 3.5}
+_layout = {"width": None, "formats": ("png", "svg")}
+
+
+@contextmanager
+def figure_layout(width: str = "screen", formats: Sequence[str] = ("png", "svg")) -> Iterator[None]:
+    """Figures built and saved inside are ``width`` wide (a name of :data:`WIDTHS`) with fonts that stay
+    legible at that width, and are saved in ``formats`` (of :data:`FORMATS`)."""
+    if width not in WIDTHS:
+        raise ValueError(f"unknown figure width {width!r}; use one of {', '.join(WIDTHS)}")
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise ValueError(
+            f"unknown figure format(s) {', '.join(unknown) or '(none)'}; use {', '.join(FORMATS)}"
+        )
+    inches = WIDTHS[width]
+    scale = min(1.0, 0.35 + 0.65 * inches / WIDTHS["screen"])  # 3.5 in: fonts at 60 %, never below 6 pt
+    fonts = {key: max(6.0, 10.0 * scale) for key in ("font.size", "axes.titlesize", "axes.labelsize")}
+    fonts.update(
+        {key: max(5.5, 8.0 * scale) for key in ("xtick.labelsize", "ytick.labelsize", "legend.fontsize")}
+    )
+    previous = dict(_layout)
+    _layout.update(width=None if width == "screen" else inches, formats=tuple(formats))
+    try:
+        with matplotlib.rc_context(fonts):
+            yield
+    finally:
+        _layout.update(previous)
+
+
+def legend_columns(figure: Figure, wide: int) -> int:
+    """``wide`` legend columns on a screen-wide figure, one on a one-column figure."""
+    return wide if figure.get_figwidth() >= 5 else 1
+
+
+def layout_width(default: float) -> float:
+    """The width to build a figure at: the layout's, else the figure's own default."""
+    return _layout["width"] or default
+
+
+def figure_bytes(figure: Figure, dpi: int = 130, formats: Sequence[str] | None = None) -> dict[str, bytes]:
+    """The figure's bytes per format (the layout's formats by default, PNG and SVG) with fixed metadata,
+    so that reruns give identical SVG and PDF bytes."""
     out = {}
-    for fmt, metadata in (("png", {"Software": None}), ("svg", {"Date": None, "Creator": None})):
+    for fmt in formats or _layout["formats"]:
         buffer = io.BytesIO()
-        with matplotlib.rc_context({"svg.hashsalt": _SVG_SALT, "svg.fonttype": "path"}):
-            figure.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
+        with matplotlib.rc_context({"svg.hashsalt": _SVG_SALT, "svg.fonttype": "path", "pdf.fonttype": 42}):
+            figure.savefig(buffer, format=fmt, dpi=dpi, metadata=_METADATA[fmt])
         out[fmt] = buffer.getvalue()
     return out
 
@@ -375,9 +433,13 @@ def compare_figure(
         )
     if straightened is not None and any(p is not None and len(p) > 1 for p in straightened):
         handles.append(Line2D([], [], color="black", lw=1.1, ls=(0, (4, 2)), label="straightened path"))
-    axes.set_title(f"{scenario.name} — {len(runs)} planner(s) compared", fontsize=10)
+    axes.set_title(f"{scenario.name} — {len(runs)} planner(s) compared")
     axes.legend(
-        handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=2, fontsize=8, frameon=False
+        handles=handles,
+        loc="upper left",
+        bbox_to_anchor=(0.0, -0.09),
+        ncol=legend_columns(figure, 2),
+        frameon=False,
     )
     return figure
 
@@ -390,31 +452,40 @@ AGGREGATE_METRICS = (
 )  # wall-clock costs are left out: the figure depends only on the runs, so reruns give the same SVG
 
 
-def aggregate_figure(rows: Sequence[dict]) -> Figure:
-    """Planner Arena style: success rate bars, then box plots of the numeric metrics per planner.
+STATUS_COLORS = {"reached": "#188038", "stuck": "#f29900", "timeout": "#fdd663", "collision": "#d93025"}
 
-    Path-length ratio, time and smoothness are over successful runs; clearance over all runs.
+
+def aggregate_figure(rows: Sequence[dict]) -> Figure:
+    """Planner Arena style: the share of each status per planner (stacked), then box plots of the numeric
+    metrics per planner with every run drawn as a point and n written under each box.
+
+    Path-length ratio, time and smoothness are over successful runs; clearance over all runs. The points'
+    horizontal jitter is a fixed function of their order, so reruns give the same bytes.
     """
     planners = list(dict.fromkeys(row["planner"] for row in rows))
-    figure = Figure(figsize=(3.0 * (len(AGGREGATE_METRICS) + 1), 4.2), layout="constrained")
+    width = layout_width(3.0 * (len(AGGREGATE_METRICS) + 1))
+    figure = Figure(figsize=(width, 4.2 * min(1.0, width / 15.0) ** 0.3), layout="constrained")
     axes_list = figure.subplots(1, len(AGGREGATE_METRICS) + 1)
     colors = [PLANNER_COLORS[k % len(PLANNER_COLORS)] for k in range(len(planners))]
-    rates, counts = [], []
-    for planner in planners:
-        mine = [row for row in rows if row["planner"] == planner]
-        counts.append(len(mine))
-        rates.append(100.0 * sum(1 for row in mine if row["reached"]) / max(len(mine), 1))
-    bars = axes_list[0].bar(range(len(planners)), rates, color=colors)
-    for bar, rate, n in zip(bars, rates, counts, strict=True):
-        axes_list[0].annotate(
-            f"{rate:.0f}%\nn={n}",
-            (bar.get_x() + bar.get_width() / 2, rate),
-            ha="center",
-            va="bottom",
-            fontsize=8,
+    status_axes = axes_list[0]
+    bottoms = np.zeros(len(planners))
+    counts = [sum(1 for row in rows if row["planner"] == planner) for planner in planners]
+    for status, color in STATUS_COLORS.items():
+        shares = np.array(
+            [
+                100.0
+                * sum(1 for row in rows if row["planner"] == planner and row["status"] == status)
+                / max(n, 1)
+                for planner, n in zip(planners, counts, strict=True)
+            ]
         )
-    axes_list[0].set_ylim(0, 118)
-    axes_list[0].set_title("success rate (%)", fontsize=10)
+        status_axes.bar(range(len(planners)), shares, bottom=bottoms, color=color, label=status, width=0.7)
+        bottoms += shares
+    for k, n in enumerate(counts):
+        status_axes.annotate(f"n={n}", (k, 100.0), ha="center", va="bottom", fontsize=7)
+    status_axes.set_ylim(0, 112)
+    status_axes.set_title("outcome (% of runs)")
+    status_axes.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2, frameon=False)
     for axes, (key, title, successes_only) in zip(axes_list[1:], AGGREGATE_METRICS, strict=True):
         data = []
         for planner in planners:
@@ -432,13 +503,29 @@ def aggregate_figure(rows: Sequence[dict]) -> Figure:
                 widths=0.6,
                 patch_artist=True,
                 medianprops={"color": "black"},
+                showfliers=False,  # every point is drawn below
             )
             for patch, k in zip(boxes["boxes"], positions, strict=True):
                 patch.set_facecolor(colors[k])
-                patch.set_alpha(0.6)
-        axes.set_title(title + (" (successes)" if successes_only else ""), fontsize=10)
+                patch.set_alpha(0.45)
+            for k in positions:
+                values = np.asarray(data[k])
+                jitter = 0.18 * (((np.arange(len(values)) * 0.618034) % 1.0) - 0.5)
+                axes.plot(k + jitter, values, "o", ms=2.5, color=colors[k], mec="black", mew=0.3, ls="none")
+        low, high = axes.get_ylim()
+        for k, values in enumerate(data):
+            axes.annotate(
+                f"n={len(values)}",
+                (k, low),
+                xytext=(0, 2),
+                textcoords="offset points",
+                ha="center",
+                fontsize=6,
+            )
+        axes.set_ylim(low, high)
+        axes.set_title(title + (" (successes)" if successes_only else ""))
     for axes in axes_list:
-        axes.set_xticks(range(len(planners)), planners, rotation=30, ha="right", fontsize=8)
+        axes.set_xticks(range(len(planners)), planners, rotation=30, ha="right")
         axes.set_xlim(-0.6, len(planners) - 0.4)
         axes.grid(True, axis="y", lw=0.3, alpha=0.5)
     return figure
@@ -635,10 +722,12 @@ def basin_figure(basins: Sequence) -> Figure:
     scenario = basins[0].scenario
     xmin, ymin, xmax, ymax = scenario.workspace.bounds
     panels = len(basins)
-    width = 6.4 * min(panels, 3)
+    width = layout_width(6.4 * min(panels, 3))
     rows = math.ceil(panels / 3)
     aspect = (ymax - ymin) / (xmax - xmin)
-    figure = Figure(figsize=(width, rows * (5.6 * aspect + 1.5)), layout="constrained")
+    figure = Figure(
+        figsize=(width, rows * (width / min(panels, 3) * 0.875 * aspect + 1.5)), layout="constrained"
+    )
     reached_times = np.concatenate([b.time[b.status == "reached"] for b in basins])
     top = float(reached_times.max()) if len(reached_times) else 1.0
     norm = Normalize(vmin=0.0, vmax=max(top, 1e-9))
@@ -698,7 +787,10 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
     world = World(scenario)
     moving = world.moving.count > 0
     panels = 3 if moving else 2
-    figure = Figure(figsize=(width, 1.9 * panels + 0.6), layout="constrained")
+    width = layout_width(width)
+    figure = Figure(
+        figsize=(width, (1.9 * panels + 0.6) * min(1.0, width / 8.0) ** 0.5), layout="constrained"
+    )
     axes = figure.subplots(panels, 1, sharex=True)
     t = run.t
     speed_axes, clearance_axes = axes[0], axes[1]

@@ -51,3 +51,23 @@ def test_compare_overlay_marks_the_robots_at_the_discs_instants() -> None:
     figure = compare_figure(scenario, runs, [compute_metrics(r) for r in runs])
     legend = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
     assert any(text.startswith("robots and discs at 0: 0 s") for text in legend)
+
+
+def test_paper_layouts_set_the_width_and_formats_and_pdf_bytes_are_deterministic() -> None:
+    import pytest
+
+    from apfcli.plotting import figure_layout, path_figure
+
+    scenario = load_scenario(SCENARIOS / "u-cup.yaml")
+    run = simulate(scenario, "classic")
+    metrics = compute_metrics(run)
+    with figure_layout("one-column", ("pdf", "png")):
+        figure = path_figure(run, metrics)
+        images = figure_bytes(figure)
+        again = figure_bytes(path_figure(run, metrics))
+    assert figure.get_figwidth() == pytest.approx(3.5)
+    assert set(images) == {"pdf", "png"}
+    assert images["pdf"].startswith(b"%PDF") and images["pdf"] == again["pdf"]
+    assert path_figure(run, metrics).get_figwidth() == pytest.approx(9.0)  # outside the layout: the screen
+    with pytest.raises(ValueError), figure_layout("poster"):
+        pass
