@@ -179,6 +179,7 @@ class FollowWallPlanner(ClassicPlanner):
         self._target_index = -1
         self._heading: float | None = None
         self._gaps = np.empty(0)
+        self._moving_hits = np.empty((0, 2))
 
     # -- state --------------------------------------------------------------------------------------------
 
@@ -191,8 +192,22 @@ class FollowWallPlanner(ClassicPlanner):
         self.turned_in_place = 0
         self.history: deque[tuple[np.ndarray, float]] = deque(maxlen=self.window + 1)
 
-    def _remember(self, scan: SonarScan) -> None:
+    def _remember(self, scan: SonarScan, moving_positions: np.ndarray) -> None:
+        """Store the scan's echoes of static geometry; keep those of moving discs for this call only.
+
+        The ring reports static and moving echoes alike. An echo of a moving disc lies on that disc's
+        boundary at scan time (within the disc's radius of its present centre): remembered, it would stay
+        behind as a phantom wall once the disc has moved on, and the robot would follow or stop at it.
+        """
         hits = scan.hits[scan.echo]
+        self._moving_hits = hits[:0]
+        if len(hits) and self.world.moving.count and len(moving_positions) == self.world.moving.count:
+            gaps = np.hypot(
+                hits[:, 0:1] - moving_positions[:, 0], hits[:, 1:2] - moving_positions[:, 1]
+            )  # (hits, discs)
+            moving = (gaps <= self.world.moving.radii * (1 + 1e-9) + 1e-9).any(axis=1)
+            self._moving_hits = hits[moving]
+            hits = hits[~moving]
         n = len(hits)
         if n == 0:
             return
@@ -233,8 +248,8 @@ class FollowWallPlanner(ClassicPlanner):
         position, goal = obs.position, obs.target
         heading = self._heading
         scan = self.sonar.scan(position, heading, obs.t)
-        self._remember(scan)
-        memory = self.memory[: self.memory_used]
+        self._remember(scan, obs.moving_positions)
+        memory = self._memory()
         # Distances from the robot to every remembered hit point, once per call: the queries below use them.
         self._gaps = np.hypot(memory[:, 0] - position[0], memory[:, 1] - position[1])
         goal_distance = float(np.hypot(*(goal - position)))
@@ -299,7 +314,8 @@ class FollowWallPlanner(ClassicPlanner):
         if self.hit_point is None:
             # The hit point proper is where the robot first reaches the wall band, not where it stagnated:
             # the loop round the obstacle passes there again, the stagnation point may lie further out.
-            if len(self._gaps) and self._gaps.min() - self.inflation <= self.target_clearance + self.step:
+            static_gaps = self._gaps[: self.memory_used]
+            if len(static_gaps) and static_gaps.min() - self.inflation <= self.target_clearance + self.step:
                 self.hit_point = position.copy()
                 self.hit_distance = goal_distance
             return
@@ -351,10 +367,18 @@ class FollowWallPlanner(ClassicPlanner):
     def _relevant_memory(self) -> np.ndarray:
         """The hit points that can be nearest to some point within s of the robot: those no further than
         the nearest one plus 2s (triangle inequality), which keeps the (candidates x memory) table small."""
-        memory = self.memory[: self.memory_used]
+        memory = self._memory()
         if len(memory) == 0:
             return memory
         return memory[self._gaps <= self._gaps.min() + 2 * self.step + _TINY]
+
+    def _memory(self) -> np.ndarray:
+        """The remembered static hit points, then this call's echoes of moving discs (the clearance of a
+        step counts a disc where it is now; the wall, the hit point and the leave corridor do not)."""
+        static = self.memory[: self.memory_used]
+        if len(self._moving_hits) == 0:
+            return static
+        return np.concatenate([static, self._moving_hits])
 
     def _attract_step(self, position: np.ndarray, obs: Observation) -> float | None:
         force = ClassicPlanner.field(self, position[None], obs.t, obs.target_index)[0]
@@ -402,7 +426,7 @@ class FollowWallPlanner(ClassicPlanner):
         or away from it in proportion to the clearance error (at most 60°)."""
         if self.memory_used == 0:
             return heading + self.side * math.radians(60.0)  # lost the wall: turn towards its side
-        nearest = int(self._gaps.argmin())
+        nearest = int(self._gaps[: self.memory_used].argmin())  # the wall, not a disc passing by
         away = position - self.memory[nearest]
         normal = math.atan2(away[1], away[0])
         tangent = normal + self.side * 0.5 * math.pi  # wall on the left: tangent = normal rotated +90°
