@@ -40,10 +40,12 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
@@ -53,9 +55,17 @@ _RHO_FLOOR = 1e-3  # clearance (m) below which the repulsion is evaluated as if 
 _TINY = 1e-9
 _RING_ANGLES = 16
 _MAX_EXPANSIONS = 200
+_MAX_ROLLOUTS = 12  # chains whose rollout is tried at one trap before the first one is taken unverified
 
 
 class BootPointParams(PlannerParams):
+    variant: Literal["robust", "paper"] = Field(
+        "robust",
+        description="`robust`: the paper's trap rule plus a stagnation trigger, and automatic boot points "
+        "checked by a rollout (docs/algorithms.md §4, §6.7). `paper`: only the paper's trap rule (more than "
+        "trap_factor times the straight-line steps per leg), no stagnation trigger, no rollout: "
+        "stagnation_window is null and rollout false.",
+    )
     k: float = Field(1.0, gt=0, description="Attractive gain ξ (1/s): F_att = -ξ (q - q_goal).")
     eta: float = Field(
         1.0,
@@ -106,12 +116,36 @@ class BootPointParams(PlannerParams):
         40,
         ge=5,
         description="Calls over which stagnation (net displacement and progress both under 30 % of the "
-        "distance travelled) also declares a trap; null: the paper's count rule only.",
+        "distance travelled) also declares a trap, beyond the paper (docs/algorithms.md §4); null: the "
+        "paper's count rule only. Default 40, null in variant `paper`.",
+    )
+    rollout: bool = Field(
+        True,
+        description="Accept an automatic boot-point chain only if the planner's own discrete APF, run from "
+        "the trap through the chain to the target (each leg at most trap_factor times its straight-line "
+        "steps, static obstacles), arrives without re-entering a tabu disc (docs/algorithms.md §4, step 5); "
+        "else the next chain is tried: the search with door candidates, then the ring points. When none "
+        "passes, the first is used. Default true, false in variant `paper`.",
     )
     tabu_radius: float | None = Field(
         None, gt=0, description="Radius (m) of the tabu disc left round each trap; default rho0."
     )
     max_traps: int = Field(10, ge=1, description="After this many traps on one target the planner gives up.")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _paper_variant(cls, data: Any) -> Any:
+        """Variant `paper` is the paper's trap rule alone: no stagnation trigger, no rollout."""
+        if not isinstance(data, dict) or data.get("variant") != "paper":
+            return data
+        for name, paper_value in (("stagnation_window", None), ("rollout", False)):
+            if data.get(name, paper_value) != paper_value:
+                shown = "null" if paper_value is None else "false"
+                raise ValueError(
+                    f"variant 'paper' uses the paper's trap rule only: {name} must be {shown} (or left "
+                    "out); use variant 'robust' for it"
+                )
+        return {**data, "stagnation_window": None, "rollout": False}
 
     @field_validator("boot_points")
     @classmethod
@@ -154,6 +188,7 @@ class BootPointPlanner(Planner):
         self.manual = [[np.array(p, dtype=float) for p in points] for points in params.boot_points]
         self._clusters: list[_Cluster] | None = None
         self._cluster_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._doors: list[np.ndarray] | None = None
         self.tabu: list[np.ndarray] = []
         self.failed = False
         self.target_index = -1
@@ -172,14 +207,14 @@ class BootPointPlanner(Planner):
         reference = self.params.rho_ref or max(leg_length, self.params.rho0)
         return self.params.eta / reference**self.params.n
 
-    def _terms(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float):
+    def _terms(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float, moving: bool = True):
         """Per obstacle column: clearance ρ_o, unit n_OR, (1/ρ_o − 1/ρ_0)₊ and the gain on U_rep's square.
 
         Static obstacles and walls carry Ge & Cui's goal-aware gain η' ρ_g^n. Moving discs keep Khatib's
         plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
         as the robot nears a target would let a fast disc run the robot down.
         """
-        distance, gradient = self.world.distances(points, t)
+        distance, gradient = self.world.distances(points, t, moving=moving)
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
         rho_goal = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), _TINY)
@@ -199,13 +234,14 @@ class BootPointPlanner(Planner):
         return self._force_and_nearest(points, t, goal, eta)[0]
 
     def _force_and_nearest(
-        self, points: np.ndarray, t: float, goal: np.ndarray, eta: float
+        self, points: np.ndarray, t: float, goal: np.ndarray, eta: float, moving: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        """The force (N, 2) and the distance (N,) to the nearest static obstacle or wall surface."""
+        """The force (N, 2) and the distance (N,) to the nearest static obstacle or wall surface (moving
+        discs left out of the force when ``moving`` is false)."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
         goal = np.asarray(goal, dtype=float)
         distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain = self._terms(
-            points, t, goal, eta
+            points, t, goal, eta, moving
         )
         along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, K)
         # Σ F_rep2 = (n/2) η' ρ_g^{n-1} Σ (1/ρ_o − 1/ρ_0)², over the goal-aware columns, along n_RG.
@@ -446,12 +482,46 @@ class BootPointPlanner(Planner):
         return np.array(out)
 
     def find_boot_points(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
-        """Boot points leading from ``start`` to a place that sees ``goal``: A* over tangent points of the
-        clusters in the way (§4 steps 1-4), else the ring fallback (step 6); [] when nothing qualifies."""
+        """Boot points leading from ``start`` to a place that sees ``goal``; [] when nothing qualifies.
+
+        The chains, in order: A* over tangent points of the clusters in the way (§4 steps 1-4), with the
+        rollout on the same search with the doors of those clusters added, then the ring fallback's
+        points (step 6). Without the rollout the first chain is taken (the paper has no rollout); with it,
+        the first whose rollout arrives (step 5), else the first after all: the rollout is a short-sighted
+        model of the robot, and giving up on its word alone would end runs that the real one finishes.
+        """
         self._ensure_clusters()
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
         if any(self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters):
             return []  # a wall ring separates the robot from the goal: no boot point can help
+        first: list[np.ndarray] | None = None
+        for tried, chain in enumerate(self._chains(start, goal)):
+            if not self.params.rollout:
+                return chain
+            if first is None:
+                first = chain
+            if tried >= _MAX_ROLLOUTS:
+                break
+            if self.rollout_arrives(start, chain, goal):
+                return chain
+        return first or []
+
+    def _chains(self, start: np.ndarray, goal: np.ndarray) -> Iterator[list[np.ndarray]]:
+        """Candidate boot-point chains, best first (see ``find_boot_points``)."""
+        tangents = self._search(start, goal, doors=False)
+        if tangents is not None:
+            yield tangents
+        if self.params.rollout:
+            with_doors = self._search(start, goal, doors=True)
+            if with_doors is not None and not _same_chain(with_doors, tangents):
+                yield with_doors
+            yield from ([point] for point in self._ring_points(start, goal))
+        elif tangents is None:
+            yield from ([point] for point in self._ring_points(start, goal, best_only=True))
+
+    def _search(self, start: np.ndarray, goal: np.ndarray, doors: bool) -> list[np.ndarray] | None:
+        """A* from ``start`` over candidate points to one that sees ``goal``: every hop free in a straight
+        line, every point free and off the tabu discs; the chain with its door middles, or None."""
         counter = 0
         frontier: list[tuple[float, int, float, np.ndarray, tuple]] = [
             (float(np.hypot(*(goal - start))), counter, 0.0, start, ())
@@ -463,13 +533,15 @@ class BootPointPlanner(Planner):
                 continue
             expanded.append(point)
             if chain and self._visible(point, goal):
-                return self._through_gaps(self._pruned([np.array(p) for p in chain], start), start, goal)
+                chain = self._pruned([np.array(p) for p in chain], start)
+                return self._through_gaps(chain, start, goal, exits=doors)
             blocking = self._blocking(point, goal)
             if not blocking:
                 continue  # no cluster in the way, yet not visible: a wall or a grazing segment
-            candidates = np.concatenate(
-                [self._tangent_candidates(point, self._clusters[i]) for i in blocking]
-            )
+            candidates = [self._tangent_candidates(point, self._clusters[i]) for i in blocking]
+            if doors:
+                candidates.append(self._door_candidates(blocking))
+            candidates = np.concatenate(candidates)
             candidates = candidates[self._free(candidates)]
             for candidate in candidates:
                 if not self._visible(point, candidate):
@@ -487,7 +559,107 @@ class BootPointPlanner(Planner):
                         (*chain, tuple(candidate)),
                     ),
                 )
-        return self._ring_fallback(start, goal)
+        return None
+
+    # -- doors --------------------------------------------------------------------------------------------
+
+    def _door_candidates(self, clusters: list[int]) -> np.ndarray:
+        """Points in front of the doors of ``clusters``: ρ0 + margin from each door's middle on either side,
+        along the way through (so that the robot meets the door head on)."""
+        doors = self._ensure_doors()
+        rows = [doors[i] for i in clusters if len(doors[i])]
+        return np.concatenate(rows) if rows else np.empty((0, 2))
+
+    def _ensure_doors(self) -> list[np.ndarray]:
+        """Per cluster, the candidates of its doors: gaps narrower than 2(ρ0 + margin) between it and
+        another cluster or a workspace wall (wider gaps leave room for the pushed tangent points)."""
+        if self._doors is not None:
+            return self._doors
+        import shapely
+        from shapely.geometry import Polygon as ShapelyPolygon
+        from shapely.ops import nearest_points
+
+        clusters = self._clusters or []
+        per_cluster: list[list[np.ndarray]] = [[] for _ in clusters]
+        widest = 2 * self.push
+        polygons = [ShapelyPolygon(c.ring) for c in clusters]
+
+        def add(owners: tuple[int, ...], near: np.ndarray, far: np.ndarray) -> None:
+            width = float(np.hypot(*(far - near)))
+            if not 0.0 < width < widest:
+                return
+            across = (far - near) / width
+            through = np.array([-across[1], across[0]])
+            middle = 0.5 * (near + far)
+            if self.world.static.min_distance(middle[None])[0] - self.inflation < 0.45 * width:
+                return  # something else lies in the gap (a wall's end beside another cluster)
+            # Not the middle itself: a hop through the door gets it, and the door's far end, from
+            # ``_through_gaps``.
+            points = np.array([middle + self.push * through, middle - self.push * through])
+            for owner in owners:
+                per_cluster[owner].append(points)
+
+        for i in range(len(polygons)):
+            for j in range(i + 1, len(polygons)):
+                if shapely.distance(polygons[i], polygons[j]) < widest:
+                    near, far = nearest_points(polygons[i], polygons[j])
+                    add((i, j), np.array(near.coords[0]), np.array(far.coords[0]))
+            # The walls: the box the robot centre can reach (the workspace shrunk by the inflation).
+            ring = clusters[i].ring
+            xmin, ymin, xmax, ymax = self.world.bounds + self.inflation * np.array([1, 1, -1, -1])
+            for axis, extreme, wall in (
+                (0, ring[:, 0].argmin(), xmin),
+                (0, ring[:, 0].argmax(), xmax),
+                (1, ring[:, 1].argmin(), ymin),
+                (1, ring[:, 1].argmax(), ymax),
+            ):
+                near = ring[extreme].copy()
+                far = near.copy()
+                far[axis] = wall
+                if (wall - near[axis]) * (near[axis] - ring[:, axis].mean()) > 0:  # the wall lies outside
+                    add((i,), near, far)
+        self._doors = [np.concatenate(rows) if rows else np.empty((0, 2)) for rows in per_cluster]
+        return self._doors
+
+    # -- the rollout --------------------------------------------------------------------------------------
+
+    def rollout_arrives(self, start: np.ndarray, chain: list[np.ndarray], goal: np.ndarray) -> bool:
+        """Whether the planner's own discrete APF (§4's step rule, static obstacles only: a moving disc
+        frozen where it is now says nothing about later) goes from ``start`` through ``chain`` to ``goal``,
+        each leg within ``trap_factor`` times its straight-line steps and within the boot tolerance of its
+        end, without entering a tabu disc it has been out of (§4 step 5)."""
+        position = np.asarray(start, dtype=float).copy()
+        tabu = np.array(self.tabu).reshape(-1, 2)
+        been_out = np.zeros(len(tabu), dtype=bool)
+        step, last = self.step_max, None
+        for target in [*chain, goal]:
+            target = np.asarray(target, dtype=float)
+            length = float(np.hypot(*(target - position)))
+            eta = self.scaled_eta(length)
+            limit = int(self.params.trap_factor * max(math.ceil(length / self.step_max), 1))
+            for _ in range(limit + 1):
+                to_target = float(np.hypot(*(target - position)))
+                if to_target < self.boot_tolerance:
+                    break
+                inside = np.hypot(tabu[:, 0] - position[0], tabu[:, 1] - position[1]) < self.tabu_radius
+                if (inside & been_out).any():
+                    return False  # back into a trap it had left
+                been_out |= ~inside
+                forces, nearest = self._force_and_nearest(position[None], 0.0, target, eta, moving=False)
+                norm = math.hypot(*forces[0])
+                if norm <= _TINY:
+                    return False  # a stationary point of the field: the robot would stop here
+                direction = forces[0] / norm
+                allowed = float(self._clearance_steps(nearest, np.array([to_target]))[0])
+                if self.params.adaptive_step:
+                    turned_back = last is not None and float(direction @ last) < 0
+                    step = max(self.step_min, 0.5 * step) if turned_back else min(1.2 * step, self.step_max)
+                    allowed = min(step, allowed)
+                last = direction
+                position = position + allowed * direction
+            else:
+                return False  # the leg's count rule would declare a trap
+        return True
 
     def _pruned(self, chain: list[np.ndarray], start: np.ndarray) -> list[np.ndarray]:
         """Drop boot points that lie within half a push of the previous one: they add a leg, not a way."""
@@ -499,26 +671,36 @@ class BootPointPlanner(Planner):
                 previous = point
         return out
 
-    def _through_gaps(self, chain: list[np.ndarray], start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
-        """Add the middle of every passage narrower than 2ρ0 that a hop goes through as a boot point.
+    def _through_gaps(
+        self, chain: list[np.ndarray], start: np.ndarray, goal: np.ndarray, exits: bool = False
+    ) -> list[np.ndarray]:
+        """Add the middle of every passage narrower than 2ρ0 that a hop goes through as a boot point, and
+        with ``exits`` the point where the passage ends on the far side too.
 
         Both sides of a door repel the robot, and with the target beyond the door the repulsion grows with
         the distance to it (ρ_g^n): an APF stalls in front of a door that a straight hop passes. Aimed at
-        the door's middle, the goal-aware repulsion vanishes there (n > 1) and the robot goes through.
+        the door's middle, the goal-aware repulsion vanishes there (n > 1) and the robot goes through. Out
+        of a narrow door's middle towards a point ρ0 beyond it, the jambs' repulsion (now at ρ_g ≈ ρ0)
+        pushes the robot back into the middle: aimed at the door's far end instead, it stays weak.
         """
         out: list[np.ndarray] = []
         previous = start
         for point in [*chain, goal]:
-            middle = self._gap_middle(previous, point)
+            middle = self._gap_middle(previous, point, centred=exits)
             if middle is not None:
                 out.append(middle)
+                exit_point = self._gap_exit(middle, point) if exits else None
+                if exit_point is not None:
+                    out.append(exit_point)
             if point is not goal:
                 out.append(point)
             previous = point
         return out
 
-    def _gap_middle(self, a: np.ndarray, b: np.ndarray) -> np.ndarray | None:
-        """The middle of the narrowest passage on the hop a -> b, if both its sides lie within ρ0."""
+    def _gap_middle(self, a: np.ndarray, b: np.ndarray, centred: bool = False) -> np.ndarray | None:
+        """The middle of the narrowest passage on the hop a -> b, if both its sides lie within ρ0; with
+        ``centred``, half-way along the passage's narrowest stretch too (a door in a thick wall is as
+        narrow all through it, and its first narrowest point is where the jambs push the robot back)."""
         hop = b - a
         length = float(np.hypot(*hop))
         if length <= 2 * self.boot_tolerance:
@@ -529,6 +711,12 @@ class BootPointPlanner(Planner):
         narrowest = int(clearance.argmin())
         if clearance[narrowest] >= self.params.rho0:
             return None
+        if centred:
+            level = clearance[narrowest] + 0.1 * self.inflation
+            last = narrowest
+            while last + 1 < len(clearance) and clearance[last + 1] <= level:
+                last += 1
+            samples[narrowest] = 0.5 * (samples[narrowest] + samples[last])
         across = np.array([-hop[1], hop[0]]) / length
         offsets = np.linspace(0.0, self.params.rho0, 33)
         ends = []
@@ -542,7 +730,31 @@ class BootPointPlanner(Planner):
         near_end = min(np.hypot(*(middle - a)), np.hypot(*(middle - b))) < 2 * self.boot_tolerance
         return None if near_end else middle
 
+    def _gap_exit(self, middle: np.ndarray, towards: np.ndarray) -> np.ndarray | None:
+        """Where the passage round ``middle`` ends on the way to ``towards``: the first point along the
+        line with a clearance of at least the door's half-width plus the inflation (clear of the jambs'
+        rounded corners), if it lies more than a boot tolerance before ``towards``."""
+        ahead = towards - middle
+        length = float(np.hypot(*ahead))
+        if length <= 2 * self.boot_tolerance:
+            return None
+        half_width = float(self.world.static.min_distance(middle[None])[0]) - self.inflation
+        distances = np.arange(self.boot_tolerance, length - self.boot_tolerance, 0.25 * self.inflation)
+        samples = middle[None] + distances[:, None] * (ahead / length)
+        clearance = self.world.static.min_distance(samples) - self.inflation
+        beyond = np.flatnonzero(clearance >= half_width + self.inflation)
+        return samples[beyond[0]] if len(beyond) else None
+
     def _ring_fallback(self, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray]:
+        """The best ring point (step 6), as a chain of one, or []."""
+        best = next(self._ring_points(start, goal, best_only=True), None)
+        return [] if best is None else [best]
+
+    def _ring_points(
+        self, start: np.ndarray, goal: np.ndarray, best_only: bool = False
+    ) -> Iterator[np.ndarray]:
+        """Free points visible from ``start`` on rings of radius 2^k ρ0 round the last trap (16 angles),
+        ring by ring, each ring's best first (least |q − B| + |B − goal|)."""
         centre = self.tabu[-1] if self.tabu else start
         angles = np.linspace(0.0, 2 * math.pi, _RING_ANGLES, endpoint=False)
         unit = np.stack([np.cos(angles), np.sin(angles)], axis=1)
@@ -553,8 +765,18 @@ class BootPointPlanner(Planner):
             ring = centre[None] + radius * unit
             ring = ring[self._free(ring)]
             visible = [p for p in ring if self._visible(start, p)]
-            if visible:
-                scores = [float(np.hypot(*(p - start)) + np.hypot(*(goal - p))) for p in visible]
-                return [visible[int(np.argmin(scores))]]
+            scores = [float(np.hypot(*(p - start)) + np.hypot(*(goal - p))) for p in visible]
+            for index in np.argsort(scores, kind="stable"):
+                yield visible[int(index)]
+                if best_only:
+                    return
             radius *= 2
-        return []
+
+
+def _same_chain(a: list[np.ndarray] | None, b: list[np.ndarray] | None) -> bool:
+    return (
+        a is not None
+        and b is not None
+        and len(a) == len(b)
+        and all(np.array_equal(p, q) for p, q in zip(a, b, strict=True))
+    )
