@@ -223,3 +223,114 @@ def test_boot_point_parameters() -> None:
             params_class(**bad)
     for field in params_class.model_fields.values():
         assert field.description
+
+
+def test_the_door_scenario_is_left_through_the_door() -> None:
+    """A wall across the whole workspace, its one door (y 16 to 17.2) 10 m off the start-goal line."""
+    scenario = load_scenario(SCENARIOS / "boot-point-door.yaml")
+    run = simulate(scenario, "boot-point")
+    assert run.status == "reached" and run.collision is None
+    # Every crossing of the wall's line x = 15 lies in the door, with the robot's radius to spare.
+    side = np.sign(run.x - 15.0)
+    crossings = np.flatnonzero(side[:-1] != side[1:])
+    assert len(crossings) >= 1
+    radius = scenario.robot.radius
+    for i in crossings:
+        y = run.y[i] + (run.y[i + 1] - run.y[i]) * (15.0 - run.x[i]) / (run.x[i + 1] - run.x[i])
+        assert 16.0 + radius <= y <= 17.2 - radius
+    assert escapes(run.mode, run.escape_modes) == 1  # one trap, one chain of boot points, out
+    assert run.swept_static.min() > 0.1  # the safety margin is kept, in the door too
+    # The paper variant's search (tangents only, no rollout) never finds the way: it stays on the start's
+    # side of the wall until the time limit.
+    paper = simulate(scenario, scenario.spec_named("boot-point-paper"))
+    assert paper.status == "timeout" and paper.x.max() < 15.0
+
+
+def test_the_rollout_rejects_a_boot_point_that_leads_back_into_the_tabu_disc() -> None:
+    scenario = load_scenario(SCENARIOS / "u-cup.yaml")
+    planner = make_planner(scenario, World(scenario), scenario.planner_spec_for("boot-point"))
+    trap, goal = np.array([12.4, 7.0]), np.array(scenario.targets[0].position)
+    planner.tabu.append(trap)
+    # Straight out of the cup's mouth (x = 9): from there the APF heads for the goal behind the cup's
+    # bottom and drives back into the cup.
+    back_in = planner.rollout(trap, [np.array([7.5, 7.0])], goal)
+    assert back_in.outcome == "tabu"
+    distance = np.hypot(*(back_in.path - trap).T)
+    assert distance.max() > 4.5  # it was out, at the boot point 4.9 m from the trap...
+    assert distance[-1] < planner.tabu_radius  # ...and came back within ρ0 = 2 m of it
+    assert not planner.rollout_arrives(trap, [np.array([7.5, 7.0])], goal)
+    # The chain the search finds goes round the top arm, and its rollout arrives at the goal.
+    chain = planner.find_boot_points(trap, goal)
+    over = planner.rollout(trap, chain, goal)
+    assert over.outcome == "arrived"
+    assert math.dist(over.path[-1], goal) < planner.boot_tolerance
+    assert over.path[:, 1].max() > 11.3  # above the inflated top arm (y = 11 + 0.3)
+    assert np.all(planner.world.static.min_distance(over.path) > planner.robot_radius)
+
+
+def test_the_rollout_is_on_in_robust_and_off_in_paper() -> None:
+    scenario = load_scenario(SCENARIOS / "boot-point-door.yaml")
+    world = World(scenario)
+    robust = make_planner(scenario, world, PlannerSpec(name="boot-point"))
+    paper = make_planner(scenario, world, PlannerSpec(name="boot-point", params={"variant": "paper"}))
+    assert robust.params.rollout and robust.params.stagnation_window == 40
+    assert not paper.params.rollout and paper.params.stagnation_window is None
+    trap, goal = np.array([14.27, 6.0]), np.array(scenario.targets[0].position)
+    for planner in (robust, paper):
+        planner.tabu.append(trap)
+    # Without the rollout, the tangent chain (a diagonal line through the door, from above it) is taken;
+    # its rollout does not arrive, and the robust variant takes the chain through the door's middle.
+    tangent_chain = paper.find_boot_points(trap, goal)
+    assert not robust.rollout_arrives(trap, tangent_chain, goal)
+    door_chain = robust.find_boot_points(trap, goal)
+    assert robust.rollout_arrives(trap, door_chain, goal)
+    in_door = [p for p in door_chain if abs(p[0] - 15.0) < 0.2]
+    assert len(in_door) == 1 and 16.3 <= in_door[0][1] <= 16.9  # the middle of the inflated door
+    assert any(p[0] > 15.45 and abs(p[1] - 16.6) < 0.1 for p in door_chain)  # its far end, head on
+
+
+def test_the_paper_variant_detects_the_trap_after_three_times_the_straight_line_calls() -> None:
+    """The paper's rule alone: in Fig. 2's trap the first boot point is set at call 3 N_line + 1."""
+    scenario = load_scenario(SCENARIOS / "papers" / "boot-point-trap.yaml")
+    line_steps = math.ceil(math.dist(scenario.robot.start, scenario.targets[0].position) / 0.05)
+    assert line_steps == 502
+    paper = simulate(scenario, scenario.spec_named("boot-point-paper"))
+    assert paper.mode.index("boot_point") == 3 * line_steps  # 0-based: the 1507th call
+    assert paper.t[3 * line_steps] == pytest.approx(75.3)
+    assert paper.status == "reached" and escapes(paper.mode, paper.escape_modes) == 1
+    # The robust variant's stagnation test fires within N_line calls, in the cup (x 13 to 18).
+    robust = simulate(scenario, scenario.spec_named("boot-point"))
+    first = robust.mode.index("boot_point")
+    assert first < line_steps and 13.0 < robust.x[first] < 18.0
+    assert robust.status == "reached" and robust.t[-1] < paper.t[-1] - 40.0
+    # The stuck timer (80 s) lets the paper's rule fire: classic, without a trap rule, is stuck then.
+    classic = simulate(scenario, "classic")
+    assert classic.status == "stuck" and classic.t[-1] > 80.0
+
+
+def test_the_paper_variant_refuses_the_robust_additions() -> None:
+    params_class = load_planner_class("boot-point").Params
+    paper = params_class(variant="paper")
+    assert paper.stagnation_window is None and paper.rollout is False
+    assert params_class(variant="paper", stagnation_window=None, rollout=False) == paper
+    for extra in ({"stagnation_window": 40}, {"rollout": True}):
+        with pytest.raises(ValidationError, match="variant 'paper'"):
+            params_class(variant="paper", **extra)
+    robust = params_class()
+    assert robust.variant == "robust" and robust.rollout and robust.stagnation_window == 40
+    assert params_class(rollout=False).rollout is False
+
+
+def test_the_paper_variant_is_the_robust_one_until_a_trap_and_straightening_shortens_it() -> None:
+    """Seed 002, Figs. 3-4: no trap on the way, so both variants drive the same path; straightened by
+    line of sight it is shorter (the paper's AB-BC-CG) and still clear."""
+    from apfcli.straighten import straighten_run
+
+    scenario = load_scenario(SCENARIOS / "papers" / "boot-point-straightening.yaml")
+    robust = simulate(scenario, scenario.spec_named("boot-point"))
+    paper = simulate(scenario, scenario.spec_named("boot-point-paper"))
+    assert paper.status == robust.status == "reached"
+    np.testing.assert_array_equal(paper.positions, robust.positions)
+    result = straighten_run(paper)
+    assert result.length < 0.95 * result.input_length
+    assert result.input_length == pytest.approx(32.5, abs=0.1)

@@ -63,7 +63,7 @@ def test_the_sonar_readings_are_recorded_in_the_trajectory() -> None:
 
 
 def test_paper_trap_robust_escapes_with_one_activation_in_about_the_reference_step_count() -> None:
-    """ALGORITHMS.md §3: one activation, goal reached in 155 steps (reference reconstruction)."""
+    """docs/algorithms.md §3: one activation, goal reached in 155 steps (reference reconstruction)."""
     scenario = load_scenario(SCENARIOS / "papers" / "follow-wall-u-trap.yaml")
     run = run_follow_wall(scenario)
     assert run.status == "reached"
@@ -149,3 +149,47 @@ def test_parameters_are_validated() -> None:
             params_class(**bad)
     for field in params_class.model_fields.values():
         assert field.description
+
+
+SHOWCASE = Path(__file__).resolve().parent.parent / "apfcli" / "data" / "showcase.yaml"
+
+
+def test_the_hit_memory_holds_no_echo_of_a_moving_disc(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No point a scan adds to the memory lies within a moving disc's radius of where the disc is then;
+    the echoes it leaves out are those of the discs."""
+    from apfcli.planners.follow_wall import FollowWallPlanner
+
+    scenario = load_scenario(SHOWCASE)
+    radii = np.array([o.radius for o in scenario.obstacles if o.type == "moving_disc"])
+    stored_gaps: list[np.ndarray] = []  # per stored point, its least (distance - radius) to a disc
+    left_out_gaps: list[np.ndarray] = []
+    original = FollowWallPlanner._remember
+
+    def checked(self, scan, moving_positions):
+        before = self.memory_next
+        original(self, scan, moving_positions)
+        added = (self.memory_next - before) % len(self.memory)
+        stored = self.memory[(before + np.arange(added)) % len(self.memory)]
+        for points, out in ((stored, stored_gaps), (self._moving_hits, left_out_gaps)):
+            gaps = np.hypot(points[:, 0:1] - moving_positions[:, 0], points[:, 1:2] - moving_positions[:, 1])
+            out.append((gaps - radii).min(axis=1))
+
+    monkeypatch.setattr(FollowWallPlanner, "_remember", checked)
+    run = simulate(scenario, "follow-wall")
+    assert run.status == "reached"
+    stored, left_out = np.concatenate(stored_gaps), np.concatenate(left_out_gaps)
+    assert len(stored) > 1000 and len(left_out) > 50  # the sonars saw walls and discs, many times
+    assert stored.min() > 0.01  # every stored echo lies clear of every disc (by more than 1 cm)
+    assert np.abs(left_out).max() < 1e-9  # every echo left out lies on a disc's boundary
+
+
+def test_follow_wall_reaches_every_target_of_the_showcase_among_moving_discs() -> None:
+    """With moving-disc echoes remembered the robot stopped at their ghosts (stuck at 45 s, 2 of 3
+    targets); now it reaches all three, with one activation, without touching a disc."""
+    scenario = load_scenario(SHOWCASE)
+    run = simulate(scenario, "follow-wall")
+    metrics = compute_metrics(run)
+    assert run.status == "reached" and metrics["targets_reached"] == 3
+    assert run.collision is None and run.t[-1] < 40.0
+    assert escapes(run.mode, run.escape_modes) <= 1
+    assert swept_clearance(run) > 0.1

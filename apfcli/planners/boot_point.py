@@ -1,4 +1,4 @@
-"""`boot-point`: Ge & Cui's goal-aware repulsion, trap detection and boot points (seed 002; ALGORITHMS.md §4).
+"""`boot-point`: Ge & Cui's goal-aware repulsion, trap detection and boot points (seed 002; docs/algorithms.md §4).
 
 **Field.** With ``ρ_o`` the clearance to an obstacle (inflated by robot radius + safety margin, §6.1),
 ``ρ_g = ||q − q_goal||`` and ``η' = η / ρ_ref^n``::
@@ -33,6 +33,22 @@ if that finds nothing, rings of radius 2^k ρ_0 round the trap (16 angles). A ho
 narrower than 2ρ_0 (a door) gets the passage's middle as an extra boot point: both sides repel, but aimed
 at the middle the goal-aware repulsion vanishes there. When nothing is left the planner stops, in mode
 ``failed``, and the simulator ends the run ``stuck``.
+
+**Rollout and doors** (§4 step 5, beyond the paper). A chain of automatic boot points is accepted only if
+the planner's own discrete APF, run from the trap through the chain (static obstacles, the step rule of
+``command``, each leg within ``trap_factor`` times its straight-line steps), arrives without re-entering a
+tabu disc. When the tangent chain fails, the search runs again with the doors of the blocking clusters as
+candidates: gaps narrower than 2(ρ_0 + margin) between two clusters, or between a cluster and a workspace
+wall, each giving a point ρ_0 + margin in front of the door on either side; a hop through such a door gets
+its middle (half-way along its narrowest stretch) and its far end as boot points, so that the robot meets
+the door head on and is drawn out of it towards a near point (aimed at a point far beyond, the jambs'
+goal-aware repulsion, which grows with the distance to the target, pushes it back). Then the ring points
+are tried, each with its rollout; if no chain arrives the first is used anyway: the rollout is a model of
+the robot, and giving up on its word alone would end runs that the real robot finishes.
+
+**Variants.** ``robust`` (default) is all of the above. ``paper`` is the paper's trap rule alone: no
+stagnation test, no rollout (and so no door search); the manual boot points and the tangent search stay,
+as the paper's method needs some boot points and gives no rule for finding them.
 """
 
 from __future__ import annotations
@@ -164,13 +180,23 @@ class _Cluster:
     centroid: np.ndarray  # (2,)
 
 
+@dataclass(frozen=True)
+class Rollout:
+    """A rollout's outcome (``arrived``, ``tabu``: back in a tabu disc, ``trapped``: a leg ran out of
+    steps, ``stalled``: the force vanished) and the positions it went through."""
+
+    outcome: str
+    path: np.ndarray  # (P, 2)
+
+
 class BootPointPlanner(Planner):
     """Seed 002: a goal-aware APF that leaves traps through boot points, given or found."""
 
     name = "boot-point"
     straighten_by_default = True  # the paper's "line theory" straightening is part of the method
     summary = (
-        "Ge & Cui goal-aware repulsion with trap detection and boot points (seed 002), manual or automatic."
+        "Ge & Cui goal-aware repulsion with trap detection and boot points (seed 002), manual or automatic; "
+        "`robust` or `paper` variant."
     )
     Params = BootPointParams
     params: BootPointParams
@@ -624,11 +650,20 @@ class BootPointPlanner(Planner):
     # -- the rollout --------------------------------------------------------------------------------------
 
     def rollout_arrives(self, start: np.ndarray, chain: list[np.ndarray], goal: np.ndarray) -> bool:
-        """Whether the planner's own discrete APF (§4's step rule, static obstacles only: a moving disc
-        frozen where it is now says nothing about later) goes from ``start`` through ``chain`` to ``goal``,
-        each leg within ``trap_factor`` times its straight-line steps and within the boot tolerance of its
-        end, without entering a tabu disc it has been out of (§4 step 5)."""
+        """Whether the rollout from ``start`` through ``chain`` arrives at ``goal`` (see ``rollout``)."""
+        return self.rollout(start, chain, goal).outcome == "arrived"
+
+    def rollout(self, start: np.ndarray, chain: list[np.ndarray], goal: np.ndarray) -> Rollout:
+        """The planner's own discrete APF run from ``start`` through ``chain`` to ``goal`` (§4 step 5).
+
+        The field and §4's step rule of ``command`` (the clearance-limited step, halved after a turn of
+        more than 90°), against the static obstacles only: a moving disc frozen where it is now says
+        nothing about later. Each leg must come within the boot tolerance of its end within
+        ``trap_factor`` times its straight-line steps (else the count rule would declare a trap), and the
+        robot must not enter a tabu disc that it has been out of (it starts in the newest one).
+        """
         position = np.asarray(start, dtype=float).copy()
+        path = [position.copy()]
         tabu = np.array(self.tabu).reshape(-1, 2)
         been_out = np.zeros(len(tabu), dtype=bool)
         step, last = self.step_max, None
@@ -643,12 +678,12 @@ class BootPointPlanner(Planner):
                     break
                 inside = np.hypot(tabu[:, 0] - position[0], tabu[:, 1] - position[1]) < self.tabu_radius
                 if (inside & been_out).any():
-                    return False  # back into a trap it had left
+                    return Rollout("tabu", np.array(path))  # back into a trap it had left
                 been_out |= ~inside
                 forces, nearest = self._force_and_nearest(position[None], 0.0, target, eta, moving=False)
                 norm = math.hypot(*forces[0])
                 if norm <= _TINY:
-                    return False  # a stationary point of the field: the robot would stop here
+                    return Rollout("stalled", np.array(path))  # a stationary point of the field
                 direction = forces[0] / norm
                 allowed = float(self._clearance_steps(nearest, np.array([to_target]))[0])
                 if self.params.adaptive_step:
@@ -657,9 +692,10 @@ class BootPointPlanner(Planner):
                     allowed = min(step, allowed)
                 last = direction
                 position = position + allowed * direction
+                path.append(position.copy())
             else:
-                return False  # the leg's count rule would declare a trap
-        return True
+                return Rollout("trapped", np.array(path))  # the leg's count rule would fire
+        return Rollout("arrived", np.array(path))
 
     def _pruned(self, chain: list[np.ndarray], start: np.ndarray) -> list[np.ndarray]:
         """Drop boot points that lie within half a push of the previous one: they add a leg, not a way."""

@@ -1,4 +1,4 @@
-"""`follow-wall`: Khatib's APF plus the follow_wall behaviour of seed 001 (ALGORITHMS.md §3, §6.6).
+"""`follow-wall`: Khatib's APF plus the follow_wall behaviour of seed 001 (docs/algorithms.md §3, §6.6).
 
 Attract mode is the paper's discrete APF, ``X_{k+1} = X_k + s F/|F|`` with the classic force of §1 (the
 robot moves at a constant step, which is what makes it oscillate at a local minimum). Wall-following reads

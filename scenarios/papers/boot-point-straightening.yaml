@@ -5,7 +5,10 @@ description: >
   Seed 002, Figs. 3 and 4: the APF path from A (the start) to the goal G curves round two large obstacles
   on opposite sides of the straight line and wavers between them (E to F, where both repel). The
   "line theory" post-process (apf run --straighten) replaces it by line-of-sight chords that keep robot
-  radius + margin from every obstacle: three straight parts AB, BC and CG joined at two folds.
+  radius + margin from every obstacle: three straight parts AB, BC and CG joined at two folds. Both
+  boot-point variants reach G without a trap (they differ only at traps, so their paths are the same);
+  straightened, the path is 6 % shorter than the APF path (32.5 m to 30.5 m; tests/test_straighten.py,
+  tests/test_boot_point.py).
 workspace:
   bounds: [0, 0, 30, 20]
 robot:
@@ -18,7 +21,12 @@ obstacles:
   - {type: circle, center: [10.5, 6], radius: 2.5}
   - {type: circle, center: [19.5, 13.5], radius: 2.5}
 planner: {name: boot-point}
-compare: [classic, potential-flow, boot-point, follow-wall]
+compare:
+  - classic
+  - potential-flow
+  - boot-point
+  - {name: boot-point, label: boot-point-paper, params: {variant: paper}}
+  - follow-wall
 sim: {max_time: 120, stuck_time: 10}
 expect:
   all: {reached: true, collision_free: true}

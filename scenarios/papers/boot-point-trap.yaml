@@ -4,9 +4,12 @@ name: boot-point-trap
 description: >
   Seed 002, Fig. 2: the car at A (the start) drives towards the goal G and enters the trap zone at F, the
   mouth of a cup-shaped obstacle facing it, where the attractive and repulsive forces balance. After the
-  trap rule fires (more than three times the straight-line iterations, or stagnation), the car is guided
-  out through the boot points M and N, then on to G. The paper gives no coordinates: these are chosen to
-  match the figure's arrangement. F = (13, 10); M = (9.5, 15.5); N = (20.5, 17.5).
+  trap rule fires, the car is guided out through the boot points M and N, then on to G. The paper gives no
+  coordinates: these are chosen to match the figure's arrangement. F = (13, 10); M = (9.5, 15.5);
+  N = (20.5, 17.5). Which rule detects the trap: boot-point (robust) by its stagnation test, about 11 s
+  after the car has entered the cup (t = 22 s); boot-point-paper by the paper's rule alone, after more
+  than three times the straight-line iterations (3 x 502 calls of 0.05 s: t = 75.3 s). The stuck timer
+  (80 s) is long enough for that rule to fire first; classic, with no trap rule, ends stuck.
 workspace:
   bounds: [0, 0, 30, 20]
 robot:
@@ -28,11 +31,13 @@ compare:
   - classic
   - potential-flow
   - {name: boot-point, params: *manual}
+  - {name: boot-point, label: boot-point-paper, params: {<<: *manual, variant: paper}}
   - follow-wall
-sim: {max_time: 150, stuck_time: 10}
+sim: {max_time: 150, stuck_time: 80}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  boot-point: {reached: true}
+  boot-point: {reached: true, max_time: 70}  # out by M and N after the stagnation test (reached ~62 s)
+  boot-point-paper: {reached: true, max_time: 130}  # out by M and N after the 3 N_line rule (~116 s)
   follow-wall: {reached: true}
   potential-flow: {reached: true}

@@ -6,7 +6,7 @@ description: >
   (radius 5, speed 2, sonar range 20, minimum distance 1). At the bottom of this cup the side sonars see
   the arms (they reach R + 20 = 25 from the centre, and the arms are 20 away), so the paper's activation
   rules fire; its exit rule (8) then fires at the tip of an arm, the APF pulls the robot back into the cup
-  and the cycle repeats without end (ALGORITHMS.md §3, flaw (a)): tests/test_follow_wall.py counts the
+  and the cycle repeats without end (docs/algorithms.md §3, flaw (a)): tests/test_follow_wall.py counts the
   activations. In the 80-wide original the same rules never fire at all (flaw (b)). The robust variant
   escapes both with one activation.
 workspace:
@@ -36,6 +36,6 @@ expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 1.0}
-  follow-wall-paper: {reached: false}  # the paper's rules: cycling (narrow cup) or never activating (wide)
+  follow-wall-paper: {reached: false, status: timeout}  # the paper's exit rule (8): cycling, never out
   boot-point: {reached: true}
   potential-flow: {reached: true}

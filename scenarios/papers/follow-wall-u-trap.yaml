@@ -2,13 +2,13 @@
 version: 1
 name: follow-wall-u-trap
 description: >
-  Seed 001's U-shaped trap (ALGORITHMS.md §3, "Known flaws"): walls (80,60)-(120,60)-(120,140)-(80,140)
+  Seed 001's U-shaped trap (docs/algorithms.md §3, "Known flaws"): walls (80,60)-(120,60)-(120,140)-(80,140)
   opening towards the start (40, 100.5), the goal (170, 100) behind the bottom. The paper's robot: radius
   5, maximum speed 2 (one paper step s = 2 per iteration: dt = 1 s), sonar range 20, minimum distance 1.
   Classic APF settles inside the cup; follow-wall (robust) follows the wall round an arm and leaves on the
   line from its hit point to the goal (one activation, about 160 steps). The paper's own rules (variant
   paper) never fire here: the cup is wider than 2(R + 20), so at its bottom the side sonars see nothing
-  and the robot oscillates in place (ALGORITHMS.md §3, flaw (b)); in a cup narrow enough for them to fire
+  and the robot oscillates in place (docs/algorithms.md §3, flaw (b)); in a cup narrow enough for them to fire
   they cycle without end (follow-wall-narrow-u-trap.yaml). See tests/test_follow_wall.py.
 workspace:
   bounds: [0, 0, 200, 200]
@@ -37,6 +37,6 @@ expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 1.0}
-  follow-wall-paper: {reached: false}  # the paper's rules: cycling (narrow cup) or never activating (wide)
+  follow-wall-paper: {reached: false, status: stuck}  # cup wider than 2(R + 20): (6')/(7) never fire
   boot-point: {reached: true}
   potential-flow: {reached: true}
