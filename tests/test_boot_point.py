@@ -334,3 +334,27 @@ def test_the_paper_variant_is_the_robust_one_until_a_trap_and_straightening_shor
     result = straighten_run(paper)
     assert result.length < 0.95 * result.input_length
     assert result.input_length == pytest.approx(32.5, abs=0.1)
+
+
+@pytest.mark.parametrize(("gap_at", "start_y"), [("bottom", 12.0), ("top", 6.0)])
+def test_a_wall_that_leaves_a_gap_at_the_workspace_edge_is_passed_through_the_gap(
+    gap_at: str, start_y: float
+) -> None:
+    """A wall from one workspace edge to 1.2 m short of the other: the gap between the wall's end and the
+    workspace edge is a door too (between a cluster and a wall)."""
+    length = 20.0 - 1.2
+    centre_y = 1.2 + length / 2 if gap_at == "bottom" else length / 2
+    data = {
+        **FIELD_SCENE,
+        "workspace": {"bounds": [0, 0, 30, 20]},
+        "robot": {"start": [3, start_y], "max_speed": 1.0},
+        "targets": [[27, start_y]],
+        "obstacles": [{"type": "rectangle", "center": [15, centre_y], "size": [0.3, length]}],
+        "sim": {"max_time": 200, "stuck_time": 10},
+    }
+    run = simulate(scenario_from_dict(data), "boot-point")
+    assert run.status == "reached" and run.collision is None
+    assert escapes(run.mode, run.escape_modes) == 1
+    crossing = int(np.flatnonzero(run.x >= 15.0)[0])
+    gap = (0.0, 1.2) if gap_at == "bottom" else (18.8, 20.0)
+    assert gap[0] + 0.2 <= run.y[crossing] <= gap[1] - 0.2  # in the gap, the robot's radius to spare

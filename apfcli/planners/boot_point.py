@@ -625,11 +625,13 @@ class BootPointPlanner(Planner):
             for owner in owners:
                 per_cluster[owner].append(points)
 
+        shapes = np.array(polygons, dtype=object)
+        gaps = shapely.distance(shapes[:, None], shapes[None, :]) if len(shapes) else np.empty((0, 0))
         for i in range(len(polygons)):
-            for j in range(i + 1, len(polygons)):
-                if shapely.distance(polygons[i], polygons[j]) < widest:
+            for j in np.flatnonzero(gaps[i] < widest):
+                if j > i:
                     near, far = nearest_points(polygons[i], polygons[j])
-                    add((i, j), np.array(near.coords[0]), np.array(far.coords[0]))
+                    add((i, int(j)), np.array(near.coords[0]), np.array(far.coords[0]))
             # The walls: the box the robot centre can reach (the workspace shrunk by the inflation).
             ring = clusters[i].ring
             xmin, ymin, xmax, ymax = self.world.bounds + self.inflation * np.array([1, 1, -1, -1])

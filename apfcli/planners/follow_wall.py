@@ -33,6 +33,12 @@ also floored by the robot radius.
 
 Sensor pairs for the paper's conditions are taken by position in the ring, whatever its layout: ``d1, d2``
 are the two rightmost sonars, ``d9, d10`` the two leftmost, ``d5, d6`` the two nearest the front.
+
+**Moving discs.** The sonars echo off moving discs as off walls (the readings and rules (6)-(8) use both),
+but the hit memory keeps only static echoes: an echo whose point lies on a moving disc at scan time (within
+its radius of its present centre) would stay behind as a phantom wall once the disc has moved on, and the
+robot would follow it or stop in front of it. A disc's echoes count in the clearance ``L`` of the call in
+which they are seen; the followed wall, the hit point and the leave corridor come from static echoes only.
 """
 
 from __future__ import annotations
