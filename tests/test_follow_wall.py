@@ -193,3 +193,13 @@ def test_follow_wall_reaches_every_target_of_the_showcase_among_moving_discs() -
     assert run.collision is None and run.t[-1] < 40.0
     assert escapes(run.mode, run.escape_modes) <= 1
     assert swept_clearance(run) > 0.1
+
+
+@pytest.mark.parametrize("index", range(6))
+def test_follow_wall_reaches_the_generated_traffic_scenarios(index: int) -> None:
+    """Moving discs crossing open ground: with their echoes remembered, follow-wall ended traffic-s1-001
+    stuck and traffic-s1-004 in a collision with a disc; now every one is reached without contact."""
+    scenario = load_scenario(SCENARIOS / "benchmark" / f"traffic-s1-{index:03d}.yaml")
+    run = simulate(scenario, "follow-wall")
+    assert run.status == "reached" and run.collision is None
+    assert run.swept_moving.min() > 0.3  # measured 0.44 to 0.98 m from the nearest disc
