@@ -202,6 +202,12 @@ class BootPointPlanner(Planner):
     params: BootPointParams
     escape_modes = frozenset({"boot_point"})
 
+    @property
+    def default_safety_filter(self) -> bool:
+        """apf's robust variant filters its commands (a robot that cannot stop at once does not run into
+        what it steers round); the paper's variant is the paper's method alone."""
+        return self.params.variant == "robust"
+
     def __init__(self, world, scenario, params: BootPointParams):
         super().__init__(world, scenario, params)
         self.dt = scenario.sim.dt
