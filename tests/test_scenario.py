@@ -443,3 +443,16 @@ def test_planner_parameters_checked_against_the_scenario_are_located(tmp_path):
     [problem] = problems_of(tmp_path, text)
     assert problem.field == "planner.params.circulations[3]"
     assert "obstacle index 3 does not exist" in problem.message and problem.line is not None
+
+
+def test_the_format_models_import_nothing_above_them():
+    # A subprocess, so that modules other tests imported do not hide an import the models make.
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, apfcli.scenario.models; "
+        "print(sorted(m for m in sys.modules if m.startswith('apfcli.') and not m.startswith('apfcli.scenario')))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "[]"
