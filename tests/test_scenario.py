@@ -456,3 +456,152 @@ def test_the_format_models_import_nothing_above_them():
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "[]"
+
+
+# ---------------------------------------------------------------------------------------------------------
+# One pass: structure, semantics and planners reported together
+
+
+def test_structure_semantic_and_planner_problems_are_reported_in_one_pass(tmp_path):
+    text = """\
+version: 1
+name: one-pass
+workspace: {bounds: [0, 0, 10, 10]}
+robot: {start: [1, 1], max_speed: 1, radiu: 3}
+targets: [[5, 5], [100, 100]]
+obstacles:
+  - {type: circle, center: [5, 5], radius: 1}
+planner: {name: potential_flow}
+"""
+    found = {(p.field, p.line): p.message for p in problems_of(tmp_path, text)}
+    assert found[("robot.radiu", 4)] == "unknown field 'radiu'; did you mean 'radius'?"
+    assert "lies inside obstacles[0]" in found[("targets[0]", 5)]
+    assert "outside the workspace bounds" in found[("targets[1]", 5)]
+    assert found[("planner.name", 8)].startswith(
+        "unknown planner 'potential_flow'; did you mean 'potential-flow'? known: "
+    )
+    assert len(found) == 4
+
+
+def test_a_reader_problem_is_not_reported_again_by_the_models(tmp_path):
+    text = MINIMAL.replace("max_speed: 1.0", "max_speed: !!python/object:os.system 1")
+    [problem] = problems_of(tmp_path, text)
+    assert problem.field == "robot.max_speed" and "not allowed" in problem.message
+
+
+@pytest.mark.parametrize(("written", "suggested"), [("Classic", "classic"), ("boot_point", "boot-point")])
+def test_unknown_planner_names_get_a_did_you_mean(tmp_path, written, suggested):
+    [problem] = problems_of(tmp_path, MINIMAL + f"planner: {written}\n")
+    assert problem.field == "planner.name"
+    assert f"did you mean '{suggested}'?" in problem.message
+
+
+def test_misspelt_expect_key_gets_a_did_you_mean(tmp_path):
+    [problem] = problems_of(tmp_path, MINIMAL + "expect: {potential_flow: {reached: true}}\n")
+    assert problem.field == "expect.potential_flow"
+    assert "did you mean 'potential-flow'?" in problem.message
+
+
+@pytest.mark.parametrize("written", ["off", "false", "no"])
+def test_vortex_off_unquoted_is_the_word_off(tmp_path, written):
+    scenario = load_text(
+        tmp_path, MINIMAL + f"planner: {{name: potential-flow, params: {{vortex: {written}}}}}\n"
+    )
+    assert scenario.planner is not None and scenario.planner.params == {"vortex": "off"}
+
+
+def test_vortex_true_is_not_a_choice_and_stays_refused(tmp_path):
+    [problem] = problems_of(tmp_path, MINIMAL + "planner: {name: potential-flow, params: {vortex: true}}\n")
+    assert problem.field == "planner.params.vortex"
+
+
+def test_vortex_off_through_set(tmp_path):
+    scenario = load_scenario(
+        write(tmp_path, MINIMAL), ["planner.params.vortex=off"], planner="potential-flow"
+    )
+    assert scenario.planner_spec.params == {"vortex": "off"}
+
+
+def test_plain_data_is_not_changed_by_validation():
+    data = {
+        "version": 1,
+        "name": "plain",
+        "workspace": {"bounds": [0, 0, 10, 10]},
+        "robot": {"start": [1, 1], "max_speed": 1.0},
+        "targets": [[8, 8]],
+        "planner": {"name": "potential-flow", "params": {"vortex": False}},
+    }
+    assert scenario_from_dict(data).planner_spec.params == {"vortex": "off"}
+    assert data["planner"]["params"] == {"vortex": False}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Messages: plain text, one line each, located
+
+
+def test_names_written_as_numbers_are_names_as_written(tmp_path):
+    # Both `2024` (an int to YAML) and `1e3` (a float) are names; the float keeps the file's spelling.
+    assert load_text(tmp_path, MINIMAL.replace("name: minimal", "name: 2024")).name == "2024"
+    assert load_text(tmp_path, MINIMAL.replace("name: minimal", "name: 1e3")).name == "1e3"
+    assert load_scenario(write(tmp_path, MINIMAL), ["name=1e3"]).name == "1e3"
+
+
+def test_a_key_with_newlines_prints_as_one_line(tmp_path):
+    [problem] = problems_of(tmp_path, MINIMAL + '"a\\nb\\nc": 1\n')
+    text = str(problem)
+    assert "\n" not in text
+    assert "a\\nb\\nc: unknown field 'a\\nb\\nc'" in text
+
+
+def test_control_characters_in_a_message_are_escaped():
+    assert str(Problem("f\x1b.yaml", "x\ty", "bad\rvalue", 3, 1)) == "f\\x1b.yaml:3:1: x\\ty: bad\\rvalue"
+
+
+def test_an_explicit_key_overrides_a_merged_one(tmp_path):
+    text = (
+        MINIMAL
+        + "obstacles:\n  - &c {type: circle, center: [8, 2], radius: 1}\n  - {<<: *c, center: [8, 8]}\n"
+    )
+    scenario = load_text(tmp_path, text)
+    assert [o.center for o in scenario.obstacles] == [[8, 2], [8, 8]]
+    assert scenario.obstacles[1].radius == 1
+
+
+def test_the_first_of_several_merged_mappings_wins_and_duplicates_stay_refused(tmp_path):
+    text = MINIMAL + (
+        "obstacles:\n  - &a {type: circle, center: [8, 2], radius: 1}\n"
+        "  - &b {type: circle, center: [8, 8], radius: 0.5}\n  - {<<: [*a, *b]}\n"
+    )
+    third = load_text(tmp_path, text).obstacles[2]
+    assert (third.center, third.radius) == ([8, 2], 1)
+    text = MINIMAL + "obstacles:\n  - {type: circle, center: [8, 2], radius: 1, radius: 2}\n"
+    [problem] = problems_of(tmp_path, text)
+    assert problem.message == "duplicate key 'radius'" and problem.line == 11
+
+
+def test_a_problem_inside_a_set_value_is_located_at_the_set_not_the_file(tmp_path):
+    path = write(tmp_path, MINIMAL)
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path, ['robot.start=[1, "a"]'])
+    [problem] = caught.value.problems
+    assert problem.field == "robot.start[1]" and problem.line is None
+    assert str(problem).endswith('(from --set robot.start=[1, "a"])')
+
+
+def test_runtime_warnings_of_geometry_checks_do_not_leak(tmp_path, monkeypatch):
+    import warnings
+
+    import shapely
+
+    distance = shapely.distance
+
+    def warning_distance(*args, **kwargs):
+        warnings.warn("invalid value encountered in distance", RuntimeWarning, stacklevel=1)
+        return distance(*args, **kwargs)
+
+    monkeypatch.setattr(shapely, "distance", warning_distance)
+    text = MINIMAL + "obstacles:\n  - {type: polygon, points: [[6, 6], [8, 6], [8, 8]]}\n"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scenario = load_text(tmp_path, text)
+    assert len(scenario.obstacles) == 1

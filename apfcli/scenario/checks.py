@@ -6,17 +6,23 @@ from __future__ import annotations
 
 import difflib
 import math
+import warnings
 from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Literal, get_args, get_origin
 
-from pydantic import BaseModel, ValidationError
+import numpy as np
+from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from apfcli.scenario.errors import Problem, ScenarioError, format_path
+from apfcli.scenario.limits import MAX_BOUNCES_PER_STEP, MAX_COORDINATE, MAX_SPEED, MAX_STEPS
 from apfcli.scenario.models import (
     NAME_PATTERN,
     Circle,
     Expectation,
     MovingDisc,
+    Obstacle,
+    PlannerEntry,
     PlannerSpec,
     Polygon,
     Rectangle,
@@ -24,24 +30,34 @@ from apfcli.scenario.models import (
     Scenario,
     Sim,
     Target,
+    TargetEntry,
     Workspace,
 )
 from apfcli.scenario.yaml_reader import LocatedData, Path_
 
 
 class _Locator:
+    """Turns a field path into a located Problem: the file's line and column, or the ``--set`` it came from."""
+
     def __init__(self, located: LocatedData):
         self.located = located
 
     def problem(self, path: Path_, message: str, *, key: bool = False) -> Problem:
-        """A problem at ``path``, located at the deepest part of ``path`` that the input has."""
+        """A problem at ``path``: "(from --set ...)" when an override set ``path`` or a part of it, else located
+        at the deepest part of ``path`` that the file has."""
         located = self.located
+        field = format_path(path)
+        for end in range(len(path) + 1):  # the override that replaced the outermost part wins
+            origin = located.override_paths.get(path[:end])
+            if origin is not None and (end or not path):
+                return Problem(located.source, field, f"{message} (from {origin})")
+        own_marks = located.key_marks if key else located.value_marks
+        if path and path not in own_marks:  # a field the file does not have: an override may have made it
+            for override_path, origin in located.override_paths.items():
+                if override_path[: len(path)] == path:
+                    return Problem(located.source, field, f"{message} (from {origin})")
         for end in range(len(path), -1, -1):
             prefix = path[:end]
-            if prefix in located.override_paths:
-                return Problem(
-                    located.source, format_path(path), f"{message} (from {located.override_paths[prefix]})"
-                )
             marks = located.key_marks if key and end == len(path) else located.value_marks
             if prefix in marks:
                 line, column = marks[prefix]
@@ -65,11 +81,15 @@ class _Locator:
             elif kind == "value_error":
                 message = message.removeprefix("Value error, ")
             value = item.get("input")
+            bound = item.get("ctx", {}).get("le", item.get("ctx", {}).get("ge"))
+            if kind in ("less_than_equal", "greater_than_equal") and bound in _STATED_LIMITS:
+                what, unit = _STATED_LIMITS[bound]
+                message = f"{what} beyond ±{abs(bound):g} {unit} (docs/scenario-format.md, Limits)"
             # Our own validators (value_error) already quote the value in their message.
             if kind not in ("missing", "extra_forbidden", "value_error") and isinstance(
                 value, (int, float, str, bool)
             ):
-                message += f" (got {value!r})"
+                message += f" (got {_shorten(repr(value))})"
             problems.append(self.problem(path, message, key=kind == "extra_forbidden"))
         return problems
 
@@ -131,33 +151,220 @@ def _suggestion(data: Any, path: Path_) -> str:
     return f"; did you mean {close[0]!r}?" if close else f"; known fields: {', '.join(model.model_fields)}"
 
 
+# ---------------------------------------------------------------------------------------------------------
+# Validation in one pass
+
+
 def validate_data(located: LocatedData) -> Scenario:
-    """Validate located plain data into a Scenario, or raise ScenarioError listing every problem."""
+    """Validate located plain data into a Scenario, or raise ScenarioError listing every problem.
+
+    Everything is reported in one pass: what the reader found (tags, duplicate keys), what the models
+    refuse, and the semantic, limit and planner checks run on every part of the file that did validate
+    (a misspelt robot field does not hide a target inside an obstacle).
+    """
+    _numbers_as_written(located)
+    _yaml_booleans_as_choices(located.data)
     locator = _Locator(located)
+    problems = list(located.problems)
+    read_fields = [p.field for p in located.problems]
+    scenario: Scenario | None = None
     try:
         scenario = Scenario.model_validate(located.data)
     except ValidationError as error:
-        raise ScenarioError(locator.from_pydantic(error)) from None
-    problems = _semantic_problems(scenario, locator)
-    if problems:
+        for problem in locator.from_pydantic(error):
+            # A value the reader already refused (a tag, say) reads as null: do not report it twice.
+            if not any(_under(problem.field, field) for field in read_fields if field):
+                problems.append(problem)
+    parts = _Parts.of(scenario) if scenario is not None else _Parts.salvage(located.data)
+    # Geometry on user input may overflow or divide by zero on the way to a refusal; the refusal is the
+    # message, numpy's and shapely's RuntimeWarnings are noise.
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        problems.extend(_semantic_problems(parts, locator))
+        problems.extend(_limit_problems(parts, locator))
+        problems.extend(_planner_problems(parts, scenario, locator))
+    if problems or scenario is None:
         raise ScenarioError(problems)
     return scenario
 
 
-def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
-    """Rules that need geometry or the planner registry."""
+_STATED_LIMITS = {
+    bound: what
+    for limit, what in ((MAX_COORDINATE, ("a coordinate or length", "m")), (MAX_SPEED, ("a speed", "m/s")))
+    for bound in (limit, -limit)
+}
+
+
+def _shorten(text: str, limit: int = 60) -> str:
+    return text if len(text) <= limit else f"{text[: limit - 5]}...{text[-2:]} ({len(text)} characters)"
+
+
+def _under(field: str, parent: str) -> bool:
+    return field == parent or field.startswith((parent + ".", parent + "["))
+
+
+# Fields that hold text which YAML may read as a number (`name: 2024`, `name: 1e3`).
+def _text_paths(data: dict[str, Any]) -> list[Path_]:
+    paths: list[Path_] = [("name",), ("description",), ("planner", "label")]
+    for section, field in (("targets", "name"), ("compare", "label")):
+        entries = data.get(section)
+        if isinstance(entries, list):
+            paths.extend((section, index, field) for index in range(len(entries)))
+    return paths
+
+
+def _numbers_as_written(located: LocatedData) -> None:
+    """A name written as a number keeps the text the file has: `name: 1e3` is the name '1e3', not 1000.0."""
+    data = located.data
+    if not isinstance(data, dict):
+        return
+    for path in _text_paths(data):
+        parent: Any = data
+        for part in path[:-1]:
+            parent = _child(parent, part)
+        last = path[-1]
+        value = parent.get(last) if isinstance(parent, dict) else None
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and path in located.scalar_text:
+            parent[last] = located.scalar_text[path]
+
+
+def _child(node: Any, part: Any) -> Any:
+    if isinstance(node, dict):
+        return node.get(part)
+    if isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+        return node[part]
+    return None
+
+
+def _literal_choices(annotation: Any) -> tuple[Any, ...]:
+    """The values of a Literal annotation, also inside Optional/Union; () for other types."""
+    if get_origin(annotation) is Literal:
+        return get_args(annotation)
+    return tuple(choice for arg in get_args(annotation) for choice in _literal_choices(arg))
+
+
+def _yaml_booleans_as_choices(data: Any) -> None:
+    """`vortex: off` unquoted is a boolean in YAML 1.1 (and `off`/`on` are words a user means): a boolean
+    given to a planner parameter whose choices include 'off' (false) or 'on' (true) is read as that word."""
+    from apfcli.planners import UnknownPlannerError, load_planner_class
+
+    if not isinstance(data, dict):
+        return
+    compare = data.get("compare")
+    entries = [data.get("planner"), *(compare if isinstance(compare, list) else ())]
+    for entry in entries:
+        if not (isinstance(entry, dict) and isinstance(entry.get("params"), dict)):
+            continue
+        try:
+            params_model = load_planner_class(str(entry.get("name"))).Params
+        except UnknownPlannerError:
+            continue  # reported by the planner checks
+        params = entry["params"]
+        for key, value in params.items():
+            field = params_model.model_fields.get(key) if isinstance(key, str) else None
+            if field is None or not isinstance(value, bool):
+                continue
+            choices = _literal_choices(field.annotation)
+            word = "on" if value else "off"
+            if word in choices and value not in choices:
+                params[key] = word
+
+
+@dataclass
+class _Parts:
+    """The parts of a scenario that validated, so that semantic checks run even when others did not."""
+
+    workspace: Workspace | None
+    robot: Robot | None
+    obstacles: list[tuple[int, Any]]
+    targets: list[tuple[int, Target]]
+    sim: Sim | None
+    planners: list[tuple[Path_, PlannerSpec]]
+    expect_keys: list[Any]
+
+    @classmethod
+    def of(cls, scenario: Scenario) -> _Parts:
+        planners: list[tuple[Path_, PlannerSpec]] = []
+        if scenario.planner is not None:
+            planners.append((("planner",), scenario.planner))
+        planners.extend((("compare", i), entry) for i, entry in enumerate(scenario.compare or ()))
+        return cls(
+            scenario.workspace,
+            scenario.robot,
+            list(enumerate(scenario.obstacles)),
+            list(enumerate(scenario.targets)),
+            scenario.sim,
+            planners,
+            list(scenario.expect),
+        )
+
+    @classmethod
+    def salvage(cls, data: dict[str, Any]) -> _Parts:
+        def valid(adapter: TypeAdapter[Any], value: Any) -> Any:
+            try:
+                return adapter.validate_python(value)
+            except ValidationError:
+                return None
+
+        def items(section: str) -> list[tuple[int, Any]]:
+            values = data.get(section)
+            return list(enumerate(values)) if isinstance(values, list) else []
+
+        sim = Sim() if data.get("sim") is None else valid(_SIM, data.get("sim"))
+        planners: list[tuple[Path_, PlannerSpec]] = []
+        if data.get("planner") is not None:
+            spec = valid(_PLANNER_ENTRY, data["planner"])
+            if spec is not None:
+                planners.append((("planner",), spec))
+        for index, raw in items("compare"):
+            spec = valid(_PLANNER_ENTRY, raw)
+            if spec is not None:
+                planners.append((("compare", index), spec))
+        obstacles = [(i, o) for i, raw in items("obstacles") if (o := valid(_OBSTACLE, raw)) is not None]
+        targets = [(i, t) for i, raw in items("targets") if (t := valid(_TARGET, raw)) is not None]
+        expect = data.get("expect")
+        return cls(
+            valid(_WORKSPACE, data.get("workspace")),
+            valid(_ROBOT, data.get("robot")),
+            obstacles,
+            targets,
+            sim,
+            planners,
+            list(expect) if isinstance(expect, dict) else [],
+        )
+
+    @property
+    def stuck_radius(self) -> float | None:
+        if self.sim is not None and self.sim.stuck_radius is not None:
+            return self.sim.stuck_radius
+        return None if self.robot is None else max(self.robot.radius, 0.25)
+
+
+_WORKSPACE = TypeAdapter(Workspace)
+_ROBOT = TypeAdapter(Robot)
+_SIM = TypeAdapter(Sim)
+_OBSTACLE: TypeAdapter[Any] = TypeAdapter(Obstacle)
+_TARGET = TypeAdapter(TargetEntry)
+_PLANNER_ENTRY = TypeAdapter(PlannerEntry)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Semantic rules (geometry)
+
+
+def _semantic_problems(parts: _Parts, locator: _Locator) -> list[Problem]:
+    """Rules that need geometry: simple polygons, moving-disc motions, start and targets clear and inside."""
     import shapely
     from shapely.geometry import Point as ShapelyPoint
     from shapely.geometry import Polygon as ShapelyPolygon
     from shapely.validation import explain_validity
 
     problems: list[Problem] = []
-    xmin, ymin, xmax, ymax = scenario.workspace.bounds
-    radius = scenario.robot.radius
+    bounds = parts.workspace.bounds if parts.workspace is not None else None
 
     # (file index, distance from a point to the obstacle: 0 inside or on it); circles exactly, not as polygons.
     static_shapes: list[tuple[int, Callable[[float, float], float]]] = []
-    for index, obstacle in enumerate(scenario.obstacles):
+    for index, obstacle in parts.obstacles:
         where = ("obstacles", index)
         if isinstance(obstacle, Circle):
             (cx, cy), r = obstacle.center, obstacle.radius
@@ -181,47 +388,57 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
                     (index, lambda x, y, polygon=polygon: shapely.distance(ShapelyPoint(x, y), polygon))
                 )
         elif isinstance(obstacle, MovingDisc):
-            problems.extend(_moving_disc_problems(obstacle, where, scenario.workspace.bounds, locator))
+            problems.extend(_moving_disc_problems(obstacle, where, bounds, locator))
 
-    # Start: inside the walls and clear of every obstacle (moving discs at t = 0 included).
-    sx, sy = scenario.robot.start
-    wall_clearance = min(sx - xmin, xmax - sx, sy - ymin, ymax - sy) - radius
-    if wall_clearance < 0:
-        problems.append(
-            locator.problem(
-                ("robot", "start"),
-                f"the robot disc (radius {radius:g}) at {_fmt_point((sx, sy))} is not inside the workspace bounds",
-            )
-        )
-    for index, distance_to in static_shapes:
-        if distance_to(sx, sy) <= radius:
+    robot = parts.robot
+    if robot is not None and bounds is not None:
+        # Start: inside the walls and clear of every obstacle (moving discs at t = 0 included).
+        xmin, ymin, xmax, ymax = bounds
+        radius = robot.radius
+        sx, sy = robot.start
+        wall_clearance = min(sx - xmin, xmax - sx, sy - ymin, ymax - sy) - radius
+        if wall_clearance < 0:
             problems.append(
                 locator.problem(
                     ("robot", "start"),
-                    f"the robot disc (radius {radius:g}) at the start touches obstacles[{index}]",
+                    f"the robot disc (radius {radius:g}) at {_fmt_point((sx, sy))} is not inside the "
+                    "workspace bounds",
                 )
             )
-    for index, disc in scenario.moving_discs():
-        if not _moving_disc_ok(disc):
-            continue
-        cx, cy = _moving_disc_position_at_zero(disc)
-        if math.hypot(sx - cx, sy - cy) <= radius + disc.radius:
-            problems.append(
-                locator.problem(
-                    ("robot", "start"),
-                    f"the robot disc at the start touches obstacles[{index}] (a moving disc at t = 0)",
+    if robot is not None:
+        sx, sy = robot.start
+        radius = robot.radius
+        for index, distance_to in static_shapes:
+            if distance_to(sx, sy) <= radius:
+                problems.append(
+                    locator.problem(
+                        ("robot", "start"),
+                        f"the robot disc (radius {radius:g}) at the start touches obstacles[{index}]",
+                    )
                 )
-            )
+        for index, disc in parts.obstacles:
+            if not isinstance(disc, MovingDisc) or not _moving_disc_ok(disc):
+                continue
+            cx, cy = _moving_disc_position_at_zero(disc)
+            if math.hypot(sx - cx, sy - cy) <= radius + disc.radius:
+                problems.append(
+                    locator.problem(
+                        ("robot", "start"),
+                        f"the robot disc at the start touches obstacles[{index}] (a moving disc at t = 0)",
+                    )
+                )
 
     # Targets: inside the walls, not inside (or on) a static obstacle.
-    for target_index, target in enumerate(scenario.targets):
+    for target_index, target in parts.targets:
         tx, ty = target.position
         where = ("targets", target_index)
-        if not (xmin < tx < xmax and ymin < ty < ymax):
-            problems.append(
-                locator.problem(where, f"target {_fmt_point((tx, ty))} is outside the workspace bounds")
-            )
-            continue
+        if bounds is not None:
+            xmin, ymin, xmax, ymax = bounds
+            if not (xmin < tx < xmax and ymin < ty < ymax):
+                problems.append(
+                    locator.problem(where, f"target {_fmt_point((tx, ty))} is outside the workspace bounds")
+                )
+                continue
         for index, distance_to in static_shapes:
             if distance_to(tx, ty) == 0.0:
                 problems.append(
@@ -229,17 +446,17 @@ def _semantic_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
                 )
 
     # A robot at full speed needs 2 r / v to cross the stuck circle: a shorter stuck_time calls it stuck.
-    crossing = 2 * scenario.stuck_radius / scenario.robot.max_speed
-    if scenario.sim.stuck_time is not None and scenario.sim.stuck_time <= crossing:
-        problems.append(
-            locator.problem(
-                ("sim", "stuck_time"),
-                f"must be longer than 2·stuck_radius/max_speed = {crossing:g} s, the time a robot at full "
-                "speed takes to cross the stuck circle (or null to disable the check)",
+    stuck_radius = parts.stuck_radius
+    if robot is not None and parts.sim is not None and stuck_radius is not None:
+        crossing = 2 * stuck_radius / robot.max_speed
+        if parts.sim.stuck_time is not None and parts.sim.stuck_time <= crossing:
+            problems.append(
+                locator.problem(
+                    ("sim", "stuck_time"),
+                    f"must be longer than 2·stuck_radius/max_speed = {crossing:g} s, the time a robot at "
+                    "full speed takes to cross the stuck circle (or null to disable the check)",
+                )
             )
-        )
-
-    problems.extend(_planner_problems(scenario, locator))
     return problems
 
 
@@ -254,8 +471,6 @@ def _moving_disc_ok(disc: MovingDisc) -> bool:
 
 def _moving_disc_position_at_zero(disc: MovingDisc) -> tuple[float, float]:
     if disc.waypoints is not None:
-        import numpy as np
-
         times = [w[0] for w in disc.waypoints]
         return (
             float(np.interp(0.0, times, [w[1] for w in disc.waypoints])),
@@ -266,7 +481,7 @@ def _moving_disc_position_at_zero(disc: MovingDisc) -> tuple[float, float]:
 
 
 def _moving_disc_problems(
-    disc: MovingDisc, where: Path_, bounds: Sequence[float], locator: _Locator
+    disc: MovingDisc, where: Path_, bounds: Sequence[float] | None, locator: _Locator
 ) -> list[Problem]:
     problems = []
     has_start, has_velocity, has_waypoints = (
@@ -303,7 +518,7 @@ def _moving_disc_problems(
             problems.append(
                 locator.problem((*where, "bounce"), "bounce applies only to a constant-velocity disc")
             )
-        elif has_start:
+        elif has_start and bounds is not None:
             assert disc.start is not None
             xmin, ymin, xmax, ymax = bounds
             x, y = disc.start
@@ -321,7 +536,73 @@ def _moving_disc_problems(
     return problems
 
 
-def _planner_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
+# ---------------------------------------------------------------------------------------------------------
+# Limits: the work a scenario implies
+
+
+def _limit_problems(parts: _Parts, locator: _Locator) -> list[Problem]:
+    """Refuse what the simulator cannot take in bounded time and memory (limits.py): the number of steps,
+    the stuck window, and the wall hits of a bouncing disc within one step."""
+    problems: list[Problem] = []
+    sim = parts.sim
+    if sim is None:
+        return problems
+    steps = sim.max_time / sim.dt
+    if not steps <= MAX_STEPS:  # also catches an overflow to inf
+        # Name the field that is out of the ordinary: a long max_time, else a small dt.
+        field = "max_time" if sim.max_time > Sim.model_fields["max_time"].default else "dt"
+        value = sim.max_time if field == "max_time" else sim.dt
+        other = f" at dt {sim.dt:g} s" if field == "max_time" else f" over max_time {sim.max_time:g} s"
+        problems.append(
+            locator.problem(
+                ("sim", field),
+                f"{value:g} s{other} gives {_estimate(steps)} steps; at most {MAX_STEPS:.0e} "
+                "(docs/scenario-format.md, Limits)",
+            )
+        )
+    # The stuck window only when the run length is fine: a tiny dt is one problem, not two.
+    elif sim.stuck_time is not None and not sim.stuck_time / sim.dt <= MAX_STEPS:
+        problems.append(
+            locator.problem(
+                ("sim", "stuck_time"),
+                f"{sim.stuck_time:g} s at dt {sim.dt:g} s gives a stuck window of "
+                f"{_estimate(sim.stuck_time / sim.dt)} steps; at most {MAX_STEPS:.0e} (or null to disable)",
+            )
+        )
+    if parts.workspace is not None:
+        xmin, ymin, xmax, ymax = parts.workspace.bounds
+        for index, disc in parts.obstacles:
+            if not (isinstance(disc, MovingDisc) and disc.bounce and disc.velocity is not None):
+                continue
+            span_x, span_y = xmax - xmin - 2 * disc.radius, ymax - ymin - 2 * disc.radius
+            if span_x <= 0 or span_y <= 0:
+                continue  # refused above: the disc does not fit
+            vx, vy = disc.velocity
+            hits = (abs(vx) / span_x + abs(vy) / span_y) * sim.dt
+            if hits > MAX_BOUNCES_PER_STEP:
+                problems.append(
+                    locator.problem(
+                        ("obstacles", index, "velocity"),
+                        f"a bouncing disc at {math.hypot(vx, vy):g} m/s meets the walls {_estimate(hits)} "
+                        f"times per step of {sim.dt:g} s; at most {MAX_BOUNCES_PER_STEP} "
+                        "(docs/scenario-format.md, Limits)",
+                    )
+                )
+    return problems
+
+
+def _estimate(value: float) -> str:
+    return f"{value:.1e}" if math.isfinite(value) else "more than 1e308"
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Planners
+
+
+def _planner_problems(parts: _Parts, scenario: Scenario | None, locator: _Locator) -> list[Problem]:
+    """Planner names (with a did-you-mean), their parameters against the planner's own model, labels and
+    `expect` keys. A planner's scenario-dependent checks need the whole scenario, so they run only when
+    the rest validated."""
     from apfcli.planners import UnknownPlannerError, load_planner_class, planner_names
 
     problems: list[Problem] = []
@@ -332,7 +613,9 @@ def _planner_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
         except UnknownPlannerError:
             problems.append(
                 locator.problem(
-                    (*where, "name"), f"unknown planner {spec.name!r}; known: {', '.join(planner_names())}"
+                    (*where, "name"),
+                    f"unknown planner {spec.name!r}; {_did_you_mean(spec.name, planner_names())}"
+                    f"known: {', '.join(planner_names())}",
                 )
             )
             return
@@ -341,31 +624,40 @@ def _planner_problems(scenario: Scenario, locator: _Locator) -> list[Problem]:
         except ValidationError as error:
             problems.extend(locator.from_pydantic(error, prefix=(*where, "params")))
             return
-        for path, message in planner_class.scenario_problems(scenario, params):
-            problems.append(locator.problem((*where, "params", *path), message))
+        if scenario is not None:
+            for path, message in planner_class.scenario_problems(scenario, params):
+                problems.append(locator.problem((*where, "params", *path), message))
 
-    if scenario.planner is not None:
-        check(scenario.planner, ("planner",))
-    for index, entry in enumerate(scenario.compare or ()):
-        check(entry, ("compare", index))
-    labels = [
-        spec.label
-        for spec in [scenario.planner, *(scenario.compare or ())]
-        if spec is not None and spec.label
-    ]
+    for where, spec in parts.planners:
+        check(spec, where)
+    labels = [spec.label for _, spec in parts.planners if spec.label]
     for label in labels:
         if ".." in label or not NAME_PATTERN.fullmatch(label):
             problems.append(
                 locator.problem(("compare",), f"label {label!r} must match [A-Za-z0-9._-]+ without '..'")
             )
     known = list(dict.fromkeys([*planner_names(), *labels]))
-    for key in scenario.expect:
+    for key in parts.expect_keys:
         if key != "all" and key not in known:
             problems.append(
                 locator.problem(
                     ("expect", key),
-                    f"expectations are keyed by 'all', a planner name or a compare label; known: {', '.join(known)}",
+                    "expectations are keyed by 'all', a planner name or a compare label; "
+                    f"{_did_you_mean(str(key), ['all', *known])}known: {', '.join(known)}",
                     key=True,
                 )
             )
     return problems
+
+
+def _did_you_mean(unknown: str, known: Sequence[str]) -> str:
+    """ "did you mean 'potential-flow'? " for a near miss (case, '_' for '-', a typo), else ''."""
+
+    def normal(name: str) -> str:
+        return name.lower().replace("_", "-").replace(" ", "-")
+
+    for name in known:
+        if normal(name) == normal(unknown):
+            return f"did you mean {name!r}? "
+    close = difflib.get_close_matches(unknown, list(known), n=1)
+    return f"did you mean {close[0]!r}? " if close else ""

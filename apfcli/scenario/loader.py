@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
@@ -30,7 +31,8 @@ def load_scenario(
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "<data>") -> Scenario:
     """Validate a scenario given as plain data (as workers receive it)."""
-    located = LocatedData(dict(data), source, {}, {}, {})
+    # A deep copy: validation normalizes some values in place (`vortex: false` -> 'off').
+    located = LocatedData(copy.deepcopy(dict(data)), source, {}, {}, {})
     return validate_data(located)
 
 

@@ -13,15 +13,24 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
 
+from apfcli.scenario.limits import MAX_COORDINATE, MAX_NAME_LENGTH, MAX_SPEED
+
 FORMAT_VERSIONS = (1,)
 NAME_PATTERN = re.compile(r"^[A-Za-z0-9._-]+$")
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+# Coordinates and lengths are bounded (limits.py): beyond ±1e6 m squared distances lose the digits that
+# decide a collision, and geometry code overflows.
+Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE, allow_inf_nan=False)]
+Length = Annotated[float, Field(gt=0, le=MAX_COORDINATE, allow_inf_nan=False)]
+Speed = Annotated[float, Field(gt=0, le=MAX_SPEED, allow_inf_nan=False)]
+VelocityComponent = Annotated[float, Field(ge=-MAX_SPEED, le=MAX_SPEED, allow_inf_nan=False)]
 Point = Annotated[
-    list[FiniteFloat], Field(min_length=2, max_length=2, description="A point [x, y] in metres.")
+    list[Coordinate], Field(min_length=2, max_length=2, description="A point [x, y] in metres.")
 ]
+Velocity = Annotated[list[VelocityComponent], Field(min_length=2, max_length=2)]
 
 
 class _Model(BaseModel):
@@ -29,7 +38,7 @@ class _Model(BaseModel):
 
 
 class Workspace(_Model):
-    bounds: Annotated[list[FiniteFloat], Field(min_length=4, max_length=4)] = Field(
+    bounds: Annotated[list[Coordinate], Field(min_length=4, max_length=4)] = Field(
         description="[xmin, ymin, xmax, ymax] in metres; the rectangle's edges are walls."
     )
 
@@ -48,8 +57,8 @@ class Robot(_Model):
         None,
         description="Initial heading, degrees counter-clockwise from +x; default: towards the first target.",
     )
-    radius: PositiveFloat = Field(0.2, description="The robot is a disc of this radius (m).")
-    max_speed: PositiveFloat = Field(description="Speed limit enforced by the simulator (m/s).")
+    radius: Length = Field(0.2, description="The robot is a disc of this radius (m).")
+    max_speed: Speed = Field(description="Speed limit enforced by the simulator (m/s).")
     max_accel: PositiveFloat | None = Field(
         None, description="Limit on the change of the velocity vector (m/s^2); null = unlimited."
     )
@@ -58,17 +67,22 @@ class Robot(_Model):
     )
 
 
-def _integer_as_text(value: Any) -> Any:
-    """`name: 2024` is a name, not a number (YAML reads it as an int)."""
-    return str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+def _number_as_text(value: Any) -> Any:
+    """`name: 2024` and `name: 1e3` are names, not numbers (YAML reads them as an int and a float). The
+    loader hands over the text as written (``1e3``); plain data without it gets ``str(value)``."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return str(value)
+    return value
 
 
-Name = Annotated[str, BeforeValidator(_integer_as_text)]
+Text = Annotated[str, BeforeValidator(_number_as_text)]
+# The length bound first, so that it constrains the string (after a number became text).
+Name = Annotated[str, Field(max_length=MAX_NAME_LENGTH), BeforeValidator(_number_as_text)]
 
 
 class Target(_Model):
     position: Point = Field(description="Target position [x, y].")
-    tolerance: PositiveFloat | None = Field(
+    tolerance: Length | None = Field(
         None, description="Reached when the robot centre is this close (m); default: goal_tolerance."
     )
     name: Name | None = Field(None, description="A label for plots and reports.")
@@ -84,7 +98,7 @@ TargetEntry = Annotated[Target, BeforeValidator(_target_short_form)]
 class Circle(_Model):
     type: Literal["circle"]
     center: Point
-    radius: PositiveFloat
+    radius: Length
 
 
 class Polygon(_Model):
@@ -97,7 +111,7 @@ class Polygon(_Model):
 class Rectangle(_Model):
     type: Literal["rectangle"]
     center: Point
-    size: Annotated[list[PositiveFloat], Field(min_length=2, max_length=2)] = Field(
+    size: Annotated[list[Length], Field(min_length=2, max_length=2)] = Field(
         description="[width, height] in m."
     )
     angle: FiniteFloat = Field(0.0, description="Rotation in degrees, counter-clockwise.")
@@ -110,14 +124,14 @@ class Rectangle(_Model):
         return [[cx + x * cos_a - y * sin_a, cy + x * sin_a + y * cos_a] for x, y in corners]
 
 
-Waypoint = Annotated[list[FiniteFloat], Field(min_length=3, max_length=3, description="[t, x, y]")]
+Waypoint = Annotated[list[Coordinate], Field(min_length=3, max_length=3, description="[t, x, y]")]
 
 
 class MovingDisc(_Model):
     type: Literal["moving_disc"]
-    radius: PositiveFloat
+    radius: Length
     start: Point | None = Field(None, description="Position at t = 0 (with velocity).")
-    velocity: Point | None = Field(None, description="Constant velocity [vx, vy] in m/s (with start).")
+    velocity: Velocity | None = Field(None, description="Constant velocity [vx, vy] in m/s (with start).")
     waypoints: list[Waypoint] | None = Field(
         None,
         min_length=1,
@@ -157,7 +171,7 @@ class Sim(_Model):
     stuck_time: PositiveFloat | None = Field(
         15.0, description="Seconds within stuck_radius that end the run as `stuck`; null = never."
     )
-    stuck_radius: PositiveFloat | None = Field(None, description="Default max(robot.radius, 0.25) (m).")
+    stuck_radius: Length | None = Field(None, description="Default max(robot.radius, 0.25) (m).")
 
 
 class Expectation(_Model):
@@ -188,11 +202,11 @@ class Scenario(_Model):
         description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.",
         json_schema_extra={"pattern": "^(?!.*\\.\\.)[A-Za-z0-9._-]+$"},
     )
-    description: str = ""
+    description: Text = ""
     workspace: Workspace
     robot: Robot
     targets: list[TargetEntry] = Field(min_length=1, description="Visited in order; the last is the goal.")
-    goal_tolerance: PositiveFloat = Field(0.2, description="Tolerance of targets that give none (m).")
+    goal_tolerance: Length = Field(0.2, description="Tolerance of targets that give none (m).")
     obstacles: list[Obstacle] = Field(default_factory=list)
     planner: PlannerEntry | None = Field(None, description="Default {name: potential-flow}.")
     compare: list[PlannerEntry] | None = Field(None, description="Planners `apf compare` runs by default.")

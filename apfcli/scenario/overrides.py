@@ -7,10 +7,8 @@ import re
 from collections.abc import Iterable
 from typing import Any
 
-import yaml
-
 from apfcli.scenario.errors import Problem, ScenarioError, format_path
-from apfcli.scenario.yaml_reader import LocatedData, Path_, _ScenarioLoader
+from apfcli.scenario.yaml_reader import LocatedData, Path_, parse_value
 
 _OVERRIDE_PATH = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*(\[\d+\])*(\.[A-Za-z_][A-Za-z0-9_-]*(\[\d+\])*)*$")
 
@@ -28,33 +26,37 @@ def parse_override_path(text: str) -> Path_:
 
 
 def apply_overrides(located: LocatedData, overrides: Iterable[str]) -> None:
-    """Apply ``path=value`` overrides (values parsed as YAML scalars or flow lists) in place."""
+    """Apply ``path=value`` overrides in place; values are YAML scalars or flow lists, read by the file's
+    rules (plain data only). An override that cannot be applied is a usage error, raised at once."""
     problems = []
     for override in overrides:
-        origin = f"--set {override}"
+        origin = f"--set {override if len(override) <= 80 else override[:70] + '...'}"
         path_text, sep, value_text = override.partition("=")
         try:
             if not sep:
                 raise ValueError("expected path=value, e.g. --set planner.params.k=2")
             path = parse_override_path(path_text.strip())
-            value = _parse_override_value(value_text)
+            value = parse_value(value_text, origin)
+            if isinstance(value, dict):
+                raise ValueError("a --set value must be a number, string, boolean, null or a [list]")
             _set_path(located.data, path, value)
+        except ScenarioError as error:  # the value is not plain YAML data (before ValueError: a subclass)
+            problems.extend(
+                Problem(origin, "", f"cannot parse value {value_text!r}: {p.message}") for p in error.problems
+            )
+            continue
         except ValueError as error:
             problems.append(Problem(origin, "", str(error)))
             continue
         located.override_paths[path] = origin
+        # The file's marks and text below this path describe a value that is gone.
+        for marks in (located.value_marks, located.key_marks, located.scalar_text):
+            for stale in [p for p in marks if p[: len(path)] == path]:
+                del marks[stale]
+        if not isinstance(value, list):
+            located.scalar_text[path] = value_text.strip()
     if problems:
         raise ScenarioError(problems)
-
-
-def _parse_override_value(text: str) -> Any:
-    try:
-        value = yaml.load(text, Loader=_ScenarioLoader)  # a SafeLoader: no tags beyond plain data
-    except yaml.YAMLError:
-        raise ValueError(f"cannot parse value {text!r}") from None
-    if isinstance(value, dict):
-        raise ValueError("a --set value must be a number, string, boolean, null or a [list]")
-    return value
 
 
 def _is_planner_entry(path: Path_) -> bool:
