@@ -1,4 +1,8 @@
-"""Checking a run's metrics against the scenario's `expect` entries (SCENARIO_FORMAT.md, "Expectations")."""
+"""Checking a run's metrics against the scenario's `expect` entries (docs/scenario-format.md, "Expectations").
+
+Messages speak YAML, the language the conditions are written in: ``reached: expected true, measured
+false``. Every condition is checked against a key of metrics.json (docs/metrics.md).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,26 @@ from dataclasses import dataclass
 from typing import Any
 
 from apfcli.scenario import Scenario
+from apfcli.scenario.errors import yaml_repr
+
+# condition -> the metrics.json key it is checked against
+MEASURED_BY = {
+    "reached": "reached",
+    "collision_free": "collision_free",
+    "status": "status",
+    "max_time": "time",
+    "max_path_length": "path_length",
+    "max_path_length_ratio": "path_length_ratio",
+    "min_clearance": "min_clearance",
+    "min_clearance_static": "min_clearance_static",
+    "min_clearance_moving": "min_clearance_moving",
+    "min_escapes": "escapes",
+    "max_escapes": "escapes",
+    "targets_reached": "targets_reached",
+}
+# The max_* conditions that describe a successful run: a run that did not reach the goal breaks them,
+# however short it was (a robot stuck after 5 s is not "fast"). max_escapes counts, it needs no arrival.
+_NEED_ARRIVAL = frozenset({"max_time", "max_path_length", "max_path_length_ratio"})
 
 
 @dataclass(frozen=True)
@@ -19,15 +43,41 @@ class Failure:
 
     def __str__(self) -> str:
         note = f" ({self.note})" if self.note else ""
-        return f"{self.condition}: expected {_describe(self.condition, self.expected)}, measured {self.measured!r}{note}"
+        return (
+            f"{self.condition}: expected {_describe(self.condition, self.expected)}, "
+            f"measured {yaml_repr(self.measured)}{note}"
+        )
 
 
 def _describe(condition: str, expected: Any) -> str:
     if condition.startswith("max_"):
-        return f"<= {expected!r}"
+        return f"<= {yaml_repr(expected)}"
     if condition.startswith("min_"):
-        return f">= {expected!r}"
-    return repr(expected)
+        return f">= {yaml_repr(expected)}"
+    return yaml_repr(expected)
+
+
+def _collided_with(metrics: dict[str, Any]) -> str | None:
+    """What the run hit ("obstacles[2] (moving_disc)", "wall xmax"), "" when unknown, None without collision."""
+    if metrics.get("status") != "collision" and metrics.get("collision_free", True):
+        return None
+    collision = metrics.get("collision")
+    return str(collision.get("obstacle", "")) if isinstance(collision, dict) else ""
+
+
+def _clearance_met(condition: str, expected: float, measured: float | None, hit: str | None) -> bool:
+    """A clearance condition; a collision breaks it whatever the recorded clearance rounds to (the swept
+    minimum of a collision can come out at +1e-15), when the collision is of the kind the condition covers."""
+    moving_hit = hit is not None and "moving_disc" in hit
+    if condition == "min_clearance" and hit is not None:
+        return False
+    if condition == "min_clearance_moving" and moving_hit:
+        return False
+    if condition == "min_clearance_static" and hit is not None and not moving_hit:
+        return False
+    if measured is None:  # min_clearance_moving without moving discs: nothing came close
+        return True
+    return measured >= expected
 
 
 def check_expectations(
@@ -37,29 +87,27 @@ def check_expectations(
     expectation = scenario.expectation_for(planner_name, label)
     if expectation is None:
         return []
+    hit = _collided_with(metrics)
     failures = []
     for condition, expected in expectation.model_dump(exclude_none=True).items():
-        if condition in ("reached", "collision_free", "status"):
-            measured = metrics[condition]
+        measured = metrics[MEASURED_BY[condition]]
+        note = ""
+        if condition in ("reached", "collision_free", "status", "targets_reached"):
             ok = measured == expected
-        # The max_* conditions describe a successful run: a run that did not reach the goal breaks them,
-        # however short it was (a robot stuck after 5 s is not "fast").
-        elif condition == "max_time":
-            measured = metrics["time"]
-            ok = metrics["reached"] and measured <= expected
-        elif condition == "max_path_length":
-            measured = metrics["path_length"]
-            ok = metrics["reached"] and measured <= expected
-        elif condition == "max_path_length_ratio":
-            measured = metrics["path_length_ratio"]
-            ok = metrics["reached"] and measured is not None and measured <= expected
-        elif condition == "min_clearance":
-            measured = metrics["min_clearance"]
+        elif condition in _NEED_ARRIVAL:
+            ok = bool(metrics["reached"]) and measured is not None and measured <= expected
+            note = "" if metrics["reached"] else "goal not reached"
+        elif condition == "max_escapes":
+            ok = measured <= expected
+        elif condition == "min_escapes":
             ok = measured >= expected
+        elif condition.startswith("min_clearance"):
+            ok = _clearance_met(condition, expected, measured, hit)
+            if not ok and hit is not None:
+                note = f"collision with {hit}" if hit else "collision"
         else:  # pragma: no cover - the Expectation model forbids other keys
             raise KeyError(condition)
         if not ok:
-            note = "goal not reached" if condition.startswith("max_") and not metrics["reached"] else ""
             failures.append(Failure(condition, expected, _rounded(measured), note))
     return failures
 

@@ -1,4 +1,4 @@
-"""Checking a run's metrics against `expect` (SCENARIO_FORMAT.md, "Expectations"), on made-up metrics."""
+"""Checking a run's metrics against `expect` (docs/scenario-format.md, "Expectations"), on made-up metrics."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import pytest
 
 from apfcli.expectations import Failure, check_expectations
 from apfcli.scenario import scenario_from_dict
+from apfcli.scenario.errors import yaml_repr
 
 # Metrics of a run that reached its goal without collision; each test changes what it needs.
 GOOD_RUN = {
@@ -16,6 +17,11 @@ GOOD_RUN = {
     "path_length": 14.0,
     "path_length_ratio": 1.25,
     "min_clearance": 0.3,
+    "min_clearance_static": 0.3,
+    "min_clearance_moving": 0.8,
+    "escapes": 2,
+    "targets_reached": 1,
+    "collision": None,
 }
 
 
@@ -71,13 +77,13 @@ def test_each_broken_condition_is_reported_with_the_measured_value(condition, ex
     [failure] = failures({"all": {condition: expected}}, **metrics)
     assert (failure.condition, failure.expected, failure.measured) == (condition, expected, measured)
     assert str(failure).startswith(f"{condition}: expected ")
-    assert str(failure).endswith(f"measured {measured!r}")
+    assert str(failure).endswith(f"measured {yaml_repr(measured)}")
 
 
 def test_failure_messages_say_which_way_the_limit_goes():
     messages = [str(f) for f in failures({"all": {"max_time": 10, "min_clearance": 0.5, "reached": False}})]
     assert messages == [
-        "reached: expected False, measured True",
+        "reached: expected false, measured true",
         "max_time: expected <= 10.0, measured 12.5",
         "min_clearance: expected >= 0.5, measured 0.3",
     ]
@@ -115,3 +121,79 @@ def test_several_broken_conditions_are_all_reported():
         status="collision",
     )
     assert [f.condition for f in broken] == ["reached", "collision_free", "max_time"]
+
+
+def test_messages_speak_yaml():
+    [failure] = failures({"all": {"max_path_length_ratio": 2}}, path_length_ratio=None, reached=False)
+    assert str(failure) == "max_path_length_ratio: expected <= 2.0, measured null (goal not reached)"
+    [failure] = failures({"all": {"collision_free": True}}, collision_free=False, status="collision")
+    assert str(failure) == "collision_free: expected true, measured false"
+
+
+@pytest.mark.parametrize(
+    ("condition", "expected", "metrics", "measured"),
+    [
+        ("min_clearance_moving", 1.0, {}, 0.8),
+        ("min_clearance_static", 0.5, {}, 0.3),
+        ("min_escapes", 3, {}, 2),
+        ("max_escapes", 1, {}, 2),
+        ("targets_reached", 2, {}, 1),
+        ("targets_reached", 0, {}, 1),  # exact, not a minimum
+    ],
+)
+def test_paper_claim_conditions_fail_with_the_measured_value(condition, expected, metrics, measured):
+    [failure] = failures({"all": {condition: expected}}, **metrics)
+    assert (failure.condition, failure.expected, failure.measured) == (condition, expected, measured)
+
+
+def test_paper_claim_conditions_met():
+    expect = {
+        "all": {
+            "min_clearance_moving": 0.8,  # inclusive
+            "min_clearance_static": 0.3,
+            "min_escapes": 2,
+            "max_escapes": 2,
+            "targets_reached": 1,
+        }
+    }
+    assert failures(expect) == []
+
+
+def test_moving_clearance_is_met_without_moving_discs():
+    assert failures({"all": {"min_clearance_moving": 0.5}}, min_clearance_moving=None) == []
+
+
+def test_escape_counts_do_not_need_the_goal():
+    assert failures({"all": {"max_escapes": 3}}, reached=False, status="stuck") == []
+
+
+COLLIDED = {"status": "collision", "reached": False, "collision_free": False}
+
+
+def test_a_collision_fails_min_clearance_even_when_the_clearance_rounds_to_zero():
+    # 13 of 538 collisions in the issue's runs recorded a swept minimum of up to +2.3e-15.
+    hit = {"obstacle": "obstacles[1] (circle)", "t": 3.0, "x": 1.0, "y": 1.0}
+    [failure] = failures({"all": {"min_clearance": 0}}, **COLLIDED, min_clearance=2.3e-15, collision=hit)
+    assert (failure.condition, failure.measured) == ("min_clearance", 0.0)
+    assert (
+        str(failure) == "min_clearance: expected >= 0.0, measured 0.0 (collision with obstacles[1] (circle))"
+    )
+
+
+def test_a_collision_fails_the_clearance_condition_of_its_kind_only():
+    static_hit = {"obstacle": "wall xmax", "t": 3.0, "x": 1.0, "y": 1.0}
+    moving_hit = {"obstacle": "obstacles[2] (moving_disc)", "t": 3.0, "x": 1.0, "y": 1.0}
+    expect = {"all": {"min_clearance_static": 0, "min_clearance_moving": 0}}
+    [failure] = failures(expect, **COLLIDED, min_clearance_static=1e-16, collision=static_hit)
+    assert failure.condition == "min_clearance_static"
+    [failure] = failures(expect, **COLLIDED, min_clearance_moving=1e-16, collision=moving_hit)
+    assert failure.condition == "min_clearance_moving"
+
+
+def test_new_conditions_are_refused_with_the_wrong_type():
+    from apfcli.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="min_escapes"):
+        scenario_expecting({"all": {"min_escapes": 1.5}})
+    with pytest.raises(ScenarioError, match="targets_reached"):
+        scenario_expecting({"all": {"targets_reached": -1}})

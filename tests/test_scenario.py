@@ -264,7 +264,8 @@ def test_expect_planner_entry_without_all(tmp_path):
 def test_every_expectation_condition_loads(tmp_path):
     conditions = (
         "{reached: true, collision_free: true, status: reached, max_time: 30, max_path_length: 12, "
-        "max_path_length_ratio: 1.5, min_clearance: 0.1}"
+        "max_path_length_ratio: 1.5, min_clearance: 0.1, min_clearance_static: 0.2, "
+        "min_clearance_moving: 0.3, min_escapes: 1, max_escapes: 4, targets_reached: 1}"
     )
     scenario = load_text(tmp_path, MINIMAL + f"expect:\n  all: {conditions}\n")
     assert scenario.expectation_for("classic").model_dump() == {
@@ -275,6 +276,11 @@ def test_every_expectation_condition_loads(tmp_path):
         "max_path_length": 12,
         "max_path_length_ratio": 1.5,
         "min_clearance": 0.1,
+        "min_clearance_static": 0.2,
+        "min_clearance_moving": 0.3,
+        "min_escapes": 1,
+        "max_escapes": 4,
+        "targets_reached": 1,
     }
 
 

@@ -21,6 +21,7 @@ NAME_PATTERN = re.compile(r"^[A-Za-z0-9._-]+$")
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 PositiveFloat = Annotated[float, Field(gt=0, allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+NonNegativeInt = Annotated[int, Field(ge=0)]
 # Coordinates and lengths are bounded (limits.py): beyond ±1e6 m squared distances lose the digits that
 # decide a collision, and geometry code overflows.
 Coordinate = Annotated[float, Field(ge=-MAX_COORDINATE, le=MAX_COORDINATE, allow_inf_nan=False)]
@@ -175,13 +176,48 @@ class Sim(_Model):
 
 
 class Expectation(_Model):
-    reached: bool | None = None
-    collision_free: bool | None = None
-    status: Literal["reached", "collision", "timeout", "stuck"] | None = None
-    max_time: PositiveFloat | None = None
-    max_path_length: PositiveFloat | None = None
-    max_path_length_ratio: PositiveFloat | None = None
-    min_clearance: FiniteFloat | None = None
+    """Conditions on a run's outcome, each checked against a key of metrics.json (docs/metrics.md)."""
+
+    reached: bool | None = Field(None, description="The run reached the last target (status `reached`).")
+    collision_free: bool | None = Field(None, description="The run ended in anything but `collision`.")
+    status: Literal["reached", "collision", "timeout", "stuck"] | None = Field(
+        None, description="The run ended with this status."
+    )
+    max_time: PositiveFloat | None = Field(
+        None, description="The goal was reached within this time (s); a run that did not reach it fails."
+    )
+    max_path_length: PositiveFloat | None = Field(
+        None, description="The goal was reached along a path at most this long (m)."
+    )
+    max_path_length_ratio: PositiveFloat | None = Field(
+        None, description="The goal was reached with path length / shortest path length at most this."
+    )
+    min_clearance: FiniteFloat | None = Field(
+        None,
+        description="The clearance to every obstacle and wall stayed at least this (m), over every step; "
+        "a collision fails it.",
+    )
+    min_clearance_static: FiniteFloat | None = Field(
+        None,
+        description="The clearance to static obstacles and walls stayed at least this (m); a collision with "
+        "one fails it.",
+    )
+    min_clearance_moving: FiniteFloat | None = Field(
+        None,
+        description="The clearance to moving discs stayed at least this (m); a collision with one fails it; "
+        "met when the scenario has no moving disc.",
+    )
+    min_escapes: NonNegativeInt | None = Field(
+        None,
+        description="The planner entered an escape mode (vortex, wall following, boot point) at least "
+        "this many times.",
+    )
+    max_escapes: NonNegativeInt | None = Field(
+        None, description="The planner entered an escape mode at most this many times."
+    )
+    targets_reached: NonNegativeInt | None = Field(
+        None, description="Exactly this many targets were reached, in order."
+    )
 
 
 # Optional sections that may be left empty in a file (`obstacles:` with every obstacle commented out reads
