@@ -1,4 +1,4 @@
-"""The scenario format (SCENARIO_FORMAT.md) through the library: what loads, with which values and defaults.
+"""The scenario format (docs/scenario-format.md) through the library: what loads, with which values and defaults.
 
 Refusals are tested through the command line in test_cli.py (exit code, located messages, no output
 folder); here the focus is on the values a valid file produces and on the library-level error objects.

@@ -97,21 +97,21 @@ TargetEntry = Annotated[Target, BeforeValidator(_target_short_form)]
 
 
 class Circle(_Model):
-    type: Literal["circle"]
-    center: Point
-    radius: Length
+    type: Literal["circle"] = Field(description="A static disc.")
+    center: Point = Field(description="Centre [x, y] (m).")
+    radius: Length = Field(description="Radius (m).")
 
 
 class Polygon(_Model):
-    type: Literal["polygon"]
+    type: Literal["polygon"] = Field(description="A static polygon.")
     points: list[Point] = Field(
         min_length=3, description="Vertices in either orientation; simple, may be non-convex."
     )
 
 
 class Rectangle(_Model):
-    type: Literal["rectangle"]
-    center: Point
+    type: Literal["rectangle"] = Field(description="A static rectangle, sugar for a polygon.")
+    center: Point = Field(description="Centre [x, y] (m).")
     size: Annotated[list[Length], Field(min_length=2, max_length=2)] = Field(
         description="[width, height] in m."
     )
@@ -129,8 +129,8 @@ Waypoint = Annotated[list[Coordinate], Field(min_length=3, max_length=3, descrip
 
 
 class MovingDisc(_Model):
-    type: Literal["moving_disc"]
-    radius: Length
+    type: Literal["moving_disc"] = Field(description="A disc moving at constant velocity or along waypoints.")
+    radius: Length = Field(description="Radius (m).")
     start: Point | None = Field(None, description="Position at t = 0 (with velocity).")
     velocity: Velocity | None = Field(None, description="Constant velocity [vx, vy] in m/s (with start).")
     waypoints: list[Waypoint] | None = Field(
@@ -238,17 +238,21 @@ class Scenario(_Model):
         description="[A-Za-z0-9._-]+ without '..'; output folders are named after it.",
         json_schema_extra={"pattern": "^(?!.*\\.\\.)[A-Za-z0-9._-]+$"},
     )
-    description: Text = ""
-    workspace: Workspace
-    robot: Robot
+    description: Text = Field("", description="Free text for people; apf does not read it.")
+    workspace: Workspace = Field(description="The rectangle the robot moves in; its edges are walls.")
+    robot: Robot = Field(description="The robot: a disc with speed, acceleration and turn-rate limits.")
     targets: list[TargetEntry] = Field(min_length=1, description="Visited in order; the last is the goal.")
     goal_tolerance: Length = Field(0.2, description="Tolerance of targets that give none (m).")
-    obstacles: list[Obstacle] = Field(default_factory=list)
+    obstacles: list[Obstacle] = Field(
+        default_factory=list, description="Static obstacles and moving discs; `type` says which."
+    )
     planner: PlannerEntry | None = Field(None, description="Default {name: potential-flow}.")
     compare: list[PlannerEntry] | None = Field(None, description="Planners `apf compare` runs by default.")
-    sim: Sim = Field(default_factory=Sim)
+    sim: Sim = Field(default_factory=Sim, description="The simulation: time step and how a run ends.")
     expect: dict[str, Expectation] = Field(
-        default_factory=dict, description="Expected outcomes keyed by `all` or a planner name."
+        default_factory=dict,
+        description="Expected outcomes keyed by `all`, a planner name or a compare label; checked by "
+        "`apf run`, `compare` and `batch`.",
     )
 
     @field_validator("version")
