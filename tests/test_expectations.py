@@ -197,3 +197,20 @@ def test_new_conditions_are_refused_with_the_wrong_type():
         scenario_expecting({"all": {"min_escapes": 1.5}})
     with pytest.raises(ScenarioError, match="targets_reached"):
         scenario_expecting({"all": {"targets_reached": -1}})
+
+
+def test_added_conditions_stay_out_of_the_dump_until_given():
+    # The scenario hash (apf batch --resume) is computed from the dump: an older file's must not change.
+    old = scenario_expecting({"all": {"reached": True}})
+    assert set(old.model_dump()["expect"]["all"]) == {
+        "reached",
+        "collision_free",
+        "status",
+        "max_time",
+        "max_path_length",
+        "max_path_length_ratio",
+        "min_clearance",
+    }
+    new = scenario_expecting({"all": {"min_escapes": 1}})
+    assert new.model_dump()["expect"]["all"]["min_escapes"] == 1
+    assert scenario_from_dict(new.model_dump()) == new

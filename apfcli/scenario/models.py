@@ -11,7 +11,16 @@ import math
 import re
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_NAME_LENGTH, MAX_SPEED
 
@@ -218,6 +227,18 @@ class Expectation(_Model):
     targets_reached: NonNegativeInt | None = Field(
         None, description="Exactly this many targets were reached, in order."
     )
+
+    @model_serializer(mode="wrap")
+    def _added_conditions_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # Conditions added after the first release are left out of a dump while unset, so that the dump of
+        # an older file, and the scenario hash computed from it (`apf batch --resume`), stay as they were.
+        data = handler(self)
+        return {k: v for k, v in data.items() if not (k in _ADDED_CONDITIONS and v is None)}
+
+
+_ADDED_CONDITIONS = frozenset(
+    {"min_clearance_static", "min_clearance_moving", "min_escapes", "max_escapes", "targets_reached"}
+)
 
 
 # Optional sections that may be left empty in a file (`obstacles:` with every obstacle commented out reads
