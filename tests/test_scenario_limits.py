@@ -205,3 +205,14 @@ def test_a_bouncing_disc_within_the_limit_loads(tmp_path):
 def test_speeds_beyond_the_limit_are_refused(tmp_path):
     problem = only(tmp_path, BASE.replace("max_speed: 1.0", "max_speed: 1.0e+300"))
     assert problem.field == "robot.max_speed" and "a speed beyond" in problem.message
+
+
+def test_too_many_static_corners_for_the_reference_path_are_refused(tmp_path):
+    # 126 circles: 126 * 32 = 4032 estimated corners, over the 4000 that the visibility graph may take.
+    circles = ", ".join(
+        f"{{type: circle, center: [{1 + 0.15 * (i % 120):.2f}, {5 + 2 * (i // 120)}], radius: 0.01}}"
+        for i in range(126)
+    )
+    problem = only(tmp_path, BASE + f"obstacles: [{circles}]\n")
+    assert problem.field == "obstacles"
+    assert "about 4032 corners" in problem.message and "at most 4000" in problem.message

@@ -15,7 +15,16 @@ import numpy as np
 from pydantic import BaseModel, TypeAdapter, ValidationError
 
 from apfcli.scenario.errors import Problem, ScenarioError, format_path
-from apfcli.scenario.limits import MAX_BOUNCES_PER_STEP, MAX_COORDINATE, MAX_SPEED, MAX_STEPS
+from apfcli.scenario.limits import (
+    CORNERS_PER_CIRCLE,
+    CORNERS_PER_POLYGON,
+    CORNERS_PER_POLYGON_VERTEX,
+    MAX_BOUNCES_PER_STEP,
+    MAX_COORDINATE,
+    MAX_REFERENCE_CORNERS,
+    MAX_SPEED,
+    MAX_STEPS,
+)
 from apfcli.scenario.models import (
     NAME_PATTERN,
     Circle,
@@ -569,6 +578,15 @@ def _limit_problems(parts: _Parts, locator: _Locator) -> list[Problem]:
                 f"{_estimate(sim.stuck_time / sim.dt)} steps; at most {MAX_STEPS:.0e} (or null to disable)",
             )
         )
+    corners = _reference_corners(parts)
+    if corners > MAX_REFERENCE_CORNERS:
+        problems.append(
+            locator.problem(
+                ("obstacles",),
+                f"the static obstacles have about {corners} corners once inflated, for the shortest "
+                f"reference path; at most {MAX_REFERENCE_CORNERS} (docs/scenario-format.md, Limits)",
+            )
+        )
     if parts.workspace is not None:
         xmin, ymin, xmax, ymax = parts.workspace.bounds
         for index, disc in parts.obstacles:
@@ -589,6 +607,18 @@ def _limit_problems(parts: _Parts, locator: _Locator) -> list[Problem]:
                     )
                 )
     return problems
+
+
+def _reference_corners(parts: _Parts) -> int:
+    """An upper estimate of the corners of the inflated static obstacles (limits.py)."""
+    corners = 0
+    for _, obstacle in parts.obstacles:
+        if isinstance(obstacle, Circle):
+            corners += CORNERS_PER_CIRCLE
+        elif isinstance(obstacle, (Polygon, Rectangle)):
+            vertices = len(obstacle.points) if isinstance(obstacle, Polygon) else 4
+            corners += CORNERS_PER_POLYGON_VERTEX * vertices + CORNERS_PER_POLYGON
+    return corners
 
 
 def _estimate(value: float) -> str:
