@@ -216,3 +216,17 @@ def test_too_many_static_corners_for_the_reference_path_are_refused(tmp_path):
     problem = only(tmp_path, BASE + f"obstacles: [{circles}]\n")
     assert problem.field == "obstacles"
     assert "about 4032 corners" in problem.message and "at most 4000" in problem.message
+
+
+@pytest.mark.parametrize(
+    ("planner", "param", "value"),
+    [
+        ("classic", "k", ".inf"),
+        ("boot-point", "eta", ".inf"),
+        ("potential-flow", "circulations", "{0: .inf}"),
+    ],
+)
+def test_non_finite_planner_parameters_are_refused(tmp_path, planner, param, value):
+    problem = only(tmp_path, BASE + f"planner: {{name: {planner}, params: {{{param}: {value}}}}}\n")
+    assert problem.field.startswith(f"planner.params.{param}")
+    assert "must be a finite number" in problem.message

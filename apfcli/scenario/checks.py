@@ -7,7 +7,7 @@ from __future__ import annotations
 import difflib
 import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, get_args, get_origin
 
@@ -654,6 +654,13 @@ def _planner_problems(parts: _Parts, scenario: Scenario | None, locator: _Locato
         except ValidationError as error:
             problems.extend(locator.from_pydantic(error, prefix=(*where, "params")))
             return
+        non_finite = list(_non_finite(params.model_dump(), ()))
+        for path, value in non_finite:
+            problems.append(
+                locator.problem((*where, "params", *path), f"must be a finite number (got {value!r})")
+            )
+        if non_finite:
+            return
         if scenario is not None:
             for path, message in planner_class.scenario_problems(scenario, params):
                 problems.append(locator.problem((*where, "params", *path), message))
@@ -678,6 +685,19 @@ def _planner_problems(parts: _Parts, scenario: Scenario | None, locator: _Locato
                 )
             )
     return problems
+
+
+def _non_finite(value: Any, path: Path_) -> Iterator[tuple[Path_, float]]:
+    """(path, value) of every infinite or NaN number in a planner's validated parameters: no planner
+    parameter means anything at infinity, and planners compute with them (`k: .inf` gives NaN forces)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        yield path, value
+    elif isinstance(value, dict):
+        for key, item in value.items():
+            yield from _non_finite(item, (*path, key))
+    elif isinstance(value, (list, tuple)):
+        for index, item in enumerate(value):
+            yield from _non_finite(item, (*path, index))
 
 
 def _did_you_mean(unknown: str, known: Sequence[str]) -> str:
