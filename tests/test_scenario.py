@@ -611,3 +611,10 @@ def test_runtime_warnings_of_geometry_checks_do_not_leak(tmp_path, monkeypatch):
         warnings.simplefilter("error")
         scenario = load_text(tmp_path, text)
     assert len(scenario.obstacles) == 1
+
+
+def test_a_bad_key_does_not_hide_the_problems_of_its_mapping(tmp_path):
+    text = MINIMAL.replace("max_speed: 1.0", "max_speed: -1.0\n  [1, 2]: 3")
+    found = {p.field: p.message for p in problems_of(tmp_path, text)}
+    assert found["robot"] == "mapping keys must be plain scalars"
+    assert "greater than 0" in found["robot.max_speed"]

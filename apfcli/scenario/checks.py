@@ -56,9 +56,9 @@ class _Locator:
         at the deepest part of ``path`` that the file has."""
         located = self.located
         field = format_path(path)
-        for end in range(len(path) + 1):  # the override that replaced the outermost part wins
+        for end in range(1, len(path) + 1):  # the override that replaced the outermost part wins
             origin = located.override_paths.get(path[:end])
-            if origin is not None and (end or not path):
+            if origin is not None:
                 return Problem(located.source, field, f"{message} (from {origin})")
         own_marks = located.key_marks if key else located.value_marks
         if path and path not in own_marks:  # a field the file does not have: an override may have made it
@@ -175,14 +175,14 @@ def validate_data(located: LocatedData) -> Scenario:
     _yaml_booleans_as_choices(located.data)
     locator = _Locator(located)
     problems = list(located.problems)
-    read_fields = [p.field for p in located.problems]
+    nulled = [format_path(path) for path in located.nulled_paths]
     scenario: Scenario | None = None
     try:
         scenario = Scenario.model_validate(located.data)
     except ValidationError as error:
         for problem in locator.from_pydantic(error):
             # A value the reader already refused (a tag, say) reads as null: do not report it twice.
-            if not any(_under(problem.field, field) for field in read_fields if field):
+            if not any(_under(problem.field, field) for field in nulled):
                 problems.append(problem)
     parts = _Parts.of(scenario) if scenario is not None else _Parts.salvage(located.data)
     # Geometry on user input may overflow or divide by zero on the way to a refusal; the refusal is the

@@ -61,6 +61,7 @@ class LocatedData:
     override_paths: dict[Path_, str]
     scalar_text: dict[Path_, str] = field(default_factory=dict)
     problems: list[Problem] = field(default_factory=list)
+    nulled_paths: set[Path_] = field(default_factory=set)  # values refused by the reader, read as null
 
 
 def _mark(node: Node) -> tuple[int, int]:
@@ -81,6 +82,7 @@ class _Walker:
         self.key_marks: dict[Path_, tuple[int, int]] = {}
         self.scalar_text: dict[Path_, str] = {}
         self.problems: list[Problem] = []
+        self.nulled_paths: set[Path_] = set()
         self.data: Any = None
 
     def problem(self, node: Node, path: Path_, message: str) -> None:
@@ -122,6 +124,7 @@ class _Walker:
             else:
                 why = f"cannot be read as {tag}"
             self.problem(node, path, f"{printable(repr(_shorten(node.value)))} {why}")
+            self.nulled_paths.add(path)
             return False, None
 
     def walk(self, node: Node, path: Path_) -> Any:
@@ -130,6 +133,7 @@ class _Walker:
             self.problem(
                 node, path, f"YAML tag {_short_tag(node.tag)} is not allowed: scenarios are plain data"
             )
+            self.nulled_paths.add(path)
             return None
         if isinstance(node, ScalarNode):
             self.scalar_text[path] = node.value
@@ -289,7 +293,14 @@ def read_yaml(path: str | Path, text: str | None = None) -> LocatedData:
             [*walker.problems, Problem(source, "", "a scenario must be a YAML mapping", line, column)]
         )
     return LocatedData(
-        data, source, walker.value_marks, walker.key_marks, {}, walker.scalar_text, walker.problems
+        data,
+        source,
+        walker.value_marks,
+        walker.key_marks,
+        {},
+        walker.scalar_text,
+        walker.problems,
+        walker.nulled_paths,
     )
 
 
