@@ -39,3 +39,25 @@ def test_schema_rejects_a_misspelt_field_and_an_unknown_planner_parameter() -> N
     data["planner"] = {"name": "classic", "params": {"kk": 1}}
     errors = list(jsonschema.Draft7Validator(json_schema()).iter_errors(data))
     assert len(errors) == 2
+
+
+def test_schema_knows_the_limits_and_the_added_expectation_conditions() -> None:
+    validator = jsonschema.Draft7Validator(json_schema())
+    data = yaml.safe_load((ROOT / "scenarios" / "u-cup.yaml").read_text())
+    data["expect"]["all"] = {
+        "min_escapes": 1,
+        "max_escapes": 3,
+        "targets_reached": 1,
+        "min_clearance_moving": 0.2,
+    }
+    assert list(validator.iter_errors(data)) == []
+    data["robot"]["start"] = [3, 1.0e7]  # beyond the coordinate limit of 1e6 m
+    data["name"] = "n" * 101  # beyond the name limit
+    paths = sorted(tuple(str(part) for part in error.path) for error in validator.iter_errors(data))
+    assert paths == [("name",), ("robot", "start", "1")]
+
+
+def test_schema_descriptions_cite_the_shipped_docs() -> None:
+    text = json.dumps(json_schema())
+    assert "docs/algorithms.md" in text
+    assert "ALGORITHMS" not in text and "seed 00" not in text
