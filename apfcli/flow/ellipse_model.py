@@ -1,4 +1,4 @@
-"""The `ellipses` obstacle model of the `potential-flow` planner, the paper's own (ALGORITHMS §2.1, §2.6-8).
+"""The `ellipses` obstacle model of the `potential-flow` planner, the paper's own (docs/algorithms.md §2.1, §2.6-8).
 
 Circles stay cylinders (circle theorem, §2.1); a static polygon is split into convex pieces (Hertel-Mehlhorn,
 :mod:`apfcli.flow.decompose`) and each inflated piece gets its minimum-area enclosing ellipse (§2.6, a
@@ -16,6 +16,16 @@ removes the flow's component towards a wall within ``wall_range`` of it (the sin
 the box, so only obstacle and vortex terms are ever cut; images of the sink would change nothing at a plain
 wall and leak where obstacles touch it).  A point just inside a body (a discrete step) sees the flow of its
 mirror point outside; deeper points leave that body out (:func:`apfcli.flow.elements.exterior_zeta`).
+
+The `paper` variant (``planner.paper``) is the paper's model and nothing more: every static obstacle is one
+body (a circle its cylinder, a polygon the one minimum-area ellipse round its inflated outline), bodies are
+never merged (each keeps its own Γ_j and L_j, so Fig. 3's Γ1 ≠ Γ2 stay two vortices), there is no wall
+barrier, no mirror point and no circle fallback inside a moving ellipse (a point inside a body sees the
+analytic continuation of its formula, which is continuous across the boundary; the weights then give that
+body λ ≈ 1), and ``M_W`` multiplies the sink and its images in the field itself, as eq 12 writes it.  The
+only rule kept is that a body containing the target is left out of the leg (its image system has no
+meaning then; the paper requires the target outside every obstacle).  ``weighting: nearest`` (λ = 1 for
+the nearest body) and ``chasing_beta: paper`` (the unscaled β of eq 4) are options of both variants.
 """
 
 from __future__ import annotations
@@ -58,8 +68,11 @@ class EllipseModel:
             ellipses.append(fe.Ellipse(complex(c[0], c[1]), radius, radius, 0.0))
             members.append([int(static.circle_sources[k])])
         grow = inflation / math.cos(math.pi / (4 * _QUAD))  # chords of the buffered arcs outside the arcs
+        self.paper = bool(getattr(planner, "paper", False))
         for k, polygon in enumerate(static.polygons):
-            for piece in convex_pieces(polygon):
+            # the paper: one ellipse per obstacle; apf: one per convex piece, merged below where they touch
+            pieces = [polygon] if self.paper else convex_pieces(polygon)
+            for piece in pieces:
                 outline = ShapelyPolygon(piece).buffer(grow, quad_segs=_QUAD)
                 ellipses.append(fe.fit_ellipse(np.asarray(outline.exterior.coords)[:-1], tol=MERGE_TOLERANCE))
                 members.append([int(static.polygon_sources[k])])
@@ -82,7 +95,8 @@ class EllipseModel:
                 a == b or shapes[a].distance(shapes[b]) < 2.0 * inflation for a in first for b in second
             )
 
-        ellipses, members = merge_ellipses(ellipses, members, refuse=swallows, touching=touching)
+        if not self.paper:
+            ellipses, members = merge_ellipses(ellipses, members, refuse=swallows, touching=touching)
         self.ellipses = ellipses
         count = len(ellipses)
         self.centre = np.array([e.centre for e in ellipses], dtype=np.complex128).reshape(count)
@@ -120,8 +134,12 @@ class EllipseModel:
         ``c = S' + Σ_j λ_j [I_j' + M_D,j D_j' + i G_j/(ζ_j J_j)]`` over the static and moving ellipses, with
         the ζ-plane forms of :mod:`apfcli.flow.elements` (:func:`~apfcli.flow.elements.superposed_velocity`
         is the same sum; here points inside a body or a target inside one are handled, see
-        :func:`~apfcli.flow.elements.exterior_zeta`).
+        :func:`~apfcli.flow.elements.exterior_zeta`).  The `paper` variant returns eq 12 as printed instead:
+        ``M_W [S' + Σ_j λ_j I_j'] + Σ_j λ_j [M_D,j D_j' + i G_j/(ζ_j J_j)]``, no barrier, no mirror points
+        (module docstring).
         """
+        if self.paper:
+            return self._paper_velocity(z, z_e, strengths, usable_static, moving)
         params = self.params
         q = params.q_e
         zp = z.reshape(-1, 1)
@@ -154,13 +172,19 @@ class EllipseModel:
                 usable[:, :n_static] &= usable_static
                 jac = fe.zhukovsky_jacobian(zeta, m_eff)
                 distance = np.where(usable, fe.ellipse_distance(zeta, r_eff, m_eff), np.inf)
-                lam = np.nan_to_num(np.where(usable, fe.obstacle_weights(distance, params.weight_floor), 0.0))
+                nearest = params.weighting == "nearest"
+                weights = fe.obstacle_weights(distance, params.weight_floor, nearest)
+                lam = np.nan_to_num(np.where(usable, weights, 0.0))
                 terms = fe.ellipse_induced_velocity(zeta, zeta_e, r_eff, m_eff, q)
                 if len(moving):
                     doublet = fe.ellipse_doublet_velocity(zeta, r_eff, m_eff, velocity)
                     if params.chasing_domain:
                         doublet = doublet * fe.chasing_correction(
-                            zp, centre, np.angle(velocity), math.radians(params.chasing_taper)
+                            zp,
+                            centre,
+                            np.angle(velocity),
+                            math.radians(params.chasing_taper),
+                            scaled=params.chasing_beta == "scaled",
                         )
                     terms = terms + np.where(velocity != 0, doublet, 0.0)
                 if np.any(strength != 0):
@@ -169,6 +193,60 @@ class EllipseModel:
                 c = sink + np.sum(lam * terms, axis=1)
             c = np.where(at_target, 0.0, c)
         return self._wall_barrier(zp[:, 0], c)
+
+    def _paper_velocity(
+        self,
+        z: np.ndarray,
+        z_e: complex,
+        strengths: np.ndarray,
+        usable_static: np.ndarray,
+        moving: MovingEllipses,
+    ) -> np.ndarray:
+        """Eq 12 of §2.8 as the paper writes it, for the `paper` variant (module docstring)."""
+        params = self.params
+        q = params.q_e
+        zp = z.reshape(-1, 1)
+        centre = np.concatenate([self.centre, moving.centre])
+        r = np.concatenate([self.r, moving.r])
+        m = np.concatenate([self.m, moving.m])
+        n_static = len(self.centre)
+        velocity = np.concatenate([np.zeros(n_static, dtype=np.complex128), moving.velocity])
+        strength = np.concatenate([strengths, np.zeros(len(moving))])
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            delta_e = zp[:, 0] - z_e
+            at_target = delta_e == 0
+            sink = -q / np.where(at_target, 1.0, delta_e)
+            braking = fe.speed_correction(zp[:, 0], z_e, params.k1, params.eps)
+            if len(centre) == 0:
+                c = braking * sink
+            else:
+                zeta = fe.zhukovsky_inverse(zp - centre, m)
+                zeta_e = fe.zhukovsky_inverse(z_e - centre, m)
+                usable = np.broadcast_to(np.abs(zeta_e) > r, zeta.shape).copy()
+                usable[:, :n_static] &= usable_static
+                jac = fe.zhukovsky_jacobian(zeta, m)
+                distance = np.where(usable, fe.ellipse_distance(zeta, r, m), np.inf)
+                lam = fe.obstacle_weights(distance, params.weight_floor, params.weighting == "nearest")
+                lam = np.nan_to_num(np.where(usable, lam, 0.0))
+                induced = np.where(usable, fe.ellipse_induced_velocity(zeta, zeta_e, r, m, q), 0.0)
+                other = np.zeros_like(induced)
+                if len(moving):
+                    doublet = fe.ellipse_doublet_velocity(zeta, r, m, velocity)
+                    if params.chasing_domain:
+                        doublet = doublet * fe.chasing_correction(
+                            zp,
+                            centre,
+                            np.angle(velocity),
+                            math.radians(params.chasing_taper),
+                            scaled=params.chasing_beta == "scaled",
+                        )
+                    other = other + np.where(velocity != 0, doublet, 0.0)
+                if np.any(strength != 0):
+                    other = other + 1j * strength / (zeta * jac)
+                other = np.where(usable, other, 0.0)
+                c = braking * (sink + np.sum(lam * induced, axis=1)) + np.sum(lam * other, axis=1)
+            c = np.where(at_target, 0.0, c)
+        return c
 
     def _wall_barrier(self, z: np.ndarray, c: np.ndarray) -> np.ndarray:
         """§6.2, short-range barrier: within ``wall_range`` of a wall (inflated), the flow's component into

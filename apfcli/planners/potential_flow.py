@@ -51,14 +51,20 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
 from apfcli.flow import elements as fe
 from apfcli.flow.ellipse_model import EllipseModel
-from apfcli.flow.moving import MovingEllipses, moving_ellipses
+from apfcli.flow.moving import (
+    MovingEllipses,
+    SpeedHistory,
+    effective_velocity,
+    moving_ellipses,
+    with_velocity,
+)
 from apfcli.flow.panel_field import PanelField
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.planners.flow_guard import Guard, StaticQuery
@@ -68,14 +74,36 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.world import World
 
 
+# What `variant: paper` sets when the file does not (module docstring, "Variants"); giving one of these
+# another value with `paper` is an error (scenario_problems).
+PAPER_SETTINGS: dict[str, str] = {
+    "obstacle_model": "ellipses",
+    "vortex": "off",
+    "speed_model": "flow",
+    "chasing_beta": "paper",
+}
+# Options that only the `ellipses` model implements, with the value that needs it.
+ELLIPSES_ONLY: dict[str, str] = {"weighting": "nearest", "chasing_beta": "paper", "speed_model": "flow"}
+
+
 class PotentialFlowParams(PlannerParams):
+    variant: Literal["apf", "paper"] = Field(
+        "apf",
+        description="`apf`: apf's planner (panels or ellipses, automatic vortices, stagnation escapes, the "
+        "run-time guard and the ellipses' wall barrier). `paper`: exactly Hu, Li & Cao's method (docs/"
+        "algorithms.md §2): the ellipses model without merging, explicit circulations only, eq 12 with M_W "
+        "on the sink, no guard, no wall barrier, no escapes (the simulator still checks every collision); "
+        "it sets obstacle_model: ellipses, vortex: off, speed_model: flow and chasing_beta: paper unless "
+        "given, and refuses other values of the first two.",
+    )
     obstacle_model: Literal["panels", "ellipses"] = Field(
         "panels",
-        description="How static obstacles enter the flow (ALGORITHMS 6.3). `panels`: source panels on every "
-        "inflated boundary, one LU per geometry, exact streamlines, no interior minima (the default: it "
-        "measures best, see benchmarks/potential_flow_robustness.py). `ellipses`: the paper's circles and "
-        "Zhukovsky ellipses (convex pieces of polygons), weighted superposition (2.8); it can stall in rooms "
-        "whose door faces away from the goal.",
+        description="How static obstacles enter the flow (docs/algorithms.md §6.3). `panels`: source panels "
+        "on every inflated boundary, one LU per geometry, exact streamlines, no interior minima (the default: "
+        "it measures best, see benchmarks/potential_flow_robustness.py). `ellipses`: the paper's circles and "
+        "Zhukovsky ellipses (apf: convex pieces of polygons, touching bodies merged; paper: one per obstacle, "
+        "never merged), weighted superposition (§2.8); it can stall in rooms whose door faces away from the "
+        "goal. `variant: paper` needs `ellipses`.",
     )
     q_e: float = Field(1.0, gt=0, description="Sink strength Q_e at the active target (paper: Q_e = 1).")
     k1: float = Field(
@@ -95,10 +123,21 @@ class PotentialFlowParams(PlannerParams):
     circulations: dict[int, float] = Field(
         default_factory=dict,
         description="Explicit vortex strengths Gamma by obstacle index in the file (> 0 clockwise), always "
-        "on, e.g. {0: 1.55, 1: 1.74} for the paper's Fig. 3; the field is i*Gamma/(L (z - z_c)).",
+        "on, e.g. {0: 1.55, 1: 1.74} for the paper's Fig. 3; the field is i*Gamma_j/(L_j (z - z_cj)) "
+        "(docs/algorithms.md §2.7 eq 9). `apf`: bodies merged from touching obstacles take the mean of "
+        "their members' Gamma_j/L_j; `paper`: every obstacle keeps its own vortex (no merging).",
     )
     vortex_length: float = Field(
-        1.8, gt=0, description="The paper's L_j dividing explicit Gamma (paper: 1.8)."
+        1.8,
+        gt=0,
+        description="The paper's L_j dividing explicit Gamma, for every obstacle not in vortex_lengths (paper, "
+        "Fig. 3: 1.8; docs/algorithms.md §2.7).",
+    )
+    vortex_lengths: dict[int, float] = Field(
+        default_factory=dict,
+        description="L_j per obstacle index, e.g. {0: 1.8, 1: 2.0}; the paper's correction factor is per "
+        "obstacle and 'should be different' by the wall or on the open side (docs/algorithms.md §2.7). "
+        "Others use vortex_length.",
     )
     circulation_fraction: float = Field(
         0.5,
@@ -113,6 +152,13 @@ class PotentialFlowParams(PlannerParams):
         description="Chasing-domain correction M_D on moving obstacles' doublets (2.4); false shows the "
         "paper's Fig. 4a, a robot drawn along behind the obstacle.",
     )
+    chasing_beta: Literal["scaled", "paper"] = Field(
+        "scaled",
+        description="beta of M_D's taper (docs/algorithms.md §2.4 eq 4). `paper`: the printed beta = arg(z - "
+        "z_c) - (alpha + pi/2), which jumps by 0.5 at the taper's end unless chasing_taper is 90 (`paper` "
+        "variant's default); `scaled` (apf): beta = (pi/(2 gamma))(|theta| - pi/2), continuous for every "
+        "taper. At chasing_taper 90 both are sin^2 theta. `paper` needs obstacle_model: ellipses.",
+    )
     chasing_taper: float = Field(
         90.0,
         gt=0,
@@ -126,7 +172,39 @@ class PotentialFlowParams(PlannerParams):
         description="Look-ahead time T_h (s) of moving obstacles' Zhukovsky ellipses: A = B + speed*T_h (2.6).",
     )
     weight_floor: float = Field(
-        0.01, gt=0, description="Distance floor delta (m) of the weights lambda_j = (1/d_j)/sum(1/d_k) (2.8)."
+        0.01,
+        gt=0,
+        description="Distance floor delta (m) of the weights lambda_j = (1/d_j)/sum(1/d_k) (docs/algorithms.md "
+        "§2.8).",
+    )
+    weighting: Literal["normalised", "nearest"] = Field(
+        "normalised",
+        description="Weights of the superposed bodies (docs/algorithms.md §2.8 eq 11-12), `ellipses` only. "
+        "`normalised` (both variants' default): lambda_j = (1/d_j)/sum(1/d_k), eq 11, continuous, -> 1 at "
+        "body j. `nearest`: the paper's 'generally lambda_1 = 1' read as an override, the nearest body "
+        "alone (lambda = 1, the others 0): discontinuous where two bodies are equally near (chattering).",
+    )
+    speed_model: Literal["max_speed_mw", "flow"] = Field(
+        "max_speed_mw",
+        description="The commanded speed (docs/algorithms.md §2.9). `max_speed_mw` (apf): max_speed * M_W "
+        "along the flow (mode B: brakes into each target, whatever the flow's magnitude). `flow` (the "
+        "paper, `paper` variant's default; `ellipses` only): the velocity kappa * conj(c), the flow itself, "
+        "kappa chosen so that the speed at the start is initial_speed (mode A); the simulator saturates it at "
+        "max_speed. Under `apf` c is the heading field (M_W = 1), so it does not brake.",
+    )
+    initial_speed: float | None = Field(
+        None,
+        gt=0,
+        description="speed_model flow: the paper's initial velocity V (m/s) that sets kappa = V/|c(start)| "
+        "(Fig. 3: 1.2, Fig. 5: 0.8; docs/algorithms.md §2.9). Default max_speed.",
+    )
+    accel_time: float = Field(
+        0.0,
+        ge=0,
+        description="tau_a (s) of the paper's du/dt term (docs/algorithms.md §2.6 eq 8, ambiguity #9): a moving "
+        "disc's doublet moves at u~ = max(0, u + tau_a du/dt), du/dt its speed's change since the previous "
+        "step, so the robot reacts to a disc that speeds up. 0 (default, both variants): off; the paper "
+        "names the term but gives no coefficient.",
     )
     shadow_angle: float = Field(
         30.0,
@@ -200,6 +278,22 @@ class PotentialFlowParams(PlannerParams):
         "along the field's regular part.",
     )
 
+    @model_validator(mode="before")
+    @classmethod
+    def _paper_settings(cls, data: Any) -> Any:
+        """`variant: paper` fills in the paper's settings the file leaves out (PAPER_SETTINGS)."""
+        if isinstance(data, dict) and data.get("variant") == "paper":
+            data = {**PAPER_SETTINGS, **data}
+        return data
+
+    @field_validator("vortex_lengths")
+    @classmethod
+    def _positive_lengths(cls, lengths: dict[int, float]) -> dict[int, float]:
+        for index, length in lengths.items():
+            if not length > 0:
+                raise ValueError(f"vortex length of obstacle {index} must be > 0, got {length}")
+        return lengths
+
 
 # ------------------------------------------------------------------------------------------------------------
 # leg state
@@ -241,6 +335,8 @@ class PotentialFlowPlanner(Planner):
     def __init__(self, world: World, scenario: Scenario, params: PotentialFlowParams):
         super().__init__(world, scenario, params)
         self._check_circulations(scenario, params)
+        self.paper = params.variant == "paper"
+        self.speeds = SpeedHistory()  # du/dt of the moving discs (accel_time)
         self.start = np.array(scenario.robot.start, dtype=float)
         self.tolerances = [scenario.target_tolerance(i) for i in range(len(scenario.targets))]
         self.dt = scenario.sim.dt
@@ -272,13 +368,19 @@ class PotentialFlowPlanner(Planner):
             self.panels = None
             self.ellipses = EllipseModel(self)
             self.bodies = self.ellipses.bodies
-        # explicit circulations per body: the mean of its members' Γ, divided by L (module docstring)
+        # explicit circulations per body: Γ_j/L_j, the mean over the members of a merged body (`apf` only;
+        # under `paper` every body is one obstacle, module docstring)
         self.explicit = np.zeros(len(self.bodies))
         self.has_explicit = np.zeros(len(self.bodies), dtype=bool)
         for b, members in enumerate(self.bodies.members):
-            values = [params.circulations[i] for i in members if i in params.circulations]
-            if values:
-                self.explicit[b] = float(np.mean(values)) / params.vortex_length
+            given = [i for i in members if i in params.circulations]
+            if given:
+                lengths = [params.vortex_lengths.get(i, params.vortex_length) for i in given]
+                gammas = [params.circulations[i] for i in given]
+                if len(set(lengths)) == 1:  # one L: mean Γ over L (the form that recorded runs used)
+                    self.explicit[b] = float(np.mean(gammas)) / lengths[0]
+                else:
+                    self.explicit[b] = float(np.mean(np.divide(gammas, lengths)))
                 self.has_explicit[b] = True
         # The first leg is known now (the start is the compensating source): prepare it with the model, so
         # that its shooting is part of the set-up rather than of the first step.
@@ -289,6 +391,18 @@ class PotentialFlowPlanner(Planner):
         ):
             first += 1
         self.leg: Leg | None = self._new_leg(first, self.start)
+        self.kappa = self._flow_scale() if params.speed_model == "flow" else 1.0
+
+    def _flow_scale(self) -> float:
+        """``kappa = V/|c(start)|`` of speed_model flow (§2.9 mode A), at t = 0 on the first leg; where the flow
+        vanishes at the start (a stagnation point), the sink's own speed there stands in for ``|c|``."""
+        positions, velocities = self.world.moving.state(0.0)
+        z = complex(self.start[0], self.start[1])
+        size = abs(complex(self._conjugate(np.array([z]), self.leg, self._moving(positions, velocities))[0]))
+        if not (math.isfinite(size) and size > fe.TINY):
+            size = self.params.q_e / max(abs(z - self.leg.target), fe.TINY)
+        speed = self.params.initial_speed if self.params.initial_speed is not None else self.max_speed
+        return speed / size
 
     @classmethod
     def scenario_problems(cls, scenario: Scenario, params: PotentialFlowParams) -> list[tuple[tuple, str]]:
@@ -297,19 +411,36 @@ class PotentialFlowPlanner(Planner):
         on the first."""
         count = len(scenario.obstacles)
         problems: list[tuple[tuple, str]] = []
-        for index in params.circulations:
-            where = ("circulations", index)
-            if not 0 <= index < count:
-                problems.append(
-                    (
-                        where,
-                        f"obstacle index {index} does not exist; the scenario has {count} obstacles (indices 0 to {count - 1})",
+        for name in ("circulations", "vortex_lengths"):
+            for index in getattr(params, name):
+                where = (name, index)
+                if not 0 <= index < count:
+                    problems.append(
+                        (
+                            where,
+                            f"obstacle index {index} does not exist; the scenario has {count} obstacles (indices 0 to {count - 1})",
+                        )
                     )
-                )
-            elif scenario.obstacles[index].type == "moving_disc":
-                problems.append(
-                    (where, f"obstacles[{index}] is a moving_disc; only static obstacles carry a vortex")
-                )
+                elif scenario.obstacles[index].type == "moving_disc":
+                    problems.append(
+                        (where, f"obstacles[{index}] is a moving_disc; only static obstacles carry a vortex")
+                    )
+        if params.variant == "paper":
+            for name in ("obstacle_model", "vortex"):
+                if getattr(params, name) != PAPER_SETTINGS[name]:
+                    problems.append(
+                        (
+                            (name,),
+                            f"variant paper is the paper's method: {name} must be {PAPER_SETTINGS[name]!r} "
+                            "(leave it out); explicit circulations are the paper's vortices",
+                        )
+                    )
+        if params.obstacle_model == "panels":
+            for name, value in ELLIPSES_ONLY.items():
+                if getattr(params, name) == value:
+                    problems.append(((name,), f"{name}: {value} needs obstacle_model: ellipses"))
+        if params.initial_speed is not None and params.speed_model != "flow":
+            problems.append((("initial_speed",), "initial_speed only applies with speed_model: flow"))
         return problems
 
     @classmethod
@@ -323,14 +454,23 @@ class PotentialFlowPlanner(Planner):
     # the field
     # --------------------------------------------------------------------------------------------------------
 
-    def _moving(self, positions: np.ndarray, velocities: np.ndarray) -> MovingEllipses:
-        return moving_ellipses(
+    def _moving(
+        self, positions: np.ndarray, velocities: np.ndarray, speed_rate: np.ndarray | None = None
+    ) -> MovingEllipses:
+        """The moving ellipses; with ``speed_rate`` (du/dt per disc) and accel_time > 0 their doublets move
+        at the effective speed of the paper's du/dt term (:func:`apfcli.flow.moving.effective_velocity`)."""
+        velocities = np.asarray(velocities, dtype=float).reshape(-1, 2)
+        moving = moving_ellipses(
             np.asarray(positions, dtype=float).reshape(-1, 2),
-            np.asarray(velocities, dtype=float).reshape(-1, 2),
+            velocities,
             self._radii,
             self.inflation,
             self.params.look_ahead,
         )
+        if self.params.accel_time > 0 and speed_rate is not None and len(moving):
+            effective = effective_velocity(moving.velocity, speed_rate, self.params.accel_time)
+            moving = with_velocity(moving, effective)
+        return moving
 
     def _new_leg(self, index: int, position: np.ndarray, shoot: bool = True) -> Leg:
         target = complex(*self.targets[index])
@@ -409,11 +549,20 @@ class PotentialFlowPlanner(Planner):
             origin = self.start if target_index == 0 else self.targets[target_index - 1]
             leg = self._new_leg(target_index, origin, shoot=False)
         positions, velocities = self.world.moving.state(t)
-        c = self._conjugate(z, leg, self._moving(positions, velocities))
+        rate = None
+        if self.params.accel_time > 0 and t >= self.dt and len(velocities):
+            # du/dt as the planner would have estimated it, from the state one step earlier
+            _, before = self.world.moving.state(t - self.dt)
+            rate = (np.hypot(*np.asarray(velocities).T) - np.hypot(*np.asarray(before).T)) / self.dt
+        c = self._conjugate(z, leg, self._moving(positions, velocities, rate))
         if self.leg is not None and self.panels is not None:
             self.panels.set_leg(self.leg.sink, self.leg.source)  # restore the running leg's solution
-        speed = self.max_speed * fe.speed_correction(z, leg.target, self.params.k1, self.params.eps)
-        velocity = fe.unit_velocity(c) * speed
+        if self.params.speed_model == "flow":
+            with np.errstate(invalid="ignore"):
+                velocity = np.where(np.isfinite(c), self.kappa * np.conj(c), 0.0)
+        else:
+            speed = self.max_speed * fe.speed_correction(z, leg.target, self.params.k1, self.params.eps)
+            velocity = fe.unit_velocity(c) * speed
         return np.column_stack([velocity.real, velocity.imag])
 
     # --------------------------------------------------------------------------------------------------------
@@ -557,7 +706,24 @@ class PotentialFlowPlanner(Planner):
             size = abs(flow)
             ratio = size * abs(z - leg.sink) / self.params.q_e if math.isfinite(size) else 0.0
             direction = flow / size if math.isfinite(size) and size > fe.TINY else 0j
+            if self.params.speed_model == "flow":  # the flow itself, kappa * conj(c) (§2.9 mode A)
+                speed = self.kappa * size if math.isfinite(size) else 0.0
         return np.array([direction.real * speed, direction.imag * speed]), ratio
+
+    def _paper_command(self, leg: Leg, z: complex, moving: MovingEllipses) -> np.ndarray:
+        """`paper`: the field of eq 12 at the robot, as the velocity (flow) or its heading at max_speed*M_W;
+        no guard, no stagnation test, no escape (module docstring, "Variants")."""
+        c = complex(self._conjugate(np.array([z]), leg, moving)[0])
+        flow = c.conjugate()
+        size = abs(flow)
+        if not (math.isfinite(size) and size > fe.TINY):
+            return np.zeros(2)
+        if self.params.speed_model == "flow":
+            velocity = self.kappa * flow
+        else:
+            braking = -math.expm1(-self.params.k1 * abs(z - leg.target) ** (1.0 + self.params.eps))
+            velocity = flow / size * (self.max_speed * braking)
+        return np.array([velocity.real, velocity.imag])
 
     def command(self, obs: Observation) -> Command:
         position = np.asarray(obs.position, dtype=float)
@@ -565,7 +731,10 @@ class PotentialFlowPlanner(Planner):
         if self.leg is None or self.leg.index != obs.target_index:
             self.leg = self._new_leg(obs.target_index, position)
         leg = self.leg
-        moving = self._moving(obs.moving_positions, obs.moving_velocities)
+        rate = self.speeds.rate(obs.t, np.asarray(obs.moving_velocities, dtype=float).reshape(-1, 2))
+        moving = self._moving(obs.moving_positions, obs.moving_velocities, rate)
+        if self.paper:
+            return Command(self._paper_command(leg, z, moving), "attract")
         state = (np.asarray(obs.velocity, dtype=float), float(obs.heading))
         distance, normal, per_obstacle = self.query.pieces(position)
         distances = self.bodies.distance(per_obstacle)

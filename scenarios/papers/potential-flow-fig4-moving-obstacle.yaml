@@ -2,13 +2,15 @@
 version: 1
 name: potential-flow-fig4-moving-obstacle
 description: >
-  Seed 000, Fig. 4 (ALGORITHMS.md §2.10, T4): one moving obstacle, a disc of radius 1 starting at (7, 4)
-  and moving at 0.8 m/s with α = -90°, across the line from the start (0, 0) to the target (20, 0).
-  (b) The full method (the paper's ellipses model: a Zhukovsky ellipse elongated along the obstacle's
-  velocity, its doublet with the chasing-domain correction M_D) goes round behind the obstacle and
-  reaches the target. (a) A plain doublet without the correction (the compare entry labelled
-  potential-flow-no-chasing, chasing_domain: false) attracts the robot into the obstacle's wake: it follows the obstacle away from
-  the target, down to the south wall, before it turns back (tests/test_potential_flow.py measures it).
+  Hu, Li & Cao 2017, Fig. 4 (docs/algorithms.md §2.10, T4): one moving obstacle, a disc of radius 1
+  starting at (7, 4) and moving at 0.8 m/s with α = -90°, across the line from the start (0, 0) to the
+  target (20, 0). (b) The paper's method (potential-flow-paper: a Zhukovsky ellipse elongated along the
+  obstacle's velocity, its doublet with the chasing-domain correction M_D) passes behind the obstacle and
+  reaches the target. (a) Without the correction (potential-flow-paper-no-chasing) the doublet's wake
+  draws the robot along after the obstacle, away from the target, until it runs into the south wall: the
+  paper's method has no wall treatment. apf's entries do the same on apf's ellipses model; apf's wall
+  barrier and guard stop the robot at the south wall and it turns back and arrives late
+  (tests/test_potential_flow.py measures the following).
 workspace:
   bounds: [-2, -10, 22, 8]
 robot:
@@ -26,7 +28,14 @@ compare:
   - classic
   - {name: potential-flow, params: {obstacle_model: ellipses}}
   - {name: potential-flow, label: potential-flow-no-chasing, params: {obstacle_model: ellipses, chasing_domain: false}}
+  - {name: potential-flow, label: potential-flow-paper, params: {variant: paper}}
+  - {name: potential-flow, label: potential-flow-paper-no-chasing, params: {variant: paper, chasing_domain: false}}
 sim: {max_time: 120, stuck_time: 10}
 expect:
   all: {collision_free: true}
   potential-flow: {reached: true}
+  # passes behind the disc without a detour; the nearest thing is the west wall behind the start (1.8 m),
+  # the disc stays about 3 m away (tests/test_potential_flow.py)
+  potential-flow-paper: {reached: true, min_clearance: 1.5, max_path_length_ratio: 1.2}
+  # follows the disc south, away from the target, into the south wall 10 m below the line
+  potential-flow-paper-no-chasing: {reached: false, collision_free: false, status: collision}

@@ -2,12 +2,14 @@
 version: 1
 name: potential-flow-fig5-complex
 description: >
-  Seed 000, Fig. 5 (ALGORITHMS.md §2.10, T5): a complex scene with six fixed cylinders and three moving
-  obstacles (one patrolling back and forth across the middle, one bouncing up and down the east side,
-  one shuttling along the south side; their paths keep clear of the fixed ones, as the paper assumes),
-  and seven sub-targets T1-T7 visited in order. θ0 = 255°, V_rob = 0.8 m/s (with a 120°/s turn-rate
-  limit, so that the initial heading matters). The paper's ellipses model; every sub-target is reached
-  without contact. The paper gives no coordinates: these follow the figure's arrangement.
+  Hu, Li & Cao 2017, Fig. 5 (docs/algorithms.md §2.10, T5): a complex scene with six fixed cylinders and
+  three moving obstacles (one patrolling back and forth across the middle, one bouncing up and down the
+  east side, one shuttling along the south side; their paths keep clear of the fixed ones, as the paper
+  assumes), and sub-targets visited in order. The paper's text says eight sub-targets, its figure keeps
+  the labels T1-T7: these are the seven. θ0 = 255°, V = 0.8 m/s (with a 120°/s turn-rate limit, so that the
+  initial heading matters). The paper's method (potential-flow-paper, the flow's own speed scaled so that
+  the initial speed is V) and apf's on its ellipses model both visit every sub-target in order without
+  contact. The paper gives no coordinates: these follow the figure's arrangement.
 workspace:
   bounds: [0, 0, 20, 16]
 robot:
@@ -39,11 +41,13 @@ obstacles:
     waypoints: [[0, 8, 1.0], [15, 8, 1.0], [30, 16, 1.0], [45, 8, 1.0], [60, 16, 1.0], [75, 8, 1.0], [90, 16, 1.0]]
 planner:
   name: potential-flow
-  params: &paper {obstacle_model: ellipses}
+  params: &apf {obstacle_model: ellipses}
 compare:
   - classic
-  - {name: potential-flow, params: *paper}
+  - {name: potential-flow, params: *apf}
+  - {name: potential-flow, label: potential-flow-paper, params: {variant: paper, initial_speed: 0.8}}
 sim: {max_time: 180, stuck_time: 15}
 expect:
   all: {collision_free: true}
   potential-flow: {reached: true, min_clearance: 0.05}
+  potential-flow-paper: {reached: true, min_clearance: 0.05}
