@@ -1,4 +1,4 @@
-"""Numbers for apfcli.flow.elements: the paper-000 elements (ALGORITHMS.md §2) and their exact properties."""
+"""Numbers for apfcli.flow.elements: the paper-000 elements (docs/algorithms.md §2) and their exact properties."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from apfcli.flow import elements as fe
+from apfcli.flow import moving
+from apfcli.flow.moving import SpeedHistory
 
 BOUNDARY_TOL = 1e-9
 THETA = np.linspace(0.0, 2.0 * np.pi, 721)[:-1]
@@ -32,7 +34,7 @@ def ellipse_points(z_c: complex, r: float, m: complex) -> tuple[np.ndarray, np.n
 
 
 def normal_component(c: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Fluid velocity along the normal: ``conj(c) . n = Re(c n)`` (ALGORITHMS §0, velocity = conj(c))."""
+    """Fluid velocity along the normal: ``conj(c) . n = Re(c n)`` (docs/algorithms.md §0, velocity = conj(c))."""
     return np.real(c * normal)
 
 
@@ -95,7 +97,7 @@ def test_split_of_the_cylinder_flow_into_sink_and_induced_part() -> None:
 
 
 def test_vortex_turns_clockwise_for_positive_gamma() -> None:
-    """ALGORITHMS §0 table: at a + rho the velocity of i Gamma/(z - a) is (0, -Gamma/rho)."""
+    """docs/algorithms.md §0 table: at a + rho the velocity of i Gamma/(z - a) is (0, -Gamma/rho)."""
     velocity = np.conj(fe.vortex_velocity(np.array([2.0 + 0j, 0.0 + 2.0j]), 0.0, 3.0, 1.0))
     assert velocity[0] == pytest.approx(0.0 - 1.5j)
     assert velocity[1] == pytest.approx(1.5 + 0.0j)  # at the top it moves east: clockwise
@@ -125,7 +127,7 @@ def integrate_heading(field, start: complex, target: complex, step: float = 0.02
 
 @pytest.mark.parametrize("gamma, side", [(1.55, 1.0), (-1.55, -1.0)])
 def test_particle_passes_north_for_positive_gamma_and_south_for_negative(gamma: float, side: float) -> None:
-    """T3c of ALGORITHMS §2.10: disc (10, 0), r = 1.2, target (20, 0), L = 1.8, start on the axis."""
+    """T3c of docs/algorithms.md §2.10: disc (10, 0), r = 1.2, target (20, 0), L = 1.8, start on the axis."""
     obstacles = fe.FlowObstacles.build(10.0 + 0j, 1.2, gamma=gamma, length=1.8, chi=1.0)
     path = integrate_heading(lambda z: fe.superposed_velocity(z, 20.0, 1.0, obstacles), 0.0j, 20.0 + 0j)
     assert abs(path[-1] - 20.0) < 0.1
@@ -534,3 +536,67 @@ def test_circumscribed_polygon_contains_the_ellipse_and_merging_encloses_both() 
         assert np.max(mahalanobis(merged, fe.ellipse_polygon(ellipse, 400, circumscribed=False))) <= 1.0
     r, m = merged.zhukovsky()
     assert fe.ellipse_semi_axes(r, abs(m)) == pytest.approx((merged.semi_major, merged.semi_minor))
+
+
+# ----------------------------------------------------------------------------------------------------------
+# §2.6 eq 8's du/dt term on an accelerating ellipse (apfcli.flow.moving)
+# ----------------------------------------------------------------------------------------------------------
+
+
+def test_du_dt_term_satisfies_the_boundary_condition_of_the_accelerating_ellipse_tau_a_ahead() -> None:
+    """The condition, derived: a rigid body's boundary moves with its centre, so the fluid's normal velocity
+    on it must equal ``(d z_c/dt) . n`` at the same instant; the acceleration enters the pressure (added
+    mass), not the velocity field.  So the exact flow at ``t`` is the doublet of the present velocity, and the
+    du/dt term, ``u~ = u + τ_a du/dt`` (= ``u(t + τ_a)`` for a constant acceleration), gives the exact flow of
+    the same ellipse moving as it will ``τ_a`` later, off the present condition by ``τ_a a (e^{iα} . n)``.
+    Everything is checked against the body's motion by finite differences of its centre; ``du/dt`` is what
+    the planner estimates from two successive calls."""
+    z0, alpha, u0, accel = 3.0 - 2.0j, 0.5, 0.6, 0.4
+    tau, dt, t = 0.8, 0.05, 2.0
+    heading = np.exp(1j * alpha)
+
+    def centre(time: float) -> complex:
+        return z0 + heading * (u0 * time + 0.5 * accel * time**2)
+
+    def body_velocity(time: float, h: float = 1e-3) -> complex:
+        return (centre(time + h) - centre(time - h)) / (2.0 * h)
+
+    def seen(time: float) -> np.ndarray:  # the disc's velocity as an observation (M, 2)
+        v = body_velocity(time)
+        return np.array([[v.real, v.imag]])
+
+    history = SpeedHistory()
+    assert history.rate(t - dt, seen(t - dt)).tolist() == [0.0]  # nothing seen before
+    rate = history.rate(t, seen(t))
+    assert rate[0] == pytest.approx(accel, rel=1e-8)
+    present = np.array([body_velocity(t)])
+    r, m = fe.moving_disc_ellipse(0.7, 0.3, present, 1.0)  # the planner's look-ahead ellipse, a rigid shape
+    z, normal = ellipse_points(centre(t), float(r[0]), complex(m[0]))
+    zeta = fe.zhukovsky_inverse(z - centre(t), m)
+
+    def boundary_error(doublet_velocity: np.ndarray, body: complex) -> np.ndarray:
+        flow = fe.ellipse_doublet_velocity(zeta, r, m, doublet_velocity)
+        return normal_component(flow, normal) - np.real(body * np.conj(normal))
+
+    assert np.max(np.abs(boundary_error(present, body_velocity(t)))) < 1e-8  # τ_a = 0: exact now
+    effective = moving.effective_velocity(present, rate, tau)
+    assert effective[0] == pytest.approx((u0 + accel * (t + tau)) * heading, rel=1e-8)
+    assert np.max(np.abs(boundary_error(effective, body_velocity(t + tau)))) < 1e-8  # exact τ_a ahead
+    now = boundary_error(effective, body_velocity(t))
+    assert np.allclose(now, tau * accel * np.real(heading * np.conj(normal)), atol=1e-8)
+    assert np.max(np.abs(now)) == pytest.approx(tau * accel, rel=1e-3)
+
+
+def test_du_dt_effective_speed_is_never_negative_and_a_disc_at_rest_stays_at_rest() -> None:
+    velocity = np.array([0.5 + 0.0j, 0.0j, -0.3j])
+    rate = np.array([-2.0, 1.0, 0.5])
+    effective = moving.effective_velocity(velocity, rate, 0.5)
+    assert effective.tolist() == [
+        0.0,
+        0.0,
+        pytest.approx(-0.55j),
+    ]  # max(0, 0.5 - 1), no direction, 0.3 + 0.25
+    history = SpeedHistory()
+    history.rate(1.0, np.array([[0.3, 0.4]]))
+    assert history.rate(1.0, np.array([[0.6, 0.8]])).tolist() == [0.0]  # same instant (a plot): no estimate
+    assert history.rate(1.5, np.array([[0.0, -1.5]])).tolist() == [pytest.approx(1.0)]  # speed 1 -> 1.5

@@ -1,4 +1,4 @@
-"""Numbers for the `potential-flow` planner (paper 000; ALGORITHMS.md §2, §6.1-6.5, §6.9).
+"""Numbers for the `potential-flow` planner (paper 000; docs/algorithms.md §2, §6.1-6.5, §6.9).
 
 Exactness of the planner's own assembled field, the corrections, the parameters, the run-time guard, the
 paper's three figures (and the variants that fail as the paper says), the traps that the `panels` model
@@ -21,6 +21,7 @@ from pydantic import ValidationError
 from apfcli.flow import elements as fe
 from apfcli.flow.moving import moving_ellipses
 from apfcli.flow.panel_field import _moving_disturbance
+from apfcli.planners.base import Command, Observation
 from apfcli.planners.potential_flow import PotentialFlowParams, PotentialFlowPlanner
 from apfcli.scenario import PlannerSpec, Scenario, load_scenario
 from apfcli.sim import Run, simulate
@@ -394,6 +395,62 @@ def test_fig5_every_sub_target_without_contact_and_the_moving_obstacles_never_hi
     assert math.degrees(run.heading[0]) == pytest.approx(255.0 - 360.0)
 
 
+@cache
+def run_entry(path: Path, label: str, **overrides: object) -> Run:
+    """One simulation of a labelled `compare` entry of a bundled scenario (its params, then ``overrides``)."""
+    scenario = load_scenario(path)
+    spec = scenario.spec_named(label)
+    return simulate(scenario, spec.model_copy(update={"params": {**spec.params, **overrides}}))
+
+
+def test_fig3_paper_vortices_carry_the_robot_north_and_without_them_it_runs_into_the_cusp() -> None:
+    """The paper's method (variant paper: two bodies, Γ1 = 1.55 and Γ2 = 1.74 each its own): round the
+    north side about 6 m up, as the reconstruction of §2.10 T3b says, with no escape.  Without vortices the
+    paper's weighted superposition of the two touching cylinders leaks through their union (§2.8
+    limitation): the flow runs into the cusp where they meet, which the simulator reports."""
+    path = PAPERS / "potential-flow-fig3-vortices.yaml"
+    run = run_entry(path, "potential-flow-paper")
+    assert run.status == "reached" and set(run.mode) == {"attract"}
+    crossing = np.argmin(np.abs(run.x - 10.0))
+    assert run.y[crossing] > 4.0 and 5.0 < run.y.max() < 7.0
+    assert min_static_clearance(run) > 1.0
+    scenario = load_scenario(path)
+    leak = simulate(scenario, PlannerSpec(name="potential-flow", params={"variant": "paper"}))
+    assert leak.status == "collision" and leak.collision.obstacle.startswith("obstacles[")
+    # on the line, straight into the cusp: first contact where the robot's disc (radius 0.2) meets both circles
+    contact = 10.0 - math.sqrt((1.2 + scenario.robot.radius) ** 2 - 1.0**2)
+    assert leak.collision.position[0] == pytest.approx(contact, abs=0.02)
+    assert abs(leak.collision.position[1]) < 1e-6
+
+
+def test_fig4_paper_passes_behind_the_disc_and_without_m_d_follows_it_into_the_south_wall() -> None:
+    """The paper's method: the ellipse's doublet with M_D sends the robot behind the disc (the disc is south
+    of it when it crosses the disc's track), about 3 m clear (the reconstruction's 3.1); without M_D the
+    wake draws the robot after the disc, away from the target, until it hits the south wall (no wall
+    treatment in the paper's method)."""
+    path = PAPERS / "potential-flow-fig4-moving-obstacle.yaml"
+    scenario = load_scenario(path)
+    world = World(scenario)
+    full = run_entry(path, "potential-flow-paper")
+    assert full.status == "reached" and float(full.swept_moving.min()) > 3.0 and full.y.min() > -0.5
+    crossing = int(np.argmin(np.abs(full.x - 7.0)))
+    assert world.moving.positions(full.t[crossing])[0][1] < full.y[crossing] - 3.0  # behind the disc
+    plain = run_entry(path, "potential-flow-paper-no-chasing")
+    assert plain.status == "collision" and plain.collision.obstacle == "wall ymin"
+    discs = np.array([world.moving.positions(t)[0] for t in plain.t])
+    behind = (plain.y > discs[:, 1]) & (np.hypot(plain.x - discs[:, 0], plain.y - discs[:, 1]) < 4.0)
+    assert np.count_nonzero(behind & (plain.y < -2.0)) * scenario.sim.dt > 3.0
+    assert plain.x[-1] < 10.0  # it never got past the disc's track towards the target
+
+
+def test_fig5_paper_every_sub_target_in_order_without_contact() -> None:
+    run = run_entry(PAPERS / "potential-flow-fig5-complex.yaml", "potential-flow-paper")
+    assert run.status == "reached" and run.targets_reached == 7
+    assert np.all(np.diff(run.target) >= 0)  # in order
+    assert float(run.swept_moving.min()) > 0.5 and min_static_clearance(run) > 0.05
+    assert set(run.mode) == {"attract"}
+
+
 @pytest.mark.parametrize("name", ["potential-flow-fig4-moving-obstacle", "potential-flow-fig5-complex"])
 def test_the_default_panels_model_also_solves_the_moving_figures(name: str) -> None:
     run = run_file(PAPERS / f"{name}.yaml", obstacle_model="panels")
@@ -512,3 +569,187 @@ def test_a_slow_turning_robot_next_to_an_obstacle_turns_away_instead_of_freezing
         assert run.status != "collision"
         reached += run.status == "reached"
     assert reached == 10
+
+
+# ----------------------------------------------------------------------------------------------------------
+# variant: paper (Hu, Li & Cao's method alone) and its options
+# ----------------------------------------------------------------------------------------------------------
+
+TWO_CYLINDERS = {
+    **OPEN,
+    "obstacles": [
+        {"type": "circle", "center": [18.0, 26.0], "radius": 1.5},
+        {"type": "circle", "center": [18.0, 14.0], "radius": 1.0},
+    ],
+}
+
+
+def paper_by_hand(z: complex, planner: PotentialFlowPlanner, lam: np.ndarray, gammas: list[float]) -> complex:
+    """Eq 12 of §2.8 for circles, from the elements: ``M_W [S' + Σ λ_j I_j'] + Σ λ_j i Γ_j/(L_j (z - z_cj))``
+    (``gammas`` already divided by L_j), with the planner's inflated radii."""
+    target = complex(*planner.targets[0])
+    q = planner.params.q_e
+    braking = float(fe.speed_correction(z, target, planner.params.k1, planner.params.eps))
+    total_induced, total_vortex = 0j, 0j
+    for j, obstacle in enumerate(planner.scenario.obstacles):
+        centre = complex(*obstacle.center)
+        radius = obstacle.radius + planner.inflation
+        total_induced += lam[j] * complex(fe.cylinder_induced_velocity(z, centre, radius, target, q))
+        total_vortex += lam[j] * complex(fe.vortex_velocity(z, centre, gammas[j]))
+    return braking * (complex(fe.sink_velocity(z, target, q)) + total_induced) + total_vortex
+
+
+def test_paper_vortex_per_body_is_i_gamma_j_over_l_j_z_minus_z_cj_with_its_own_length() -> None:
+    """Per-body Γ and L: each obstacle's vortex ``i Γ_j/(L_j (z - z_cj))`` (§2.7 eq 9), L_j from vortex_lengths
+    or vortex_length, weighted by eq 11's λ_j; checked at a point against the elements by hand."""
+    scenario = make_scenario(**TWO_CYLINDERS)
+    params = {"variant": "paper", "circulations": {0: 1.2, 1: -0.7}, "vortex_lengths": {1: 2.5}}
+    planner = planner_for(scenario, **params)
+    plain = planner_for(scenario, variant="paper")
+    assert planner.leg.strengths.tolist() == [pytest.approx(1.2 / 1.8), pytest.approx(-0.7 / 2.5)]
+    z = 14.0 + 23.0j
+    centres = np.array([18.0 + 26.0j, 18.0 + 14.0j])
+    gaps = np.abs(z - centres) - (np.array([1.5, 1.0]) + planner.inflation)
+    lam = (1.0 / gaps) / np.sum(1.0 / gaps)
+    vortices = conjugate(planner, np.array([z]))[0] - conjugate(plain, np.array([z]))[0]
+    by_hand = np.sum(lam * 1j * np.array([1.2 / 1.8, -0.7 / 2.5]) / (z - centres))
+    assert vortices == pytest.approx(by_hand, rel=1e-12)
+    assert abs(by_hand) > 0.01  # the check is not of two zeros
+    assert conjugate(planner, np.array([z]))[0] == pytest.approx(
+        paper_by_hand(z, planner, lam, [1.2 / 1.8, -0.7 / 2.5]), rel=1e-12
+    )
+
+
+def test_paper_keeps_the_fig3_cylinders_apart_with_their_own_gamma_and_apf_merges_them() -> None:
+    scenario = load_scenario(PAPERS / "potential-flow-fig3-vortices.yaml")
+    gammas = {0: 1.55, 1: 1.74}
+    paper = planner_for(scenario, variant="paper", circulations=gammas)
+    apf = planner_for(scenario, obstacle_model="ellipses", circulations=gammas)
+    assert paper.bodies.members == [[0], [1]]
+    assert paper.leg.strengths.tolist() == [pytest.approx(1.55 / 1.8), pytest.approx(1.74 / 1.8)]
+    assert apf.bodies.members == [[0, 1]]
+    assert apf.leg.strengths.tolist() == [pytest.approx((1.55 + 1.74) / 2 / 1.8)]
+
+
+def test_paper_nearest_weighting_gives_the_nearest_body_weight_one() -> None:
+    """``weighting: nearest`` is the paper's λ_1 = 1 (§2.8): the field is the nearest body's own flow (its
+    images and vortex, the other body absent); ``normalised`` mixes in the other body."""
+    scenario = make_scenario(**TWO_CYLINDERS)
+    gammas = {0: 1.2, 1: -0.7}
+    nearest = planner_for(scenario, variant="paper", circulations=gammas, weighting="nearest")
+    normalised = planner_for(scenario, variant="paper", circulations=gammas)
+    for z, j in ((14.0 + 23.0j, 0), (15.0 + 16.0j, 1)):
+        lam = np.zeros(2)
+        lam[j] = 1.0
+        alone = paper_by_hand(z, nearest, lam, [1.2 / 1.8, -0.7 / 1.8])
+        assert conjugate(nearest, np.array([z]))[0] == pytest.approx(alone, rel=1e-12)
+        assert abs(conjugate(normalised, np.array([z]))[0] - alone) > 1e-3 * abs(alone)
+
+
+def test_paper_speed_model_is_the_flow_scaled_so_that_the_initial_speed_is_v() -> None:
+    """speed_model flow (§2.9 mode A): the desired velocity is κ conj(c) with κ = V/|c(start)|, so the speed
+    is proportional to |c|; the simulator saturates it at max_speed."""
+    scenario = make_scenario(**{**TWO_CYLINDERS, "robot": {"start": [4.0, 20.0], "max_speed": 1.2}})
+    planner = planner_for(scenario, variant="paper", initial_speed=0.5)
+    start = np.array([complex(*scenario.robot.start)])
+    assert planner.kappa * abs(conjugate(planner, start)[0]) == pytest.approx(0.5, rel=1e-12)
+    points = np.array([[4.0, 20.0], [10.0, 22.0], [15.0, 19.0], [30.0, 21.0], [33.5, 21.0]])
+    c = conjugate(planner, points[:, 0] + 1j * points[:, 1])
+    desired = planner.field(points, 0.0)
+    assert desired[:, 0] + 1j * desired[:, 1] == pytest.approx(planner.kappa * np.conj(c), rel=1e-12)
+    speeds = np.hypot(*desired.T)
+    assert speeds / np.abs(c) == pytest.approx(np.full(len(points), planner.kappa), rel=1e-12)
+    assert speeds[0] == pytest.approx(0.5) and speeds.max() > 1.2  # near the target the flow is faster
+    run = simulate(
+        scenario, PlannerSpec(name="potential-flow", params={"variant": "paper", "initial_speed": 0.5})
+    )
+    assert run.status == "reached"
+    assert run.speed[1] == pytest.approx(0.5, rel=0.02)  # the initial speed is V
+    assert run.speed.max() == pytest.approx(1.2)  # saturated by the robot's limit, not by the planner
+    # the default V is max_speed
+    assert planner_for(scenario, variant="paper").kappa == pytest.approx(planner.kappa * 1.2 / 0.5)
+
+
+def test_planner_du_dt_term_from_successive_calls_keeps_the_ellipse_moving_tau_a_ahead_a_streamline() -> None:
+    """accel_time: the planner estimates du/dt from the discs' speeds at its previous call and its assembled
+    field (sink, images, doublet; M_D off) is then the exact flow of the ellipse moving at u + τ_a du/dt:
+    zero normal velocity relative to that body on its boundary; the command uses the same field."""
+    disc = {"type": "moving_disc", "radius": 0.8, "start": [20.0, 20.0], "velocity": [0.6, 0.0]}
+    scenario = make_scenario(**OPEN, obstacles=[disc])
+    tau, dt = 0.8, scenario.sim.dt
+    params = {"variant": "paper", "chasing_domain": False, "accel_time": tau}
+    planner = planner_for(scenario, **params)
+    robot = np.array([12.0, 21.0])
+
+    def observe(t: float, speed: float) -> Command:
+        return planner.command(
+            Observation(
+                t,
+                robot,
+                np.zeros(2),
+                0.0,
+                0,
+                planner.targets[0],
+                np.array([[20.0, 20.0]]),
+                np.array([[speed, 0.0]]),
+            )
+        )
+
+    observe(1.0, 0.6)
+    command = observe(1.0 + dt, 0.62)  # du/dt = 0.4 m/s^2
+    ahead = 0.62 + tau * 0.4
+    moving = planner._moving(np.array([[20.0, 20.0]]), np.array([[0.62, 0.0]]), np.array([0.4]))
+    assert moving.velocity[0] == pytest.approx(ahead)
+    r, m = float(moving.r[0]), complex(moving.m[0])
+    zeta = r * np.exp(1j * THETA)
+    normal = zeta * fe.zhukovsky_jacobian(zeta, m)
+    boundary = 20.0 + 20.0j + fe.zhukovsky(zeta, m)
+    c = planner._conjugate(boundary, planner.leg, moving)
+    relative = np.real((c - ahead) * normal / np.abs(normal))  # fluid minus body velocity, along the normal
+    assert np.max(np.abs(relative)) < 1e-9 * np.max(np.abs(c))
+    expected = planner.kappa * np.conj(planner._conjugate(np.array([12.0 + 21.0j]), planner.leg, moving)[0])
+    assert command.velocity == pytest.approx([expected.real, expected.imag], rel=1e-12)
+    off = planner_for(scenario, variant="paper", chasing_domain=False)
+    assert off._moving(np.array([[20.0, 20.0]]), np.array([[0.62, 0.0]]), np.array([0.4])).velocity[0] == 0.62
+
+
+def test_paper_chasing_beta_is_the_printed_one_and_equals_the_scaled_one_at_90_degrees() -> None:
+    disc = {"type": "moving_disc", "radius": 0.8, "start": [20.0, 20.0], "velocity": [0.8, 0.0]}
+    scenario = make_scenario(**OPEN, obstacles=[disc])
+    z = np.array([20.0 + 20.0j + 4.0 * np.exp(1j * math.radians(115.0))])  # in the taper band of 45°
+    fields = {
+        (beta, taper): conjugate(
+            planner_for(scenario, variant="paper", chasing_beta=beta, chasing_taper=taper), z
+        )[0]
+        for beta in ("scaled", "paper")
+        for taper in (45.0, 90.0)
+    }
+    assert fields["scaled", 90.0] == pytest.approx(fields["paper", 90.0], rel=1e-12)
+    assert abs(fields["scaled", 45.0] - fields["paper", 45.0]) > 1e-3
+
+
+def test_paper_settings_are_filled_in_and_conflicts_are_located_problems() -> None:
+    params = PotentialFlowParams(variant="paper")
+    assert (params.obstacle_model, params.vortex, params.speed_model, params.chasing_beta) == (
+        "ellipses",
+        "off",
+        "flow",
+        "paper",
+    )
+    assert PotentialFlowParams(variant="paper", speed_model="max_speed_mw").speed_model == "max_speed_mw"
+    scenario = make_scenario(**TWO_CYLINDERS)
+    wrong = PotentialFlowParams(
+        variant="paper", obstacle_model="panels", vortex="auto", vortex_lengths={4: 1.0}
+    )
+    problems = dict(PotentialFlowPlanner.scenario_problems(scenario, wrong))
+    assert "obstacle index 4 does not exist" in problems["vortex_lengths", 4]
+    assert "must be 'ellipses'" in problems["obstacle_model",] and "must be 'off'" in problems["vortex",]
+    panels = PotentialFlowParams(weighting="nearest", speed_model="flow", initial_speed=1.0)
+    assert {where for where, _ in PotentialFlowPlanner.scenario_problems(scenario, panels)} == {
+        ("weighting",),
+        ("speed_model",),
+    }
+    with pytest.raises(ValueError, match="initial_speed only applies"):
+        planner_for(scenario, obstacle_model="ellipses", initial_speed=1.0)
+    with pytest.raises(ValidationError, match="must be > 0"):
+        PotentialFlowParams(vortex_lengths={0: 0.0})

@@ -1,6 +1,6 @@
 """Potential-flow elements of the `potential-flow` planner (paper 000, Hu, Li & Cao 2017).
 
-Every function here is pure, vectorized numpy over complex positions and follows ALGORITHMS.md §0:
+Every function here is pure, vectorized numpy over complex positions and follows docs/algorithms.md §0:
 
 * a position is ``z = x + iy``;
 * a function returning a *velocity* returns the conjugate complex velocity ``c = dW/dz = u - iv``;
@@ -15,7 +15,7 @@ internally and returns one value per point.
 Inside an obstacle, at its centre, or at the sink the formulas are singular or meaningless; those points give
 inf/nan (quietly) and callers mask them.  :func:`superposed_velocity` returns 0 exactly at the target.
 
-No scipy here on purpose: this module is imported by the CLI and start-up time matters (DESIGN.md).
+No scipy here on purpose: this module is imported by the CLI and start-up time matters (the design notes).
 """
 
 from __future__ import annotations
@@ -78,7 +78,7 @@ def _f(x: ArrayLike) -> FloatArray:
 
 
 def wrap_angle(angle: ArrayLike) -> FloatArray:
-    """``wrap(a) = mod(a + pi, 2 pi) - pi`` into ``[-pi, pi)`` (ALGORITHMS §0)."""
+    """``wrap(a) = mod(a + pi, 2 pi) - pi`` into ``[-pi, pi)`` (docs/algorithms.md §0)."""
     return np.mod(_f(angle) + np.pi, 2.0 * np.pi) - np.pi
 
 
@@ -91,12 +91,12 @@ def unit_velocity(c: ArrayLike) -> ComplexArray:
 
 
 # ------------------------------------------------------------------------------------------------------------
-# Point elements (ALGORITHMS §0 table, §2.1)
+# Point elements (docs/algorithms.md §0 table, §2.1)
 # ------------------------------------------------------------------------------------------------------------
 
 
 def sink_velocity(z: ArrayLike, z_e: ArrayLike, q_e: ArrayLike) -> ComplexArray:
-    """Free sink ``S'(z) = -Q_e / (z - z_e)`` at the target ``z_e`` (ALGORITHMS §0, §2.8 eq 10).
+    """Free sink ``S'(z) = -Q_e / (z - z_e)`` at the target ``z_e`` (docs/algorithms.md §0, §2.8 eq 10).
 
     The flow points at ``z_e`` with speed ``Q_e / |z - z_e|``.
     """
@@ -104,12 +104,12 @@ def sink_velocity(z: ArrayLike, z_e: ArrayLike, q_e: ArrayLike) -> ComplexArray:
 
 
 def source_velocity(z: ArrayLike, z_s: ArrayLike, q_s: ArrayLike) -> ComplexArray:
-    """Point source ``+Q_s / (z - z_s)`` (ALGORITHMS §0); the panels model's compensating source (§6.9)."""
+    """Point source ``+Q_s / (z - z_s)`` (docs/algorithms.md §0); the panels model's compensating source (§6.9)."""
     return _f(q_s) / (_c(z) - _c(z_s))
 
 
 def vortex_velocity(z: ArrayLike, z_c: ArrayLike, gamma: ArrayLike, length: ArrayLike = 1.0) -> ComplexArray:
-    """Point vortex ``i Gamma / (L (z - z_c))`` of ALGORITHMS §2.7 eq 9 (``W = (i Gamma/L) ln(z - z_c)``).
+    """Point vortex ``i Gamma / (L (z - z_c))`` of docs/algorithms.md §2.7 eq 9 (``W = (i Gamma/L) ln(z - z_c)``).
 
     ``Gamma > 0`` turns clockwise: at ``z_c + rho`` the velocity is ``(0, -Gamma / (L rho))``.  Placed at a
     circle's centre it keeps the circle a streamline (``psi = (Gamma/L) ln|z - z_c|`` is constant on it).
@@ -140,7 +140,7 @@ def cylinder_induced_velocity(
 def cylinder_velocity(
     z: ArrayLike, z_c: ArrayLike, r: ArrayLike, z_e: ArrayLike, q_e: ArrayLike
 ) -> ComplexArray:
-    """Sink plus fixed cylinder, ALGORITHMS §2.1 eq 1: ``W_j' = S'(z) + I_j'(z)``.
+    """Sink plus fixed cylinder, docs/algorithms.md §2.1 eq 1: ``W_j' = S'(z) + I_j'(z)``.
 
     ``W_j' = -Q_e/(z - z_e) - Q_e/(z - z*_j) + Q_e/(z - z_cj)``; ``|z - z_cj| = r_j`` is a streamline
     (Milne-Thomson circle theorem).  The rear stagnation point (the potential-flow "local minimum") lies on
@@ -150,7 +150,7 @@ def cylinder_velocity(
 
 
 def disc_doublet_velocity(z: ArrayLike, z_c: ArrayLike, r: ArrayLike, velocity: ArrayLike) -> ComplexArray:
-    """Doublet of a disc translating at ``velocity = u e^{i alpha}`` in still fluid, ALGORITHMS §2.2 eq 2.
+    """Doublet of a disc translating at ``velocity = u e^{i alpha}`` in still fluid, docs/algorithms.md §2.2 eq 2.
 
     ``D_j' = C_j u e^{i alpha} / (z - z_cj)^2`` with ``C_j = r_j^2``, which is the exact no-penetration flow
     on the moving circle (the value of ``C_j`` is the reconstruction of §2.2).
@@ -159,12 +159,12 @@ def disc_doublet_velocity(z: ArrayLike, z_c: ArrayLike, r: ArrayLike, velocity: 
 
 
 # ------------------------------------------------------------------------------------------------------------
-# Corrections (ALGORITHMS §2.3, §2.4)
+# Corrections (docs/algorithms.md §2.3, §2.4)
 # ------------------------------------------------------------------------------------------------------------
 
 
 def speed_correction(z: ArrayLike, z_e: ArrayLike, k1: float, eps: float = 0.0) -> FloatArray:
-    """Sink-speed correction ``M_W = 1 - exp(-k1 |z - z_e|^(1 + eps))`` of ALGORITHMS §2.3 eq 3.
+    """Sink-speed correction ``M_W = 1 - exp(-k1 |z - z_e|^(1 + eps))`` of docs/algorithms.md §2.3 eq 3.
 
     ``0 <= M_W <= 1``, ``M_W = O(|z - z_e|)`` at the target and ``-> 1`` far away; ``1/k1`` is the braking
     distance.  ``expm1`` keeps it accurate (and strictly increasing in the distance) close to the target.
@@ -184,7 +184,7 @@ def chasing_correction(
     gamma: float = np.pi / 2,
     scaled: bool = True,
 ) -> FloatArray:
-    """Chasing-domain correction ``M_D`` of ALGORITHMS §2.4 eq 4, applied to a moving obstacle's doublet.
+    """Chasing-domain correction ``M_D`` of docs/algorithms.md §2.4 eq 4, applied to a moving obstacle's doublet.
 
     With ``theta = wrap(arg(z - z_c) - heading)`` (bearing relative to the obstacle's motion):
     ``M_D = 1`` for ``|theta| <= pi/2`` (front), ``(1 + cos 2 beta)/2`` for ``pi/2 < |theta| < pi/2 + gamma``
@@ -210,7 +210,7 @@ def chasing_correction(
 
 
 # ------------------------------------------------------------------------------------------------------------
-# Zhukovsky ellipses (ALGORITHMS §2.6)
+# Zhukovsky ellipses (docs/algorithms.md §2.6)
 # ------------------------------------------------------------------------------------------------------------
 
 
@@ -238,7 +238,7 @@ def zhukovsky_parameters(
 ) -> tuple[FloatArray, ComplexArray]:
     """``(r, m)`` of the map ``z - z_c = ζ + m/ζ``, ``m = b^2 e^{2 i phi}``, major axis along ``orientation``.
 
-    ALGORITHMS §2.6 "Orienting the ellipse": the ``e^{2 i phi}`` is the natural origin of the paper's
+    docs/algorithms.md §2.6 "Orienting the ellipse": the ``e^{2 i phi}`` is the natural origin of the paper's
     ``R(2 alpha)``; no further rotation is needed.
     """
     r, b2 = ellipse_parameters(semi_major, semi_minor)
@@ -277,7 +277,7 @@ def moving_disc_ellipse(
 ) -> tuple[FloatArray, ComplexArray]:
     """``(r, m)`` of the Zhukovsky ellipse enclosing an inflated moving disc, elongated along its velocity.
 
-    ALGORITHMS §2.6 "The ellipse must enclose the disc" and §6.3: ``B = radius + inflation``,
+    docs/algorithms.md §2.6 "The ellipse must enclose the disc" and §6.3: ``B = radius + inflation``,
     ``A = B + |velocity| * horizon`` (look-ahead time ``T_h``), major axis along the velocity, centred on the
     disc.  ``B`` equal to the inflated radius makes the ellipse contain the inflated disc; a disc at rest gets
     ``b = 0``, a circle.
@@ -314,7 +314,7 @@ def exterior_zeta(
 def ellipse_sink_velocity_zeta(
     zeta: ArrayLike, zeta_e: ArrayLike, r: ArrayLike, q_e: ArrayLike
 ) -> ComplexArray:
-    """ζ-plane derivative of sink plus stationary ellipse, ALGORITHMS §2.6 (circle theorem in the ζ-plane).
+    """ζ-plane derivative of sink plus stationary ellipse, docs/algorithms.md §2.6 (circle theorem in the ζ-plane).
 
     ``W^ell'(ζ) = -Q_e [1/(ζ - ζ_e) + 1/(ζ - r^2/conj ζ_e) - 1/ζ]`` with ``ζ_e = T^{-1}(z_e - z_c)``.  Divide
     by the Jacobian for the z-plane conjugate velocity (:func:`ellipse_velocity`).
@@ -332,7 +332,7 @@ def ellipse_doublet_velocity_zeta(
 
     ``D^ell(ζ) = (m conj(V) - r^2 V)/ζ``, hence ``D^ell'(ζ) = (r^2 V - m conj V)/ζ^2``.  Along the major axis
     (``V = u e^{i phi}``) this is ``-(r^2 - b^2) u e^{i phi}/ζ``, i.e. ``C^ell = r^2 - b^2``; in the body
-    frame ``ζ' = e^{-i phi} ζ`` it is ALGORITHMS's ``-u[(r^2 - b^2) cos a' + i (r^2 + b^2) sin a']/ζ'``.
+    frame ``ζ' = e^{-i phi} ζ`` it is docs/algorithms.md's ``-u[(r^2 - b^2) cos a' + i (r^2 + b^2) sin a']/ζ'``.
     Derivation: on ``|ζ| = r`` the body's stream function must be ``Im(conj(V) z)``, and there
     ``z = ζ + m conj(ζ)/r^2``.
     With ``m = 0`` it is the disc doublet of §2.2.
@@ -362,7 +362,7 @@ def _doublet_numerator(r: ArrayLike, m: ArrayLike, velocity: ArrayLike) -> Compl
 def ellipse_vortex_velocity(
     zeta: ArrayLike, m: ArrayLike, gamma: ArrayLike, length: ArrayLike = 1.0
 ) -> ComplexArray:
-    """z-plane conjugate velocity of the ellipse's vortex ``i Gamma / (L ζ J(ζ))`` (ALGORITHMS §2.7 eq 9).
+    """z-plane conjugate velocity of the ellipse's vortex ``i Gamma / (L ζ J(ζ))`` (docs/algorithms.md §2.7 eq 9).
 
     ``W = (i Gamma / L) ln ζ``: ``|ζ| = r`` (the ellipse) is a streamline and ``Gamma > 0`` is clockwise.
     """
@@ -433,7 +433,7 @@ def ellipse_distance(zeta: ArrayLike, r: ArrayLike, m: ArrayLike) -> FloatArray:
 
 
 # ------------------------------------------------------------------------------------------------------------
-# Superposition of several obstacles (ALGORITHMS §2.8)
+# Superposition of several obstacles (docs/algorithms.md §2.8)
 # ------------------------------------------------------------------------------------------------------------
 
 
@@ -517,7 +517,7 @@ def superposed_velocity(
     delta: float = 1e-3,
     nearest_only: bool = False,
 ) -> ComplexArray:
-    """Weighted superposition of ALGORITHMS §2.8 eq 12 at every point of ``z``, all obstacles at once.
+    """Weighted superposition of docs/algorithms.md §2.8 eq 12 at every point of ``z``, all obstacles at once.
 
     ``c(z) = M_W [S'(z) + Σ_j λ_j I_j'(z)] + Σ_j λ_j [M_D,j D_j'(z) + χ_j i Gamma_j / (L_j ζ_j J_j)]``
 
@@ -569,7 +569,7 @@ def superposed_velocity(
 
 
 # ------------------------------------------------------------------------------------------------------------
-# Ellipses for static polygons (ALGORITHMS §6.3 `ellipses` model)
+# Ellipses for static polygons (docs/algorithms.md §6.3 `ellipses` model)
 # ------------------------------------------------------------------------------------------------------------
 
 

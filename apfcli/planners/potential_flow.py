@@ -1,8 +1,8 @@
-"""`potential-flow`: paper 000 (Hu, Li & Cao 2017), APF improved by potential-flow theory (ALGORITHMS §2, §6).
+"""`potential-flow`: Hu, Li & Cao 2017, APF improved by potential-flow theory (docs/algorithms.md §2, §6).
 
 The robot follows the streamlines of a 2-D potential flow: a **sink** at the active target, the obstacles as
 bodies the flow goes round, **vortices** against stagnation ("local minima"), **doublets** for moving
-obstacles.  Conventions are ALGORITHMS §0 (conjugate velocity ``c = u - iv``, ``Gamma > 0`` clockwise) and
+obstacles.  Conventions are docs/algorithms.md §0 (conjugate velocity ``c = u - iv``, ``Gamma > 0`` clockwise) and
 :mod:`apfcli.flow`.  Every planner plans for the robot centre against obstacles inflated by the robot radius
 plus ``safety_margin`` (§6.1).  The heading is the flow direction with ``M_W = 1``, so it cannot orbit the
 sink; the speed is ``max_speed * M_W``, ``M_W = 1 - exp(-k1 |z - z_e|^(1+eps))`` (§2.3, §2.9 mode B, §6.5),
@@ -42,6 +42,47 @@ relaunches the leg from the robot (new source, new shot), then puts a vortex on 
 inflated static boundary at half the gap per step and the step at half the clearance, so a static collision
 is impossible whatever the field does (best effort under acceleration or turn-rate limits); moving discs
 cap the relative approach speed.
+
+**Variants** (``variant``).  ``apf`` (the default) is everything above.  ``paper`` is Hu, Li & Cao's method
+and nothing added, so that their figures, failures included, can be reproduced.  Parameter by parameter,
+what the paper says, what ``apf`` does instead, and why:
+
+* ``obstacle_model``: the paper has circles and Zhukovsky ellipses, superposed with weights (§2.6, §2.8);
+  ``paper`` forces ``ellipses`` with one body per obstacle (a polygon, which the paper never has, gets the
+  one minimum-area ellipse round its inflated outline) and never merges bodies.  ``apf`` defaults to
+  ``panels`` (exact boundaries: cups, rooms and corridors solved) and, with ``ellipses``, splits polygons
+  into convex pieces and merges bodies that touch, because the weighted superposition leaks through the
+  union of touching bodies (§2.8 limitation: under ``paper`` the Fig. 3 cylinders without vortices are
+  crossed at their cusp, which the simulator reports as a collision).
+* ``circulations``, ``vortex_length``, ``vortex_lengths``: the paper's vortex ``i Γ_j/(L_j (z - z_cj))`` per
+  fixed obstacle, Γ_j and L_j its own (§2.7; Fig. 3: Γ1 = 1.55, Γ2 = 1.74, L = 1.8).  ``paper`` keeps every
+  obstacle's (Γ_j, L_j), so Fig. 3's Γ1 ≠ Γ2 stay two vortices; ``apf`` gives a merged body the mean of its
+  members' Γ_j/L_j at the merged centre (a vortex off the centre would break the body's streamline).
+* ``vortex``: the paper switches a vortex on "when the local minimum probably appears" with no rule;
+  ``paper`` has explicit circulations only (``vortex: off``); ``apf`` adds the rear-shadow rule, stagnation
+  escapes and the winding counter (§2.7, §6.4, §6.9), so that no scenario needs hand-set Γ.
+* ``weighting``: eq 11's normalised λ in both variants; the paper's "generally λ_1 = 1" for the nearest
+  obstacle is ``nearest`` (§2.8), an option because it is discontinuous between bodies.
+* ``chasing_beta``: the paper's printed β of eq 4 under ``paper`` (§2.4), ``apf``'s scaled β, continuous for
+  every ``chasing_taper``; at the default 90° they are the same ``sin^2 θ``.
+* ``speed_model``, ``initial_speed``: the paper moves the robot with the flow, whose speed it sets by the
+  initial velocity V (Fig. 3: 1.2 m/s, Fig. 5: 0.8 m/s): ``flow`` is the velocity ``κ conj(c)`` with
+  ``κ = V/|c(start)|`` (§2.9 mode A), ``c`` eq 12 with ``M_W`` on the sink and its images, so the robot
+  slows where the flow does (in front of a body) and, with ``eps > 0``, stops at the target.  ``apf``'s
+  ``max_speed_mw`` steers by the field with ``M_W = 1`` and drives at ``max_speed * M_W`` (§2.3 pitfall,
+  §6.5): with ``eps > 0`` the paper's field lets the other terms dominate near the target, where the robot
+  can orbit.  The simulator saturates either at the robot's limits.
+* ``accel_time``: the paper's ``du/dt`` in eq 8 (§2.6, ambiguity #9) is the doublet at the effective speed
+  ``max(0, u + τ_a du/dt)``, ``du/dt`` from the disc's speed at the previous call; 0 (off) by default in
+  both variants, because the paper gives no coefficient.  The boundary condition then holds on the ellipse
+  moving at its predicted velocity ``τ_a`` ahead (tests/test_flow_elements.py).
+* Safety: the paper has none beyond the flow; ``paper`` has no guard, no wall barrier (§6.2: a sink in a
+  box has no exact solution, the paper ignores the walls), no mirror points, no stagnation test.  What
+  remains: planning against obstacles inflated by the robot radius plus ``safety_margin`` (the paper's
+  robot is a point; set it to 0 for the bare radius), a body containing the target left out of the leg,
+  and the simulator, which checks every step for collisions and ends the run at the first.
+* Unused under ``paper``: ``wall_range``, ``shadow_*``, ``stagnation_*``, ``circulation_fraction``,
+  ``max_winding``, ``moving_guard_time`` and the panels' parameters.
 
 Measurements (success, path quality, set-up and step cost): ``benchmarks/potential_flow_robustness.py`` and
 ``benchmarks/step_cost.py``.
@@ -109,13 +150,17 @@ class PotentialFlowParams(PlannerParams):
     k1: float = Field(
         1.0,
         gt=0,
-        description="Braking coefficient k1 (1/m) of M_W = 1 - exp(-k1 d^(1+eps)) (2.3): the speed is "
+        description="Braking coefficient k1 (1/m) of M_W = 1 - exp(-k1 d^(1+eps)) (docs/algorithms.md §2.3): the speed is "
         "max_speed*M_W, so 1/k1 is the braking distance before each target.",
     )
-    eps: float = Field(0.0, ge=0, description="Exponent eps of M_W (2.3); shapes the final approach speed.")
+    eps: float = Field(
+        0.0,
+        ge=0,
+        description="Exponent eps of M_W (docs/algorithms.md §2.3); shapes the final approach speed.",
+    )
     vortex: Literal["auto", "always", "off"] = Field(
         "auto",
-        description="Vortices against stagnation (2.7, 6.4). `auto`: switched on where stagnation threatens "
+        description="Vortices against stagnation (docs/algorithms.md §2.7, §6.4). `auto`: switched on where stagnation threatens "
         "or occurs (ellipses: rear-shadow rule; both: stagnation escapes; panels: bodies blocking the line "
         "when no shot reaches the target), latched until the body is passed; `always`: on every static body; "
         "`off`: none (with ellipses the robot stalls where the paper says it would).",
@@ -144,12 +189,12 @@ class PotentialFlowParams(PlannerParams):
         gt=0,
         lt=2,
         description="f of automatic vortices: strength f*2*U*a (U sink speed at the body, a its half-width "
-        "across the line); below 1 the stagnation points stay on the body, no closed streamlines (6.9). "
+        "across the line); below 1 the stagnation points stay on the body, no closed streamlines (docs/algorithms.md §6.9). "
         "Escapes that fail again round the same body grow it (x2, then up to x4) as a last resort.",
     )
     chasing_domain: bool = Field(
         True,
-        description="Chasing-domain correction M_D on moving obstacles' doublets (2.4); false shows the "
+        description="Chasing-domain correction M_D on moving obstacles' doublets (docs/algorithms.md §2.4); false shows the "
         "paper's Fig. 4a, a robot drawn along behind the obstacle.",
     )
     chasing_beta: Literal["scaled", "paper"] = Field(
@@ -164,12 +209,12 @@ class PotentialFlowParams(PlannerParams):
         gt=0,
         le=90,
         description="Taper width gamma of M_D (deg): M_D goes from 1 beside the obstacle to 0 behind it over "
-        "this angle (continuous form of 2.4; 90 is the paper's sin^2).",
+        "this angle (continuous form of docs/algorithms.md §2.4; 90 is the paper's sin^2).",
     )
     look_ahead: float = Field(
         1.0,
         ge=0,
-        description="Look-ahead time T_h (s) of moving obstacles' Zhukovsky ellipses: A = B + speed*T_h (2.6).",
+        description="Look-ahead time T_h (s) of moving obstacles' Zhukovsky ellipses: A = B + speed*T_h (docs/algorithms.md §2.6).",
     )
     weight_floor: float = Field(
         0.01,
@@ -211,25 +256,25 @@ class PotentialFlowParams(PlannerParams):
         gt=0,
         lt=90,
         description="`auto` with ellipses: the rear shadow (deg) about the target-body axis behind a body in "
-        "which its vortex switches on (2.7).",
+        "which its vortex switches on (docs/algorithms.md §2.7).",
     )
     shadow_range: float = Field(
         3.0,
         gt=0,
-        description="`auto` with ellipses: the vortex switches on within this many body half-widths (2.7).",
+        description="`auto` with ellipses: the vortex switches on within this many body half-widths (docs/algorithms.md §2.7).",
     )
     wall_range: float = Field(
         1.0,
         gt=0,
         description="`ellipses`: range (m) of the wall barrier, which removes the flow component into a wall "
-        "closer than this (6.2).",
+        "closer than this (docs/algorithms.md §6.2).",
     )
     panel_length: float | None = Field(
         None,
         gt=0,
         description="`panels`: panel length h (m) at corners and on arcs; long straight edges are graded up "
         "to 8h. Default max(0.1, inflation/3): 0.1 m for the usual robot, the chord sag h^2/(8 rho) stays "
-        "below 5 mm on the inflated corners (6.9).",
+        "below 5 mm on the inflated corners (docs/algorithms.md §6.9).",
     )
     max_panels: int = Field(
         2000,
@@ -241,7 +286,7 @@ class PotentialFlowParams(PlannerParams):
         None,
         ge=0,
         description="`panels`: fillet radius (m) of the concave corners of the free space (a morphological "
-        "opening that keeps the topology; 0: none); constant panels misbehave at sharp inner corners (6.9). "
+        "opening that keeps the topology; 0: none); constant panels misbehave at sharp inner corners (docs/algorithms.md §6.9). "
         "Default 4h (0.4 m), so that panels are at most a quarter of it.",
     )
     stagnation_ratio: float = Field(
@@ -249,7 +294,7 @@ class PotentialFlowParams(PlannerParams):
         gt=0,
         lt=1,
         description="Stagnation when the flow speed falls below this fraction of the sink's own speed at the "
-        "robot (6.9).",
+        "robot (docs/algorithms.md §6.9).",
     )
     stagnation_time: float = Field(
         2.0,
@@ -268,13 +313,13 @@ class PotentialFlowParams(PlannerParams):
         1.0,
         gt=0,
         description="Turns round a body with an automatic vortex after which that vortex is dropped for the "
-        "leg (winding counter against orbits, 6.9).",
+        "leg (winding counter against orbits, docs/algorithms.md §6.9).",
     )
     shooting_directions: int = Field(
         36,
         ge=0,
         description="`panels`: departure directions tried from the compensating source at the start of each "
-        "leg (streamlines integrated to the sink; the shortest clear one is taken, 6.9 'shooting'); 0: depart "
+        "leg (streamlines integrated to the sink; the shortest clear one is taken, docs/algorithms.md §6.9 'shooting'); 0: depart "
         "along the field's regular part.",
     )
 
@@ -326,7 +371,7 @@ class Leg:
 class PotentialFlowPlanner(Planner):
     name = "potential-flow"
     summary = (
-        "Potential flow (paper 000): sink at the target, obstacles as bodies (panels or the paper's "
+        "Potential flow (Hu, Li & Cao 2017): sink at the target, obstacles as bodies (panels or the paper's "
         "ellipses), doublets for moving discs, vortices against stagnation, a slide guard."
     )
     Params = PotentialFlowParams
@@ -447,8 +492,8 @@ class PotentialFlowPlanner(Planner):
     def _check_circulations(cls, scenario: Scenario, params: PotentialFlowParams) -> None:
         problems = cls.scenario_problems(scenario, params)
         if problems:
-            (field_name, _), message = problems[0]
-            raise ValueError(f"{field_name}: {message}")
+            where, message = problems[0]
+            raise ValueError(f"{where[0]}: {message}")
 
     # --------------------------------------------------------------------------------------------------------
     # the field
