@@ -23,7 +23,7 @@ from apfcli.flow.moving import moving_ellipses
 from apfcli.flow.panel_field import _moving_disturbance
 from apfcli.planners.base import Command, Observation
 from apfcli.planners.potential_flow import PotentialFlowParams, PotentialFlowPlanner
-from apfcli.scenario import PlannerSpec, Scenario, load_scenario
+from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
 from apfcli.sim import Run, simulate
 from apfcli.world import World
 
@@ -744,6 +744,9 @@ def test_paper_settings_are_filled_in_and_conflicts_are_located_problems() -> No
     problems = dict(PotentialFlowPlanner.scenario_problems(scenario, wrong))
     assert "obstacle index 4 does not exist" in problems["vortex_lengths", 4]
     assert "must be 'ellipses'" in problems["obstacle_model",] and "must be 'off'" in problems["vortex",]
+    assert (
+        len(problems) == 3
+    )  # the paper's own settings (speed_model flow, ...) are not reported against panels
     panels = PotentialFlowParams(weighting="nearest", speed_model="flow", initial_speed=1.0)
     assert {where for where, _ in PotentialFlowPlanner.scenario_problems(scenario, panels)} == {
         ("weighting",),
@@ -753,3 +756,17 @@ def test_paper_settings_are_filled_in_and_conflicts_are_located_problems() -> No
         planner_for(scenario, obstacle_model="ellipses", initial_speed=1.0)
     with pytest.raises(ValidationError, match="must be > 0"):
         PotentialFlowParams(vortex_lengths={0: 0.0})
+
+
+def test_a_paper_variant_that_contradicts_itself_is_a_located_input_error(tmp_path: Path) -> None:
+    path = tmp_path / "contradiction.yaml"
+    path.write_text(
+        "version: 1\nname: t\nworkspace: {bounds: [0, 0, 20, 10]}\nrobot: {start: [1, 5], max_speed: 1.0}\n"
+        "targets: [[19, 5]]\nobstacles:\n  - {type: circle, center: [10, 5], radius: 1}\n"
+        "planner:\n  name: potential-flow\n  params:\n    variant: paper\n    vortex: auto\n"
+    )
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path)
+    [problem] = caught.value.problems
+    assert (problem.field, problem.line) == ("planner.params.vortex", 12)
+    assert "no automatic vortices" in problem.message

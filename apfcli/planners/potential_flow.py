@@ -4,7 +4,8 @@ The robot follows the streamlines of a 2-D potential flow: a **sink** at the act
 bodies the flow goes round, **vortices** against stagnation ("local minima"), **doublets** for moving
 obstacles.  Conventions are docs/algorithms.md §0 (conjugate velocity ``c = u - iv``, ``Gamma > 0`` clockwise) and
 :mod:`apfcli.flow`.  Every planner plans for the robot centre against obstacles inflated by the robot radius
-plus ``safety_margin`` (§6.1).  The heading is the flow direction with ``M_W = 1``, so it cannot orbit the
+plus ``safety_margin`` (§6.1).  Under ``variant: apf`` (this paragraph to **Safety**; ``paper``: see
+**Variants**) the heading is the flow direction with ``M_W = 1``, so it cannot orbit the
 sink; the speed is ``max_speed * M_W``, ``M_W = 1 - exp(-k1 |z - z_e|^(1+eps))`` (§2.3, §2.9 mode B, §6.5),
 so the robot brakes into each target.  The simulator then applies ``max_accel`` and ``max_turn_rate``.
 
@@ -372,7 +373,8 @@ class PotentialFlowPlanner(Planner):
     name = "potential-flow"
     summary = (
         "Potential flow (Hu, Li & Cao 2017): sink at the target, obstacles as bodies (panels or the paper's "
-        "ellipses), doublets for moving discs, vortices against stagnation, a slide guard."
+        "ellipses), doublets for moving discs, vortices against stagnation, a slide guard; `variant: paper` "
+        "is the paper's method alone."
     )
     Params = PotentialFlowParams
     params: PotentialFlowParams
@@ -471,16 +473,20 @@ class PotentialFlowPlanner(Planner):
                         (where, f"obstacles[{index}] is a moving_disc; only static obstacles carry a vortex")
                     )
         if params.variant == "paper":
-            for name in ("obstacle_model", "vortex"):
+            why = {
+                "obstacle_model": "the paper's circles and ellipses",
+                "vortex": "no automatic vortices; explicit circulations are the paper's vortices",
+            }
+            for name, reason in why.items():
                 if getattr(params, name) != PAPER_SETTINGS[name]:
                     problems.append(
                         (
                             (name,),
-                            f"variant paper is the paper's method: {name} must be {PAPER_SETTINGS[name]!r} "
-                            "(leave it out); explicit circulations are the paper's vortices",
+                            f"variant paper is the paper's method ({reason}): {name} must be "
+                            f"{PAPER_SETTINGS[name]!r}, or left out",
                         )
                     )
-        if params.obstacle_model == "panels":
+        elif params.obstacle_model == "panels":
             for name, value in ELLIPSES_ONLY.items():
                 if getattr(params, name) == value:
                     problems.append(((name,), f"{name}: {value} needs obstacle_model: ellipses"))
