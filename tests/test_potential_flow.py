@@ -423,11 +423,11 @@ def test_fig3_paper_vortices_carry_the_robot_north_and_without_them_it_runs_into
     assert abs(leak.collision.position[1]) < 1e-6
 
 
-def test_fig4_paper_passes_behind_the_disc_and_without_m_d_follows_it_into_the_south_wall() -> None:
+def test_fig4_paper_passes_behind_the_disc_and_without_m_d_follows_it_away_from_the_target() -> None:
     """The paper's method: the ellipse's doublet with M_D sends the robot behind the disc (the disc is south
     of it when it crosses the disc's track), about 3 m clear (the reconstruction's 3.1); without M_D the
-    wake draws the robot after the disc, away from the target, until it hits the south wall (no wall
-    treatment in the paper's method)."""
+    wake draws the robot after the disc, away from the target: in the figure's workspace into the south
+    wall (no wall treatment in the paper's method), in the deep one 30 m south when the time runs out."""
     path = PAPERS / "potential-flow-fig4-moving-obstacle.yaml"
     scenario = load_scenario(path)
     world = World(scenario)
@@ -435,12 +435,19 @@ def test_fig4_paper_passes_behind_the_disc_and_without_m_d_follows_it_into_the_s
     assert full.status == "reached" and float(full.swept_moving.min()) > 3.0 and full.y.min() > -0.5
     crossing = int(np.argmin(np.abs(full.x - 7.0)))
     assert world.moving.positions(full.t[crossing])[0][1] < full.y[crossing] - 3.0  # behind the disc
-    plain = run_entry(path, "potential-flow-paper-no-chasing")
-    assert plain.status == "collision" and plain.collision.obstacle == "wall ymin"
-    discs = np.array([world.moving.positions(t)[0] for t in plain.t])
-    behind = (plain.y > discs[:, 1]) & (np.hypot(plain.x - discs[:, 0], plain.y - discs[:, 1]) < 4.0)
-    assert np.count_nonzero(behind & (plain.y < -2.0)) * scenario.sim.dt > 3.0
-    assert plain.x[-1] < 10.0  # it never got past the disc's track towards the target
+    into_wall = simulate(
+        scenario, PlannerSpec(name="potential-flow", params={"variant": "paper", "chasing_domain": False})
+    )
+    assert into_wall.status == "collision" and into_wall.collision.obstacle == "wall ymin"
+    deep = PAPERS / "potential-flow-fig4a-chasing-domain.yaml"
+    deep_scenario = load_scenario(deep)
+    for label in ("potential-flow-paper-no-chasing", "potential-flow-no-chasing"):
+        plain = run_entry(deep, label)
+        assert plain.status == "timeout" and plain.y[-1] < -25.0 and plain.x.max() < 10.0
+        discs = np.array([world.moving.positions(t)[0] for t in plain.t])
+        behind = (plain.y > discs[:, 1]) & (np.hypot(plain.x - discs[:, 0], plain.y - discs[:, 1]) < 4.0)
+        assert np.count_nonzero(behind) * deep_scenario.sim.dt > 25.0, label  # in the wake most of the 45 s
+    assert run_entry(deep, "potential-flow-paper").status == "reached"
 
 
 def test_fig5_paper_every_sub_target_in_order_without_contact() -> None:

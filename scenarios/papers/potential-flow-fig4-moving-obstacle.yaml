@@ -6,11 +6,12 @@ description: >
   starting at (7, 4) and moving at 0.8 m/s with α = -90°, across the line from the start (0, 0) to the
   target (20, 0). (b) The paper's method (potential-flow-paper: a Zhukovsky ellipse elongated along the
   obstacle's velocity, its doublet with the chasing-domain correction M_D) passes behind the obstacle and
-  reaches the target. (a) Without the correction (potential-flow-paper-no-chasing) the doublet's wake
-  draws the robot along after the obstacle, away from the target, until it runs into the south wall: the
-  paper's method has no wall treatment. apf's entries do the same on apf's ellipses model; apf's wall
-  barrier and guard stop the robot at the south wall and it turns back and arrives late
-  (tests/test_potential_flow.py measures the following).
+  reaches the target; apf's (potential-flow, on its ellipses model) does the same. (a) Without the
+  correction (potential-flow-no-chasing, apf's) the doublet's wake draws the robot along after the
+  obstacle, away from the target, down to the south wall, where apf's wall barrier stops it and it turns
+  back (tests/test_potential_flow.py measures the following). The paper's method without M_D has no wall
+  treatment and runs into that wall here: potential-flow-fig4a-chasing-domain.yaml shows it in a deeper
+  workspace.
 workspace:
   bounds: [-2, -10, 22, 8]
 robot:
@@ -29,7 +30,6 @@ compare:
   - {name: potential-flow, params: {obstacle_model: ellipses}}
   - {name: potential-flow, label: potential-flow-no-chasing, params: {obstacle_model: ellipses, chasing_domain: false}}
   - {name: potential-flow, label: potential-flow-paper, params: {variant: paper}}
-  - {name: potential-flow, label: potential-flow-paper-no-chasing, params: {variant: paper, chasing_domain: false}}
 sim: {max_time: 120, stuck_time: 10}
 expect:
   all: {collision_free: true}
@@ -37,5 +37,3 @@ expect:
   # passes behind the disc without a detour; the nearest thing is the west wall behind the start (1.8 m),
   # the disc stays about 3 m away (tests/test_potential_flow.py)
   potential-flow-paper: {reached: true, min_clearance: 1.5, max_path_length_ratio: 1.2}
-  # follows the disc south, away from the target, into the south wall 10 m below the line
-  potential-flow-paper-no-chasing: {reached: false, collision_free: false, status: collision}
