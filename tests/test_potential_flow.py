@@ -777,3 +777,65 @@ def test_a_paper_variant_that_contradicts_itself_is_a_located_input_error(tmp_pa
     [problem] = caught.value.problems
     assert (problem.field, problem.line) == ("planner.params.vortex", 12)
     assert "no automatic vortices" in problem.message
+
+
+def test_apf_variant_with_the_flow_speed_model_scales_its_heading_field_by_kappa() -> None:
+    """speed_model flow under `apf` (ellipses): κ conj(c) of apf's own field (M_W = 1, wall barrier), κ set by
+    initial_speed at the start; the default max_speed_mw is unchanged: max_speed * M_W along the flow."""
+    scenario = make_scenario(**TWO_CYLINDERS)
+    planner = planner_for(scenario, obstacle_model="ellipses", speed_model="flow", initial_speed=0.6)
+    start = np.array([complex(*scenario.robot.start)])
+    assert planner.kappa * abs(conjugate(planner, start)[0]) == pytest.approx(0.6, rel=1e-12)
+    points = np.array([[4.0, 20.0], [12.0, 24.0], [16.0, 20.0], [30.0, 21.0]])
+    desired = planner.field(points, 0.0)
+    c = conjugate(planner, points[:, 0] + 1j * points[:, 1])
+    assert desired[:, 0] + 1j * desired[:, 1] == pytest.approx(planner.kappa * np.conj(c), rel=1e-12)
+    default = planner_for(scenario, obstacle_model="ellipses").field(points, 0.0)
+    assert np.hypot(*default.T) == pytest.approx(
+        1.0 * -np.expm1(-np.abs(points[:, 0] + 1j * points[:, 1] - (34 + 21j)))
+    )
+
+
+def test_paper_gives_each_polygon_one_ellipse_and_never_merges() -> None:
+    """`paper`: one body per obstacle, a polygon's the minimum-area ellipse round its inflated outline; apf
+    splits an L-shaped polygon into convex pieces, which touch and are merged, and merges the touching
+    circle into them."""
+    scenario = make_scenario(
+        **OPEN,
+        obstacles=[
+            {"type": "polygon", "points": [[15, 15], [21, 15], [21, 17], [17, 17], [17, 25], [15, 25]]},
+            {"type": "circle", "center": [22.0, 16.0], "radius": 1.0},  # touching the polygon's foot
+        ],
+    )
+    paper = planner_for(scenario, variant="paper")
+    apf = planner_for(scenario, obstacle_model="ellipses")
+    assert paper.bodies.members == [[1], [0]]  # circles first, then polygons, one body each
+    assert apf.bodies.members == [[0, 1]]
+    inflated = paper.ellipses.ellipses[1]
+    corners = np.array([[15, 15], [21, 15], [21, 17], [17, 17], [17, 25], [15, 25]], dtype=float)
+    local = (corners[:, 0] + 1j * corners[:, 1] - inflated.centre) * np.exp(-1j * inflated.orientation)
+    inside = (local.real / inflated.semi_major) ** 2 + (local.imag / inflated.semi_minor) ** 2
+    assert inside.max() < 1.0  # the one ellipse encloses the whole polygon
+
+
+def test_field_plots_estimate_du_dt_from_the_state_one_step_earlier() -> None:
+    """`apf field` at time t uses the du/dt the planner would have seen: the discs' speeds at t and t - dt
+    (a waypoint disc speeding up from 0.5 to 2 m/s between them: du/dt = 1.5/dt)."""
+    disc = {"type": "moving_disc", "radius": 0.6, "waypoints": [[0, 20, 20], [2, 21, 20], [4, 25, 20]]}
+    scenario = make_scenario(**OPEN, obstacles=[disc])
+    dt = scenario.sim.dt
+    planner = planner_for(scenario, variant="paper", accel_time=0.1)
+    t = 2.0 + 0.5 * dt
+    points = np.array([[12.0, 21.0], [27.0, 19.0]])
+    positions, velocities = planner.world.moving.state(t)
+    assert velocities[0] == pytest.approx([2.0, 0.0])
+    assert planner.world.moving.state(t - dt)[1][0] == pytest.approx([0.5, 0.0])
+    moving = planner._moving(positions, velocities, np.array([1.5 / dt]))
+    assert moving.velocity[0] == pytest.approx(2.0 + 0.1 * 1.5 / dt)
+    expected = planner.kappa * np.conj(
+        planner._conjugate(points[:, 0] + 1j * points[:, 1], planner.leg, moving)
+    )
+    desired = planner.field(points, t)
+    assert desired[:, 0] + 1j * desired[:, 1] == pytest.approx(expected, rel=1e-9)
+    still = planner_for(scenario, variant="paper").field(points, t)
+    assert np.abs(still - desired).max() > 1e-3  # the term changes the field
