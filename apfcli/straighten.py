@@ -1,4 +1,4 @@
-"""Path straightening, seed 002's "line theory" (ALGORITHMS.md §4, §6.7): a post-process for any path.
+"""Path straightening, the boot-point paper's "line theory" (docs/algorithms.md §4, §6.7): a post-process for any path.
 
 Greedy line of sight: from the current vertex ``P_i`` of the input path, jump to the furthest later vertex
 ``P_j`` that the straight segment ``P_i P_j`` reaches with a clearance of at least robot radius + margin from

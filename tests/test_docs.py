@@ -21,22 +21,9 @@ DESIGN_CITATION = re.compile(r"ALGORITHMS(\.md)?\b|DESIGN\.md|SCENARIO_FORMAT(\.
 # Files that still cite the design documents, to be rewritten to docs/ citations by their owners; remove a
 # file from this list when it is fixed (the test below fails while a listed file is already clean).
 PENDING = {
-    "apfcli/flow/__init__.py",
-    "apfcli/flow/decompose.py",
-    "apfcli/flow/elements.py",
-    "apfcli/flow/ellipse_model.py",
-    "apfcli/flow/moving.py",
-    "apfcli/flow/panel_field.py",
     "apfcli/flow/panels.py",
     "apfcli/metrics.py",
-    "apfcli/planners/base.py",
-    "apfcli/planners/boot_point.py",
-    "apfcli/planners/classic.py",
-    "apfcli/planners/flow_guard.py",
-    "apfcli/planners/follow_wall.py",
-    "apfcli/planners/potential_flow.py",
     "apfcli/sensors.py",
-    "apfcli/straighten.py",
 }
 # schema.py names the design documents in order to rewrite their citations in the schema's descriptions.
 REWRITERS = {"apfcli/scenario/schema.py"}

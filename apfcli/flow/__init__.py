@@ -1,9 +1,9 @@
-"""Potential-flow mathematics of the `potential-flow` planner (paper 000; ALGORITHMS.md §2, §6.3, §6.9).
+"""Potential-flow mathematics of the `potential-flow` planner (Hu, Li & Cao 2017; docs/algorithms.md §2, §6.3, §6.9).
 
 :mod:`apfcli.flow.elements` holds the paper's elements (sink, circle theorem, doublets, Zhukovsky ellipses,
 corrections, vortices, the weighted superposition of §2.8) as vectorized functions of complex positions;
 :mod:`apfcli.flow.panels` the panel method (source panels, one vortex per body, compensating source).  Both
-return conjugate complex velocities ``c = u - iv`` (ALGORITHMS §0).  The planner's obstacle models are built
+return conjugate complex velocities ``c = u - iv`` (docs/algorithms.md §0).  The planner's obstacle models are built
 on them: :mod:`apfcli.flow.panel_field` (`panels`), :mod:`apfcli.flow.ellipse_model` (`ellipses`), with
 :mod:`apfcli.flow.bodies` (the static bodies that carry vortices) and :mod:`apfcli.flow.moving` (moving
 discs as Zhukovsky ellipses).  Importing this package loads numpy only.

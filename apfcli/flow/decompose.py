@@ -1,6 +1,6 @@
 """Convex pieces of simple polygons and merged model ellipses, for the `ellipses` obstacle model (§6.3).
 
-ALGORITHMS §6.3: "a non-convex polygon is split into pieces, each with its own tight ellipse, rather than
+docs/algorithms.md §6.3: "a non-convex polygon is split into pieces, each with its own tight ellipse, rather than
 swallowed by one big ellipse that closes passages", and "model shapes that overlap are merged" (the §2.8
 limitation: where two model bodies overlap both weights are about ½ and the flow leaks through the union's
 boundary).

@@ -1,4 +1,4 @@
-"""Potential-flow elements of the `potential-flow` planner (paper 000, Hu, Li & Cao 2017).
+"""Potential-flow elements of the `potential-flow` planner (Hu, Li & Cao 2017).
 
 Every function here is pure, vectorized numpy over complex positions and follows docs/algorithms.md §0:
 

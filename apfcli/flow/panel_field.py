@@ -1,4 +1,4 @@
-"""The `panels` obstacle model of the `potential-flow` planner, the default (ALGORITHMS §6.3, §6.9).
+"""The `panels` obstacle model of the `potential-flow` planner, the default (docs/algorithms.md §6.3, §6.9).
 
 The free space (the box shrunk by the inflation minus the union of the inflated static obstacles, concave
 corners rounded by ``corner_radius``; obstacles fused with a wall become part of the outer boundary) is

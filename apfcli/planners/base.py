@@ -46,7 +46,7 @@ class PlannerParams(BaseModel):
         0.1,
         ge=0,
         description="Planning inflation beyond the robot radius (m): the planner keeps the robot centre "
-        "this much further from obstacles than contact (ALGORITHMS.md 6.1).",
+        "this much further from obstacles than contact (docs/algorithms.md §6.1).",
     )
     safety_filter: bool | None = Field(
         None,
@@ -145,7 +145,7 @@ class BatchPlanner(ABC):
 
 
 class Planner(ABC):
-    """Base class of planners (the Planner protocol of DESIGN.md with shared helpers)."""
+    """Base class of planners (the planner protocol of docs/engine.md with shared helpers)."""
 
     name: ClassVar[str]
     summary: ClassVar[str]

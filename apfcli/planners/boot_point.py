@@ -1,4 +1,4 @@
-"""`boot-point`: Ge & Cui's goal-aware repulsion, trap detection and boot points (seed 002; docs/algorithms.md §4).
+"""`boot-point`: Ge & Cui's goal-aware repulsion, trap detection and boot points (Gao, Li & Liu; docs/algorithms.md §4).
 
 **Field.** With ``ρ_o`` the clearance to an obstacle (inflated by robot radius + safety margin, §6.1),
 ``ρ_g = ||q − q_goal||`` and ``η' = η / ρ_ref^n``::
@@ -7,7 +7,7 @@
     U_rep = ½ η' (1/ρ_o − 1/ρ_0)² ρ_g^n   (ρ_o ≤ ρ_0)  F_rep = F_rep1 n_OR + F_rep2 n_RG
     F_rep1 = η' (1/ρ_o − 1/ρ_0) ρ_g^n / ρ_o²           F_rep2 = (n/2) η' (1/ρ_o − 1/ρ_0)² ρ_g^{n−1}
 
-(the corrected forms: seed 002's printed ones have 1/r for 1/ρ_0, ρ_g² for ρ_o² and ρ_g^n for ρ_g^{n−1}).
+(the corrected forms: the boot-point paper's printed ones have 1/r for 1/ρ_0, ρ_g² for ρ_o² and ρ_g^n for ρ_g^{n−1}).
 ``F = −∇U`` exactly; the repulsion vanishes at the goal for n > 1, so a goal beside an obstacle (GNRON) is
 the potential's global minimum. The walls repel like obstacles. ``ρ_ref`` defaults to each leg's length
 (at least ρ_0), so along a leg the goal-aware repulsion never exceeds Khatib's (with a fixed ``ρ_ref`` it
@@ -190,12 +190,12 @@ class Rollout:
 
 
 class BootPointPlanner(Planner):
-    """Seed 002: a goal-aware APF that leaves traps through boot points, given or found."""
+    """Gao, Li & Liu's boot-point paper: a goal-aware APF that leaves traps through boot points, given or found."""
 
     name = "boot-point"
     straighten_by_default = True  # the paper's "line theory" straightening is part of the method
     summary = (
-        "Ge & Cui goal-aware repulsion with trap detection and boot points (seed 002), manual or automatic; "
+        "Ge & Cui goal-aware repulsion with trap detection and boot points (Gao, Li & Liu), manual or automatic; "
         "`robust` or `paper` variant."
     )
     Params = BootPointParams

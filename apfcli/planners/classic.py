@@ -1,4 +1,4 @@
-"""`classic`: Khatib's artificial potential field (ALGORITHMS.md §1), the baseline that gets stuck.
+"""`classic`: Khatib's artificial potential field (docs/algorithms.md §1), the baseline that gets stuck.
 
     U_a = ½ k ||X − X_a||²                          F_a = −k (X − X_a)
     U_i = ½ η (1/ρ_i − 1/ρ_0)²  for ρ_i ≤ ρ_0       F_i = η (1/ρ_i − 1/ρ_0) (1/ρ_i²) ∇ρ_i

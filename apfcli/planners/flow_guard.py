@@ -1,4 +1,4 @@
-"""The run-time guard of the `potential-flow` planner (ALGORITHMS §2.9 overshoot, §6.9).
+"""The run-time guard of the `potential-flow` planner (docs/algorithms.md §2.9 overshoot, §6.9).
 
 The guard acts on the field's desired velocity against the real static geometry (every circle, polygon edge
 and wall, :class:`StaticQuery`) and the moving discs, whatever the field does: the approach towards each

@@ -182,6 +182,18 @@ class Sim(_Model):
         15.0, description="Seconds within stuck_radius that end the run as `stuck`; null = never."
     )
     stuck_radius: Length | None = Field(None, description="Default max(robot.radius, 0.25) (m).")
+    danger_distance: PositiveFloat | None = Field(
+        None,
+        description="Clearance (m) to a moving disc below which the robot is in danger (the metrics "
+        "time_in_danger and near_misses, docs/metrics.md); default 0.5.",
+    )
+
+    @model_serializer(mode="wrap")
+    def _added_fields_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # Fields added after the first release are left out of a dump while unset (the scenario hash of an
+        # older file stays as it was).
+        data = handler(self)
+        return {k: v for k, v in data.items() if not (k == "danger_distance" and v is None)}
 
 
 class Expectation(_Model):
