@@ -851,3 +851,9 @@ def _previous_path(csv_path: Path):
     except (OSError, ValueError):
         return None
     return np.column_stack([np.atleast_1d(data["x"]), np.atleast_1d(data["y"])])
+
+
+# `apf report` and `apf export ompl` (commands over finished results) live in their own module.
+from apfcli.cli_results import register as _register_results_commands  # noqa: E402
+
+_register_results_commands(app)
