@@ -100,6 +100,28 @@ class Results:
     invalid: list[InvalidFile] = field(default_factory=list)
     sources: list[Path] = field(default_factory=list)  # the summaries and run folders read
     incomplete: list[Path] = field(default_factory=list)  # summaries of interrupted batches
+    figures: list[tuple[str, Path]] = field(default_factory=list)  # (title, picture) made by apf compare
+
+
+def _compare_figures(compare_csv: Path) -> list[tuple[str, Path]]:
+    """apf compare's overlay of every path (beside compare.csv) and its aggregate box plots."""
+    found = []
+    overlay = compare_csv.with_name("compare.png")
+    if overlay.is_file():
+        found.append((f"{compare_csv.parent.name}: every planner's path", overlay))
+    aggregate = compare_csv.parent.parent / "compare" / "aggregate.png"
+    if aggregate.is_file() and compare_csv.parent.name in _aggregate_scenarios(aggregate.with_suffix(".csv")):
+        found.append(("apf compare: the metrics per planner", aggregate))
+    return found
+
+
+def _aggregate_scenarios(aggregate_csv: Path) -> set[str]:
+    """The scenarios whose runs the box plots of apf compare cover (an older compare's are not ours)."""
+    try:
+        with aggregate_csv.open(encoding="utf-8", newline="") as f:
+            return {row.get("scenario", "") for row in csv.DictReader(f)}
+    except OSError:
+        return set()
 
 
 def _read_json(path: Path) -> Any:
@@ -232,6 +254,10 @@ def read_results(paths: list[Path]) -> Results:
 
     def add(runs: list[RunResult], source: Path) -> None:
         results.sources.append(source)
+        if source.name == "compare.csv":
+            for figure in _compare_figures(source):
+                if figure not in results.figures:
+                    results.figures.append(figure)
         for run in runs:
             key = (str(run.folder.resolve()) if run.folder else str(source), run.scenario, run.planner)
             if key not in seen:
@@ -520,7 +546,7 @@ main{padding:8px 20px 40px}
 h2{font-size:17px;margin:22px 0 8px;border-bottom:1px solid #ddd;padding-bottom:3px}
 table{border-collapse:collapse;font-variant-numeric:tabular-nums}
 th,td{padding:3px 8px;border-bottom:1px solid #eee;text-align:right;vertical-align:middle}
-th{background:#f4f6f8;position:sticky;top:0;z-index:1;white-space:nowrap}
+th{background:#f4f6f8;white-space:nowrap} #runs th{position:sticky;top:0;z-index:1}
 #runs th{cursor:pointer;user-select:none} #runs th:hover{background:#e6ebf0}
 #runs th.asc::after{content:" ▲"} #runs th.desc::after{content:" ▼"}
 td.l,th.l{text-align:left}
@@ -531,8 +557,10 @@ img.thumb,svg.thumb{width:120px;height:90px;object-fit:contain;display:block}
 .filters select,.filters input{font:inherit;padding:2px 4px}
 .card{border:1px solid #ddd;border-radius:6px;margin:8px 0;padding:0 10px}
 .card>summary{cursor:pointer;padding:6px 0;font-weight:600}
-.card .body{display:flex;gap:18px;flex-wrap:wrap;padding-bottom:10px}
-.card img.full{max-width:min(900px,100%);height:auto;border:1px solid #eee}
+.card .body{display:grid;grid-template-columns:minmax(0,640px) minmax(300px,1fr) minmax(260px,1fr);gap:18px;padding-bottom:10px;align-items:start}
+@media (max-width:1100px){.card .body{grid-template-columns:1fr}}
+.card img.full{width:100%;max-width:900px;height:auto;border:1px solid #eee}
+svg.series{display:block;margin-bottom:4px}
 .card table td,.card table th{font-size:13px;padding:1px 6px}
 .failure{border-left:4px solid #c62828;background:#fff7f7;padding:6px 10px;margin:8px 0}
 .failure ul{margin:4px 0 0 18px;padding:0}
@@ -706,7 +734,7 @@ def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None
         f"{_e(m.get('status'))}</span>{' — expectation failed' if run.failed else ''}</summary>"
         f"{failures}"
         f'<div class="body"><div>{pictures.full}</div>'
-        f"<div><div>{charts}</div><table>{''.join(rows)}</table></div>"
+        f"<div>{charts}<table>{''.join(rows)}</table></div>"
         f"<div><p><b>scenario</b> {_e(run.scenario)}"
         f"{f' ({_e(run.source)})' if run.source else ''}</p>{description}"
         f"<p><b>planner</b> {_e(run.planner)} (type {_e(run.planner_type)})</p>"
@@ -714,8 +742,38 @@ def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None
     )
 
 
+def _strip_plot(values: list[float], low: float, high: float, width: int = 180, height: int = 14) -> str:
+    """One dot per run on a shared axis [low, high], the median as a bar: how the runs spread."""
+    if not values:
+        return ""
+    span = high - low if high > low else 1.0
+    x = lambda v: 4 + (width - 8) * (v - low) / span  # noqa: E731
+    dots = "".join(
+        f'<circle cx="{x(v):.1f}" cy="{height / 2}" r="2.5" fill="#1f77b4" fill-opacity="0.45"/>'
+        for v in values
+    )
+    median = float(np.median(values))
+    return (
+        f'<svg width="{width}" height="{height}" role="img" aria-label="spread of the runs">'
+        f'<line x1="4" y1="{height / 2}" x2="{width - 4}" y2="{height / 2}" stroke="#ddd"/>{dots}'
+        f'<line x1="{x(median):.1f}" y1="1" x2="{x(median):.1f}" y2="{height - 1}" stroke="#111" stroke-width="2"/></svg>'
+    )
+
+
 def _aggregate_section(runs: list[RunResult]) -> str:
     summaries = planner_summaries(runs)
+    ratios = {
+        planner: [
+            float(run.metrics["path_length_ratio"])
+            for run in runs
+            if run.planner == planner
+            and run.metrics.get("reached")
+            and run.metrics.get("path_length_ratio") is not None
+        ]
+        for planner in dict.fromkeys(run.planner for run in runs)
+    }
+    every = [v for values in ratios.values() for v in values]
+    low, high = (min(every), max(every)) if every else (1.0, 2.0)
     body = []
     for s in summaries:
         rate = s.reached / s.runs if s.runs else 0.0
@@ -727,16 +785,32 @@ def _aggregate_section(runs: list[RunResult]) -> str:
         body.append(
             f'<tr><td class="l">{_e(s.planner)}</td><td>{s.runs}</td><td>{rate:.0%}</td><td>{bar}</td>'
             f"<td>{s.collisions}</td><td>{s.failed}</td><td>{iqr(s.ratio_median, s.ratio_iqr)}</td>"
+            f"<td>{_strip_plot(ratios[s.planner], low, high)}</td>"
             f"<td>{iqr(s.time_median, s.time_iqr)}</td><td>{_num(s.clearance_median, 4)}</td></tr>"
         )
     return (
         '<h2 id="aggregate">Per planner</h2><table id="aggregate-table"><thead><tr><th class="l">planner</th>'
         "<th>runs</th><th>reached</th><th></th><th>collisions</th><th>unmet expectations</th>"
-        "<th>× shortest, median (IQR)</th><th>time s, median (IQR)</th><th>min clearance m, median</th>"
+        f"<th>× shortest, median (IQR)</th><th>× shortest per run, {_num(low, 3)} to {_num(high, 3)}</th>"
+        "<th>time s, median (IQR)</th><th>min clearance m, median</th>"
         f"</tr></thead><tbody>{''.join(body)}</tbody></table>"
         '<p class="muted">Medians and IQRs of path-length ratio and time are over the runs that reached the '
         "goal; the clearance median is over every run.</p>"
     )
+
+
+def _figures_section(figures: list[tuple[str, Path]]) -> str:
+    if not figures:
+        return ""
+    blocks = []
+    # The per-planner box plots first, then the overlays per scenario.
+    for title, path in sorted(figures, key=lambda figure: figure[1].name != "aggregate.png"):
+        try:
+            picture = f'<img class="full" loading="lazy" alt="{_e(title)}" src="{_image_data_uri(path, CARD_PICTURE_WIDTH)}">'
+        except OSError:
+            continue
+        blocks.append(f'<details class="card"><summary>{_e(title)}</summary>{picture}</details>')
+    return '<h2 id="figures">Figures</h2>' + "".join(blocks)
 
 
 def _options(values: list[str]) -> str:
@@ -825,6 +899,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
 <h2 id="failures">Failures</h2>
 {"".join(failure_blocks) or "<p>Every expectation holds.</p>"}
 {_aggregate_section(runs) if runs else ""}
+{_figures_section(results.figures)}
 <h2 id="table">Runs</h2>
 <div class="filters">
 <label>planner <select id="f-planner"><option value="">all</option>{_options(planners)}</select></label>

@@ -275,6 +275,22 @@ def test_a_run_folder_without_pictures_is_drawn_from_its_trajectory(tmp_path):
     assert "<polyline" in text and "not checked" in text
 
 
+def test_compare_results_bring_their_overlay_figure(tmp_path):
+    out = tmp_path / "out"
+    scenario = str(ROOT / "scenarios" / "u-cup.yaml")
+    assert (
+        _apf("compare", scenario, "--planners", "classic,potential-flow", "--out", str(out), "-j", "1") == 0
+    )
+    results = read_results([out])
+    assert [(r.planner, r.metrics["status"], r.failures) for r in results.runs] == [
+        ("classic", "stuck", []),  # as the scenario expects
+        ("potential-flow", "reached", []),
+    ]
+    assert results.figures == [("u-cup: every planner's path", out / "u-cup" / "compare.png")]
+    text = write_report([out], tmp_path / "r.html", "apf report out").read_text()
+    assert "u-cup: every planner&#x27;s path" in text
+
+
 def test_results_that_are_not_there_are_named_in_the_error(tmp_path):
     with pytest.raises(ResultsError, match=r"nothing-here: no such file or folder"):
         read_results([tmp_path / "nothing-here"])
