@@ -549,10 +549,10 @@ th,td{padding:3px 8px;border-bottom:1px solid #eee;text-align:right;vertical-ali
 th{background:#f4f6f8;white-space:nowrap} #runs th{position:sticky;top:0;z-index:1}
 #runs th{cursor:pointer;user-select:none} #runs th:hover{background:#e6ebf0}
 #runs th.asc::after{content:" ▲"} #runs th.desc::after{content:" ▼"}
-td.l,th.l{text-align:left}
+td.l,th.l{text-align:left} td.name{white-space:nowrap}
 .st{font-weight:600} .reached{color:#1a7f37} .collision{color:#c62828} .stuck,.timeout{color:#b26a00}
 .bad{background:#fff3f3} .fail{color:#c62828}
-img.thumb,svg.thumb{width:120px;height:90px;object-fit:contain;display:block}
+img.thumb,svg.thumb{width:120px;height:80px;object-fit:contain;display:block}
 .filters{margin:6px 0 10px;display:flex;gap:14px;flex-wrap:wrap;align-items:center}
 .filters select,.filters input{font:inherit;padding:2px 4px}
 .card{border:1px solid #ddd;border-radius:6px;margin:8px 0;padding:0 10px}
@@ -783,19 +783,22 @@ def _aggregate_section(runs: list[RunResult]) -> str:
         )
         iqr = lambda median, spread: "–" if median is None else f"{_num(median, 4)} ({_num(spread, 3)})"  # noqa: E731
         body.append(
-            f'<tr><td class="l">{_e(s.planner)}</td><td>{s.runs}</td><td>{rate:.0%}</td><td>{bar}</td>'
+            f'<tr><td class="l name">{_e(s.planner)}</td><td>{s.runs}</td><td>{rate:.0%}</td><td>{bar}</td>'
             f"<td>{s.collisions}</td><td>{s.failed}</td><td>{iqr(s.ratio_median, s.ratio_iqr)}</td>"
             f"<td>{_strip_plot(ratios[s.planner], low, high)}</td>"
             f"<td>{iqr(s.time_median, s.time_iqr)}</td><td>{_num(s.clearance_median, 4)}</td></tr>"
         )
     return (
         '<h2 id="aggregate">Per planner</h2><table id="aggregate-table"><thead><tr><th class="l">planner</th>'
-        "<th>runs</th><th>reached</th><th></th><th>collisions</th><th>unmet expectations</th>"
-        f"<th>× shortest, median (IQR)</th><th>× shortest per run, {_num(low, 3)} to {_num(high, 3)}</th>"
-        "<th>time s, median (IQR)</th><th>min clearance m, median</th>"
+        "<th>runs</th><th>reached</th><th></th><th>collisions</th><th>unmet</th>"
+        "<th>× shortest (IQR)</th>"
+        f'<th title="path length / shortest path of every run that reached, on one axis from {_num(low, 3)} to '
+        f'{_num(high, 3)}; the bar is the median">per run, {_num(low, 3)}–{_num(high, 3)}</th>'
+        "<th>time s (IQR)</th><th>min clr m</th>"
         f"</tr></thead><tbody>{''.join(body)}</tbody></table>"
-        '<p class="muted">Medians and IQRs of path-length ratio and time are over the runs that reached the '
-        "goal; the clearance median is over every run.</p>"
+        '<p class="muted">Medians (IQR) of the path-length ratio (× shortest) and time are over the runs that '
+        "reached the goal; the median minimum clearance is over every run; unmet: runs that broke an "
+        "expectation.</p>"
     )
 
 
@@ -841,7 +844,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
             f'data-status="{_e(status)}"{row_class}>'
             f'<td class="l">{pictures.thumbnail}</td>'
             f'<td class="l" data-v="{_e(run.scenario)}"><a href="#run-{i}" data-card="run-{i}">{_e(run.scenario)}</a></td>'
-            f'<td class="l" data-v="{_e(run.planner)}">{_e(run.planner)}</td>'
+            f'<td class="l name" data-v="{_e(run.planner)}">{_e(run.planner)}</td>'
             f"{_status_cell(status)}{cells}{_expectation_cell(run)}</tr>"
         )
         cards.append(_card(i, run, pictures, series))

@@ -214,7 +214,8 @@ def _apf(*args: str) -> int:
 @pytest.fixture(scope="module")
 def batch_results(tmp_path_factory) -> Path:
     """A real batch: three scenarios, two planners each, with pictures; classic gets stuck in the u-cup
-    (the scenario expects that) and classic on single-cylinder breaks an expectation added here."""
+    (the scenario expects that) and classic on single-cylinder breaks an expectation added here; one
+    file does not validate."""
     folder = tmp_path_factory.mktemp("report")
     scenarios = folder / "scenarios"
     scenarios.mkdir()
@@ -225,11 +226,12 @@ def batch_results(tmp_path_factory) -> Path:
     text = re.sub(r"(?m)^expect:.*\n((?:[ \t]+.*\n)*)", "", text)
     text += "expect:\n  classic: {max_time: 1.0}\n"
     (scenarios / "single-cylinder.yaml").write_text(text)
+    (scenarios / "broken.yaml").write_text("version: 1\nname: broken\nworkspace: {bounds: [0, 0, 10]}\n")
     code = _apf(
         "batch", str(scenarios), "--planners", "classic,potential-flow", "--out", str(folder / "out"),
         "--plots", "-j", "1",
     )  # fmt: skip
-    assert code == 1  # the added expectation fails
+    assert code == 2  # the broken file (after the valid ones ran; the added expectation fails too)
     return folder / "out"
 
 
@@ -242,6 +244,10 @@ def test_report_reads_every_run_of_the_batch_with_its_metrics(batch_results):
         assert run.metrics["path_length"] == row["path_length"]
         assert run.failures == row["expectations_failed"]
         assert run.picture is not None and run.picture.is_file()
+    assert [bad.source for bad in results.invalid] == [
+        str(batch_results.parent / "scenarios" / "broken.yaml")
+    ]
+    assert any("bounds" in problem for problem in results.invalid[0].problems)
     failed = [run for run in results.runs if run.failed]
     assert [(r.scenario, r.planner) for r in failed] == [("single-cylinder", "classic")]
     assert "max_time: expected <= 1.0, measured" in failed[0].failures[0]
@@ -256,7 +262,9 @@ def test_report_page_is_self_contained_and_puts_failures_first(batch_results, tm
     assert text.count('src="data:image/') >= 12  # a thumbnail and a card picture per run
     failures = text.index('id="failures"')
     first_failure = text.index("max_time: expected &lt;= 1.0", failures)
-    assert first_failure < text.index('id="table"')
+    assert (
+        failures < text.index("broken.yaml</b> does not validate") < first_failure < text.index('id="table"')
+    )
     # The first table row and the first card are the failed run.
     body = text[text.index("<tbody>", text.index('id="runs"')) :]
     first_row = re.search(r'data-scenario="([^"]+)" data-planner="([^"]+)"', body)
