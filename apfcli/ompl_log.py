@@ -8,8 +8,7 @@ scenario: FILE itself when the results hold one scenario, else FILE-STEM.<scenar
 The mapping:
 
 * experiment: the scenario (its name; its description, file and content hash as the setup text; the
-  reference shortest path length and the number of targets as experiment properties; the scenario's
-  ``sim.max_time`` as the time limit; the summed wall time of its runs as the total time);
+  scenario's ``sim.max_time`` as the time limit; the summed wall time of its runs as the total time);
 * planner configuration: the planner label, its parameters (``name = JSON value``, in the planner's own
   order) and its type (``planner_type``) as the settings;
 * run: one per run (repetitions: several runs per configuration), with the properties of
@@ -190,9 +189,9 @@ def experiment_log(experiment: Experiment, host: str | None = None, started: str
     lines = [
         f"apf version {version}",
         f"Experiment {experiment.scenario}",
-        "2 experiment properties",
-        f"shortest_path_length REAL = {log_value(first.metrics.get('shortest_path_length'))}",
-        f"targets INTEGER = {log_value(first.metrics.get('targets_total'))}",
+        # Planner Arena offers experiment properties as problem parameters to group experiments by;
+        # a scenario has none yet (the reference path length is a run property, beside the ratio).
+        "0 experiment properties",
         f"Running on {_one_line(host) if host else 'unknown'}",
         f"Starting at {started or _started(runs)}",
         "<<<|",

@@ -110,15 +110,15 @@ def test_ompl_reads_the_logs_into_exactly_apfs_numbers(results, tmp_path):
     connection, _ = _database(results, tmp_path)
     rows = _summary(results)
     experiments = {
-        name: (eid, runcount, version, timelimit, shortest, targets, setup)
-        for eid, name, runcount, version, timelimit, shortest, targets, setup in connection.execute(
-            "SELECT id, name, runcount, version, timelimit, shortest_path_length, targets, setup FROM experiments"
+        name: (eid, runcount, version, timelimit, totaltime, setup)
+        for eid, name, runcount, version, timelimit, totaltime, setup in connection.execute(
+            "SELECT id, name, runcount, version, timelimit, totaltime, setup FROM experiments"
         )
     }
     assert sorted(experiments) == ["head-on", "open-field", "open-field-short", "u-cup"]
     assert experiments["open-field-short"][3] == 3.0  # the scenario's sim.max_time is the time limit
     assert experiments["u-cup"][2] == "apf 0.1.0"
-    assert "A fast disc drives straight at the robot" in experiments["head-on"][6]
+    assert "A fast disc drives straight at the robot" in experiments["head-on"][5]
     enums = connection.execute("SELECT value, description FROM enums WHERE name = 'status' ORDER BY value")
     assert [d for _, d in enums] == ["reached", "collision", "stuck", "timeout"]
     configs = dict(connection.execute("SELECT id, name FROM plannerConfigs"))
@@ -148,9 +148,15 @@ def test_ompl_reads_the_logs_into_exactly_apfs_numbers(results, tmp_path):
             if isinstance(expected, bool):
                 expected = int(expected)
             assert value == expected, (scenario, planner, key)  # bit for bit, NULL for none
-        assert experiments[scenario][4] == metrics["shortest_path_length"]
         seen.add((scenario, planner))
     assert len(seen) == 8
+    # The total time of an experiment is the wall time of its runs.
+    for name, experiment in experiments.items():
+        walls = [
+            json.loads((results / name / p / "timing.json").read_text())["wall_time"]
+            for p in ("classic", "potential-flow")
+        ]
+        assert experiment[4] == pytest.approx(sum(walls), rel=1e-12)
 
 
 def test_planner_settings_are_the_parameters_of_the_run(results, tmp_path):
