@@ -101,6 +101,7 @@ class Results:
     sources: list[Path] = field(default_factory=list)  # the summaries and run folders read
     incomplete: list[Path] = field(default_factory=list)  # summaries of interrupted batches
     figures: list[tuple[str, Path]] = field(default_factory=list)  # (title, picture) made by apf compare
+    notes: list[str] = field(default_factory=list)  # what was left out or may be stale, and why
 
 
 def _compare_figures(compare_csv: Path) -> list[tuple[str, Path]]:
@@ -162,9 +163,7 @@ def _from_folder(root: Path, row: dict[str, Any], where: Path, failures: list[st
     if metrics_path.is_file():
         from_folder = _run_metrics(metrics_path)
         # A later run into the same folder (another batch, other parameters) is not this run.
-        if from_folder.get("scenario_hash") == row.get("scenario_hash") and from_folder.get(
-            "planner_params"
-        ) == row.get("planner_params", from_folder.get("planner_params")):
+        if all(from_folder.get(key) == row[key] for key in ("scenario_hash", "planner_params") if key in row):
             metrics = from_folder
             run_folder = folder
     return RunResult(
@@ -188,7 +187,13 @@ def _read_summary(path: Path, results: Results) -> list[RunResult]:
     for index, row in enumerate(data["runs"]):
         if not isinstance(row, dict):
             raise ResultsError(f"{path}: runs[{index}] is not an object")
-        runs.append(_from_folder(root, row, path, [str(f) for f in row.get("expectations_failed") or []]))
+        run = _from_folder(root, row, path, [str(f) for f in row.get("expectations_failed") or []])
+        if run.folder is None:
+            results.notes.append(
+                f"{path}: {run.scenario} · {run.planner}: the run folder is missing or holds a later run; "
+                "its metrics are the summary's, without pictures or trajectory"
+            )
+        runs.append(run)
     for bad in data.get("invalid_files") or []:
         results.invalid.append(
             InvalidFile(str(bad.get("file", "?")), [str(p) for p in bad.get("problems", [])])
@@ -198,7 +203,7 @@ def _read_summary(path: Path, results: Results) -> list[RunResult]:
     return runs
 
 
-def _read_compare_csv(path: Path) -> list[RunResult]:
+def _read_compare_csv(path: Path, results: Results) -> list[RunResult]:
     try:
         with path.open(encoding="utf-8", newline="") as f:
             rows = list(csv.DictReader(f))
@@ -208,18 +213,26 @@ def _read_compare_csv(path: Path) -> list[RunResult]:
     for line, row in enumerate(rows, start=2):
         if not row.get("scenario") or not row.get("planner"):
             raise ResultsError(f"{path}:{line}: not an apf compare.csv row (no scenario or planner)")
+        try:
+            params = json.loads(row.get("planner_params") or "null")
+        except ValueError:
+            raise ResultsError(f"{path}:{line}: planner_params is not JSON") from None
         # The CSV's numbers are rounded to 6 digits: the metrics come from the run folder; the CSV gives
-        # the scenario file and the unmet expectations ("; "-separated).
-        failed = [text for text in (row.get("expectations_failed") or "").split("; ") if text]
+        # the scenario file, the run's identity (hash, parameters) and the unmet expectations.
         plain = {"scenario": row["scenario"], "planner": row["planner"], "file": row.get("file", "")}
-        folder = path.parent / row["planner"]
-        if (folder / "metrics.json").is_file():
-            metrics = _run_metrics(folder / "metrics.json")
-            plain["scenario_hash"] = metrics.get("scenario_hash")
-            plain["planner_params"] = metrics.get("planner_params")
-            runs.append(_from_folder(path.parent.parent, plain, path, failed))
-        else:
-            raise ResultsError(f"{path}:{line}: run folder {folder} has no metrics.json")
+        if row.get("scenario_hash"):
+            plain["scenario_hash"] = row["scenario_hash"]
+        if params is not None:
+            plain["planner_params"] = params
+        failed = [text for text in (row.get("expectations_failed") or "").split("; ") if text]
+        run = _from_folder(path.parent.parent, plain, path, failed)
+        if run.folder is None:
+            results.notes.append(
+                f"{path}:{line}: {row['scenario']} · {row['planner']} left out: its run folder is missing "
+                "or holds a later run (other scenario content or parameters)"
+            )
+            continue
+        runs.append(run)
     return runs
 
 
@@ -271,7 +284,7 @@ def read_results(paths: list[Path]) -> Results:
             if path.name.endswith(".json") and path.name != "metrics.json":
                 add(_read_summary(path, results), path)
             elif path.suffix == ".csv":
-                add(_read_compare_csv(path), path)
+                add(_read_compare_csv(path, results), path)
             elif path.name == "metrics.json":
                 add([_read_run_folder(path.parent)], path.parent)
             else:
@@ -283,7 +296,7 @@ def read_results(paths: list[Path]) -> Results:
                 if summary.suffix == ".json":
                     add(_read_summary(summary, results), summary)
                 else:
-                    add(_read_compare_csv(summary), summary)
+                    add(_read_compare_csv(summary, results), summary)
             continue
         folders = sorted(p.parent for p in path.rglob("metrics.json"))
         if not folders:
@@ -878,7 +891,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
     incomplete = "".join(
         f'<p class="fail">{_e(path)}: the batch was interrupted; these results are incomplete.</p>'
         for path in results.incomplete
-    )
+    ) + "".join(f'<p class="muted">{_e(note)}</p>' for note in results.notes)
     header_cells = (
         '<th class="l">path</th><th class="l" data-sort="text">scenario</th>'
         '<th class="l" data-sort="text">planner</th><th class="l" data-sort="text">status</th>'

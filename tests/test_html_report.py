@@ -283,6 +283,25 @@ def test_a_run_folder_without_pictures_is_drawn_from_its_trajectory(tmp_path):
     assert "<polyline" in text and "not checked" in text
 
 
+def test_a_run_folder_overwritten_by_another_run_is_not_shown_as_this_run(batch_results, tmp_path):
+    copy = tmp_path / "out"
+    shutil.copytree(batch_results, copy)
+    metrics_path = copy / "u-cup" / "classic" / "metrics.json"
+    metrics = json.loads(metrics_path.read_text())
+    metrics.update(scenario_hash="0123456789abcdef", path_length=1.0)  # as a later run of other content
+    metrics_path.write_text(json.dumps(metrics))
+    results = read_results([copy])
+    run = next(r for r in results.runs if (r.scenario, r.planner) == ("u-cup", "classic"))
+    summary_row = next(
+        r
+        for r in json.loads((copy / "batch" / "summary.json").read_text())["runs"]
+        if r["scenario"] == "u-cup" and r["planner"] == "classic"
+    )
+    assert run.folder is None and run.picture is None
+    assert run.metrics["path_length"] == summary_row["path_length"] != 1.0  # the summary's numbers
+    assert any("u-cup · classic" in note and "later run" in note for note in results.notes)
+
+
 def test_compare_results_bring_their_overlay_figure(tmp_path):
     out = tmp_path / "out"
     scenario = str(ROOT / "scenarios" / "u-cup.yaml")
