@@ -589,17 +589,19 @@ SCRIPT = r"""
   var body = table.tBodies[0];
   var rows = Array.prototype.slice.call(body.rows);
   var headers = table.tHead.rows[0].cells;
-  function key(row, column) { return row.cells[column].getAttribute("data-v") || ""; }
   function sortBy(column, numeric, descending) {
+    // Keys read once per sort (not in the comparator): sorting 1000 rows stays well under a second.
     var sign = descending ? -1 : 1;
-    rows.sort(function (a, b) {
-      var x = key(a, column), y = key(b, column);
-      if (x === "" && y === "") return Number(a.dataset.i) - Number(b.dataset.i);
-      if (x === "") return 1;  // rows without a value last, whatever the direction
-      if (y === "") return -1;
-      var c = numeric ? Number(x) - Number(y) : x.localeCompare(y);
-      return c !== 0 ? sign * c : Number(a.dataset.i) - Number(b.dataset.i);
+    var keyed = rows.map(function (row) {
+      var text = row.cells[column].getAttribute("data-v") || "";
+      return { row: row, empty: text === "", key: numeric ? Number(text) : text, i: Number(row.dataset.i) };
     });
+    keyed.sort(function (a, b) {
+      if (a.empty || b.empty) return a.empty === b.empty ? a.i - b.i : (a.empty ? 1 : -1);  // none last
+      var c = numeric ? a.key - b.key : (a.key < b.key ? -1 : (a.key > b.key ? 1 : 0));
+      return c !== 0 ? sign * c : a.i - b.i;
+    });
+    rows = keyed.map(function (k) { return k.row; });
     var fragment = document.createDocumentFragment();
     rows.forEach(function (row) { fragment.appendChild(row); });
     body.appendChild(fragment);

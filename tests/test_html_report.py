@@ -400,6 +400,12 @@ def test_clicking_a_header_sorts_the_runs_up_then_down(browser, report_page):
     assert descending == sorted(before, reverse=True)
     _click_header(browser, "planner")
     assert _column(browser, "planner") == ["classic"] * 3 + ["potential-flow"] * 3
+    # Runs without a value (the ratio of the run stuck in the u-cup) stay last both ways.
+    for _ in range(2):
+        _click_header(browser, "× shortest")
+        ratios = _column(browser, "× shortest")
+        assert ratios[-1] == "" and "" not in ratios[:-1]
+    assert [float(v) for v in ratios[:-1]] == sorted((float(v) for v in ratios[:-1]), reverse=True)
     assert browser.errors() == []
 
 
