@@ -52,8 +52,8 @@ def _command_line() -> str:
     return shlex.join(["apf", *sys.argv[1:]])
 
 
-def _check_output_file(path: Path, option: str) -> None:
-    if path.is_dir():
+def _check_output_file(path: Path, option: str, folder_ok: bool = False) -> None:
+    if path.is_dir() and not folder_ok:
         _fail(f"{option} {path}: is a folder; give a file name")
     parent = path.parent if str(path.parent) else Path(".")
     existing = parent
@@ -97,7 +97,8 @@ def export_ompl(
         ...,
         "--out",
         "-o",
-        help="The log file; with several scenarios, one log per scenario named FILE-STEM.<scenario>.log.",
+        help="The log file; with several scenarios one log per scenario, FILE-STEM.<scenario>.log; "
+        "an existing folder: <scenario>.log in it.",
     ),
 ) -> None:
     """Write OMPL benchmark logs (one experiment per scenario) for ompl_benchmark_statistics and
@@ -105,7 +106,7 @@ def export_ompl(
     from apfcli.html_report import ResultsError
     from apfcli.ompl_log import write_ompl_log
 
-    _check_output_file(out, "--out")
+    _check_output_file(out, "--out", folder_ok=True)
     try:
         written = write_ompl_log(results, out)
     except ResultsError as error:

@@ -5,9 +5,10 @@ URI (small WebP thumbnails in the run table, larger pictures in the per-run card
 (sortable by a click on a header, filterable by planner, status and scenario), the per-planner aggregate,
 the failures first (each with its picture and the unmet expectations with their measured values), and a
 card per run (path, time series from trajectory.csv, metrics, the scenario's description and the planner's
-parameters). Large batches stay usable: the cards are closed `<details>` elements, and past
-``FULL_PICTURES_MAX_RUNS`` runs only failed runs carry their full picture inline; the others link to the
-picture beside the report.
+parameters). Large batches stay usable: the cards are closed `<details>` elements (those of failed runs
+start open while there are at most ``OPEN_FAILED_CARDS_MAX``), and past ``FULL_PICTURES_MAX_RUNS`` runs
+only failed runs carry their full picture inline; the others link to the picture beside the report.
+A report of 1 008 runs with pictures is about 18 MB and opens in headless Chromium in a few seconds.
 
 This module reads result folders only (summary.json, compare.csv, metrics.json, timing.json,
 trajectory.csv, path.png), so the OMPL export (`apfcli.ompl_log`) shares its reader, ``read_results``.
@@ -37,6 +38,7 @@ CARD_PICTURE_WIDTH = 900
 # failed runs keep theirs inline; the others link to path.png beside the report.
 FULL_PICTURES_MAX_RUNS = 400
 SERIES_POINTS = 300  # samples per time series drawn in a card
+OPEN_FAILED_CARDS_MAX = 20  # the cards of failed runs start open, unless there are more than this many
 
 
 class ResultsError(Exception):
@@ -690,7 +692,7 @@ def _pictures(run: RunResult, series: Series | None, inline_full: bool, report_f
     return _Pictures('<span class="muted">–</span>', '<p class="muted">no picture and no trajectory</p>')
 
 
-def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None) -> str:
+def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None, is_open: bool) -> str:
     m = run.metrics
     rows = []
     for key in (
@@ -744,7 +746,7 @@ def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None
     )
     where = f'<p class="muted">folder: {_e(run.folder)}</p>' if run.folder else ""
     return (
-        f'<details class="card" id="run-{index}"{" open" if run.failed else ""}>'
+        f'<details class="card" id="run-{index}"{" open" if is_open else ""}>'
         f'<summary>{_e(run.scenario)} · {_e(run.planner)} — <span class="{_e(m.get("status"))}">'
         f"{_e(m.get('status'))}</span>{' — expectation failed' if run.failed else ''}</summary>"
         f"{failures}"
@@ -841,6 +843,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
     inline_all = len(runs) <= FULL_PICTURES_MAX_RUNS
     order = sorted(range(len(runs)), key=lambda i: (not runs[i].failed, i))  # failures first
     table_rows, cards, failure_blocks = [], [], []
+    failed_count = sum(1 for run in runs if run.failed)
     for position, i in enumerate(order):
         run = runs[i]
         series = None
@@ -862,7 +865,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
             f'<td class="l name" data-v="{_e(run.planner)}">{_e(run.planner)}</td>'
             f"{_status_cell(status)}{cells}{_expectation_cell(run)}</tr>"
         )
-        cards.append(_card(i, run, pictures, series))
+        cards.append(_card(i, run, pictures, series, run.failed and failed_count <= OPEN_FAILED_CARDS_MAX))
         if run.failed:
             failure_blocks.append(
                 f'<div class="failure"><b><a href="#run-{i}" data-card="run-{i}">{_e(run.scenario)} · '

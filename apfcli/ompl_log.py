@@ -3,7 +3,8 @@
 OMPL's benchmark log format (documented with OMPL's benchmarking tools, "The benchmark logfile format")
 holds one experiment per file, and `ompl_benchmark_statistics` reads one experiment from each file it is
 given (``ompl_benchmark_statistics a.log b.log -d benchmark.db``). apf therefore writes one log per
-scenario: FILE itself when the results hold one scenario, else FILE-STEM.<scenario>.log beside FILE.
+scenario: FILE itself when the results hold one scenario, else FILE-STEM.<scenario>.log beside FILE;
+given an existing folder, <scenario>.log in it.
 
 The mapping:
 
@@ -227,7 +228,10 @@ def experiment_log(experiment: Experiment, host: str | None = None, started: str
 
 
 def log_paths(file: Path, scenarios: list[str]) -> list[Path]:
-    """FILE for one scenario; FILE-STEM.<scenario>.log (FILE's suffix, if any) for several."""
+    """An existing folder: <scenario>.log in it for each scenario. A file: FILE itself for one scenario,
+    FILE-STEM.<scenario>.log beside it (with FILE's suffix, if any) for several."""
+    if file.is_dir():
+        return [file / f"{scenario}.log" for scenario in scenarios]
     if len(scenarios) == 1:
         return [file]
     suffix = file.suffix or ".log"

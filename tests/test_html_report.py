@@ -274,6 +274,18 @@ def test_report_page_is_self_contained_and_puts_failures_first(batch_results, tm
     assert "apf 0.1.0" in text and "apf report results" in text
 
 
+def test_large_batches_keep_full_pictures_inline_for_failed_runs_only(batch_results, tmp_path, monkeypatch):
+    import apfcli.html_report as html_report
+
+    monkeypatch.setattr(html_report, "FULL_PICTURES_MAX_RUNS", 3)  # the 6 runs count as a large batch
+    text = write_report([batch_results], tmp_path / "report.html", "apf report out").read_text()
+    assert text.count('<img class="full"') == 1  # the failed run's
+    assert text.count('<img class="thumb"') == 6 + 1 + 5  # the table, the failure, 5 cards
+    links = re.findall(r'<a href="([^"]+)">path.png</a> \(beside this report\)', text)
+    assert len(links) == 5
+    assert all((tmp_path / link).resolve().is_file() for link in links)  # relative to the report
+
+
 def test_a_run_folder_without_pictures_is_drawn_from_its_trajectory(tmp_path):
     out = tmp_path / "out"
     assert _apf("run", str(ROOT / "scenarios" / "open-field.yaml"), "--no-plot", "--out", str(out)) == 0

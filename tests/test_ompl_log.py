@@ -100,6 +100,7 @@ def test_one_log_per_scenario_named_after_it(results, tmp_path):
         "apf.u-cup.log",
     ]
     assert log_paths(tmp_path / "one.log", ["u-cup"]) == [tmp_path / "one.log"]
+    assert log_paths(tmp_path, ["u-cup", "head-on"]) == [tmp_path / "u-cup.log", tmp_path / "head-on.log"]
     text = logs[3].read_text()
     assert text.startswith("apf version 0.1.0\nExperiment u-cup\n")
     assert "\n1 enum type\nstatus|reached|collision|stuck|timeout\n2 planners\nclassic\n" in text
