@@ -253,6 +253,27 @@ def test_report_reads_every_run_of_the_batch_with_its_metrics(batch_results):
     assert "max_time: expected <= 1.0, measured" in failed[0].failures[0]
 
 
+def test_the_per_planner_aggregate_agrees_with_the_batch_summary_aggregate(batch_results):
+    from apfcli.html_report import planner_summaries
+    from apfcli.reports import aggregate
+
+    rows = json.loads((batch_results / "batch" / "summary.json").read_text())["runs"]
+    expected = {a.planner: a for a in aggregate(rows)}
+    mine = planner_summaries(read_results([batch_results]).runs)
+    assert [s.planner for s in mine] == ["classic", "potential-flow"]
+    for summary in mine:
+        theirs = expected[summary.planner]
+        assert (summary.runs, summary.reached, summary.collisions) == (
+            theirs.runs,
+            theirs.successes,
+            theirs.collisions,
+        )
+        assert (summary.ratio_median, summary.ratio_iqr) == (theirs.ratio_median, theirs.ratio_iqr)
+        assert (summary.time_median, summary.time_iqr) == (theirs.time_median, theirs.time_iqr)
+    classic = mine[0]
+    assert classic.reached == 2 and classic.failed == 1  # stuck in the u-cup; too slow on single-cylinder
+
+
 def test_report_page_is_self_contained_and_puts_failures_first(batch_results, tmp_path):
     out = write_report([batch_results], tmp_path / "report.html", "apf report results")
     text = out.read_text()
