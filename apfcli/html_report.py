@@ -34,6 +34,7 @@ from apfcli import __version__
 STATUSES = ("reached", "collision", "stuck", "timeout")
 THUMBNAIL_WIDTH = 160
 CARD_PICTURE_WIDTH = 900
+FAILURE_PICTURE_WIDTH = 480
 # Beyond this many runs the page would grow by ~30 kB per run for pictures few readers open: only the
 # failed runs keep theirs inline; the others link to path.png beside the report.
 FULL_PICTURES_MAX_RUNS = 400
@@ -575,6 +576,7 @@ img.thumb,svg.thumb{width:120px;height:80px;object-fit:contain;display:block}
 .card .body{display:grid;grid-template-columns:minmax(0,640px) minmax(300px,1fr) minmax(260px,1fr);gap:18px;padding-bottom:10px;align-items:start}
 @media (max-width:1100px){.card .body{grid-template-columns:1fr}}
 .card img.full{width:100%;max-width:900px;height:auto;border:1px solid #eee}
+img.mid{width:480px;max-width:100%;height:auto;display:block;margin-top:6px;border:1px solid #eee}
 svg.series{display:block;margin-bottom:4px}
 .card table td,.card table th{font-size:13px;padding:1px 6px}
 .failure{border-left:4px solid #c62828;background:#fff7f7;padding:6px 10px;margin:8px 0}
@@ -668,26 +670,38 @@ def _expectation_cell(run: RunResult) -> str:
 class _Pictures:
     thumbnail: str  # HTML
     full: str  # HTML
+    failure: str = ""  # HTML: the picture beside a failure's unmet expectations
 
 
-def _pictures(run: RunResult, series: Series | None, inline_full: bool, report_folder: Path) -> _Pictures:
+def _pictures(
+    run: RunResult, series: Series | None, inline_full: bool, report_folder: Path, failure: bool
+) -> _Pictures:
+    """The run's picture as a table thumbnail, in its card (inline, or linked when ``inline_full`` is
+    false) and, for a failure (``failure``), a middle-sized one beside its unmet expectations."""
     picture = run.picture
     if picture is not None:
         try:
             thumbnail = f'<img class="thumb" loading="lazy" alt="path" src="{_image_data_uri(picture, THUMBNAIL_WIDTH)}">'
+            alt = f"path of {_e(run.scenario)} · {_e(run.planner)}"
             if inline_full:
-                full = f'<img class="full" loading="lazy" alt="path of {_e(run.scenario)} · {_e(run.planner)}" src="{_image_data_uri(picture, CARD_PICTURE_WIDTH)}">'
+                full = f'<img class="full" loading="lazy" alt="{alt}" src="{_image_data_uri(picture, CARD_PICTURE_WIDTH)}">'
             else:
                 link = Path(os.path.relpath(picture.resolve(), report_folder.resolve())).as_posix()
                 full = thumbnail + f'<p><a href="{_e(link)}">path.png</a> (beside this report)</p>'
-            return _Pictures(thumbnail, full)
+            middle = (
+                f'<img class="mid" loading="lazy" alt="{alt}" src="{_image_data_uri(picture, FAILURE_PICTURE_WIDTH)}">'
+                if failure
+                else ""
+            )
+            return _Pictures(thumbnail, full, middle)
         except OSError:
             pass  # an unreadable picture: draw the path from the trajectory instead
     if series is not None and len(series.t):
+        drawn = _path_svg(series, 420, 300)
         return _Pictures(
             _path_svg(series, 120, 90).replace('class="path"', 'class="thumb"', 1),
-            _path_svg(series, 420, 300)
-            + '<p class="muted">no path.png (rerun with --plots for the scene)</p>',
+            drawn + '<p class="muted">no path.png (rerun with --plots for the scene)</p>',
+            drawn if failure else "",
         )
     return _Pictures('<span class="muted">–</span>', '<p class="muted">no picture and no trajectory</p>')
 
@@ -849,7 +863,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
         series = None
         if run.trajectory is not None:
             series = read_trajectory(run.trajectory)
-        pictures = _pictures(run, series, inline_all or run.failed, report_folder)
+        pictures = _pictures(run, series, inline_all or run.failed, report_folder, run.failed)
         m = run.metrics
         status = str(m.get("status", ""))
         cells = "".join(
@@ -871,7 +885,7 @@ def render_report(results: Results, command: str, report_folder: Path) -> str:
                 f'<div class="failure"><b><a href="#run-{i}" data-card="run-{i}">{_e(run.scenario)} · '
                 f'{_e(run.planner)}</a></b> <span class="{_e(status)}">{_e(status)}</span><ul>'
                 + "".join(f"<li>{_e(text)}</li>" for text in run.failures or [])
-                + f"</ul>{pictures.thumbnail}</div>"
+                + f"</ul>{pictures.failure}</div>"
             )
     for bad in results.invalid:
         failure_blocks.insert(

@@ -301,7 +301,8 @@ def test_large_batches_keep_full_pictures_inline_for_failed_runs_only(batch_resu
     monkeypatch.setattr(html_report, "FULL_PICTURES_MAX_RUNS", 3)  # the 6 runs count as a large batch
     text = write_report([batch_results], tmp_path / "report.html", "apf report out").read_text()
     assert text.count('<img class="full"') == 1  # the failed run's
-    assert text.count('<img class="thumb"') == 6 + 1 + 5  # the table, the failure, 5 cards
+    assert text.count('<img class="thumb"') == 6 + 5  # the table, 5 cards
+    assert text.count('<img class="mid"') == 1  # beside the failure
     links = re.findall(r'<a href="([^"]+)">path.png</a> \(beside this report\)', text)
     assert len(links) == 5
     assert all((tmp_path / link).resolve().is_file() for link in links)  # relative to the report
@@ -396,7 +397,8 @@ def test_the_page_loads_without_errors_and_lists_every_run(browser, report_page,
         " return i.decode().then(() => [i.className, i.naturalWidth]); }))",
         await_promise=True,
     )
-    assert sorted(w for kind, w in sizes if kind == "thumb") == [160] * 7  # the table, and the failure
+    assert sorted(w for kind, w in sizes if kind == "thumb") == [160] * 6  # the table
+    assert [w for kind, w in sizes if kind == "mid"] == [480]  # beside the failure
     assert sorted(w for kind, w in sizes if kind == "full") == [900] * 6
 
 
