@@ -317,35 +317,53 @@ def read_results(paths: list[Path]) -> Results:
 
 def _attach_scenario_info(runs: list[RunResult]) -> None:
     """Description, goal and time limit from each scenario file, read once per file."""
-    cache: dict[str, ScenarioInfo] = {}
+    cache: dict[tuple[str, str, str], ScenarioInfo] = {}
     for run in runs:
-        key = f"{run.source}\0{run.metrics.get('scenario_hash')}"
+        root = run.folder.parent.parent if run.folder is not None else None
+        key = (run.source, str(run.metrics.get("scenario_hash")), str(root))
         if key not in cache:
-            cache[key] = scenario_info(run.source, run.metrics.get("scenario_hash"))
+            cache[key] = scenario_info(run.source, run.metrics.get("scenario_hash"), root)
         run.info = cache[key]
 
 
-def scenario_info(source: str, expected_hash: str | None) -> ScenarioInfo:
+def _candidates(source: str, results_root: Path | None) -> list[Path]:
+    """Where a scenario file recorded as ``source`` may be: as recorded (from here), and, for a relative
+    path, from the folders above the results (the command that made them ran in one of them)."""
+    path = Path(source)
+    if path.is_absolute() or results_root is None:
+        return [path]
+    bases = [results_root.resolve(), *list(results_root.resolve().parents)[:4]]
+    return list(dict.fromkeys([path, *(base / path for base in bases)]))
+
+
+def scenario_info(source: str, expected_hash: str | None, results_root: Path | None = None) -> ScenarioInfo:
+    """What the scenario file says, from the first candidate file whose content is the run's (by hash);
+    from another candidate with a note when none is."""
     from apfcli.batch import scenario_hash
     from apfcli.scenario import ScenarioError, load_scenario
 
     if not source:
         return ScenarioInfo(note="the scenario file is not recorded with this run")
-    path = Path(source)
-    if not path.is_file():
-        return ScenarioInfo(note=f"{source}: the scenario file is not here any more")
-    try:
-        scenario = load_scenario(path)
-    except ScenarioError:
-        return ScenarioInfo(note=f"{source}: the scenario file no longer validates")
-    info = ScenarioInfo(
-        description=scenario.description.strip(),
-        goal=(float(scenario.targets[-1].position[0]), float(scenario.targets[-1].position[1])),
-        max_time=float(scenario.sim.max_time),
-    )
-    if expected_hash and scenario_hash(scenario) != expected_hash:
-        info.note = f"{source} has changed since this run (or the run overrode fields with --set)"
-    return info
+    changed: ScenarioInfo | None = None
+    for path in _candidates(source, results_root):
+        if not path.is_file():
+            continue
+        try:
+            scenario = load_scenario(path)
+        except ScenarioError:
+            changed = changed or ScenarioInfo(note=f"{path}: the scenario file no longer validates")
+            continue
+        info = ScenarioInfo(
+            description=scenario.description.strip(),
+            goal=(float(scenario.targets[-1].position[0]), float(scenario.targets[-1].position[1])),
+            max_time=float(scenario.sim.max_time),
+        )
+        if not expected_hash or scenario_hash(scenario) == expected_hash:
+            return info
+        if changed is None or changed.goal is None:
+            info.note = f"{path} has changed since this run (or the run overrode fields with --set)"
+            changed = info
+    return changed or ScenarioInfo(note=f"{source}: the scenario file is not here any more")
 
 
 # ---------------------------------------------------------------------------------------------------------

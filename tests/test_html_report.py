@@ -336,6 +336,24 @@ def test_a_run_folder_overwritten_by_another_run_is_not_shown_as_this_run(batch_
     assert any("u-cup · classic" in note and "later run" in note for note in results.notes)
 
 
+def test_a_relative_scenario_path_is_found_from_the_folders_above_the_results(tmp_path, monkeypatch):
+    project = tmp_path / "project"
+    (project / "scenarios").mkdir(parents=True)
+    shutil.copy(ROOT / "scenarios" / "u-cup.yaml", project / "scenarios")
+    monkeypatch.chdir(project)
+    assert _apf("batch", "scenarios", "--out", "results/nightly", "-j", "1") == 0
+    monkeypatch.chdir(tmp_path)  # elsewhere: "scenarios/u-cup.yaml" is not here
+    run = read_results([project / "results" / "nightly"]).runs[0]
+    assert run.source == "scenarios/u-cup.yaml"
+    assert run.info.note == "" and run.info.goal == (20.0, 7.0) and run.info.max_time == 120.0
+    assert run.info.description.startswith("A U-shaped")
+    # A different file at that place is not taken for the run's scenario.
+    text = (project / "scenarios" / "u-cup.yaml").read_text().replace("[20, 7]", "[20, 8]")
+    (project / "scenarios" / "u-cup.yaml").write_text(text)
+    changed = read_results([project / "results" / "nightly"]).runs[0].info
+    assert "has changed since this run" in changed.note and changed.goal == (20.0, 8.0)
+
+
 def test_compare_results_bring_their_overlay_figure(tmp_path):
     out = tmp_path / "out"
     scenario = str(ROOT / "scenarios" / "u-cup.yaml")
