@@ -854,8 +854,11 @@ def _previous_path(csv_path: Path):
 
 
 # ---------------------------------------------------------------------------------------------------------
-# apf basin (apfcli/cli_basin.py)
+# Commands in their own modules: `apf basin` (apfcli/cli_basin.py); `apf report` and `apf export ompl`
+# (commands over finished results, apfcli/cli_results.py).
 
 from apfcli.cli_basin import register as _register_basin  # noqa: E402
+from apfcli.cli_results import register as _register_results_commands  # noqa: E402
 
 _register_basin(app)
+_register_results_commands(app)
