@@ -1,22 +1,29 @@
 """Cost of the `panels` model (ALGORITHMS §6.9): set-up and per-point velocity for about 100, 1000, 5000 panels.
 
-Run: ``python benchmarks/flow_panels.py`` (prints a table; nothing is asserted).
+Run: ``python benchmarks/flow_panels.py`` (prints a table; nothing is asserted).  ``--quick`` measures the
+flux mode only, once per size.
 
 Scene: the 20 x 12 m box with three discs, cut into panels of the length that gives the wanted count.
-"set-up" is the constructor (assembly, LU factorisation, the bodies' unit-circulation back-substitutions),
-"assembly" the influence matrix alone (the rest of the set-up is mostly the LU);
-"target" one ``set_target`` (one back-substitution); "1 point" a single-point ``conjugate_velocity`` call,
-as the simulator makes once per step; "batched" the per-point cost of one call on 10 000 points (field plots).
+"set-up" is the constructor's wall-clock time, split (``PanelModel.setup_seconds``) into "assembly" (the
+influence matrix), "LU" (its factorisation) and "rest" (geometry, vortex points, the bodies' unit-circulation
+back-substitutions), all from the same, fastest, construction; "cpu" is the process CPU time of that
+construction (all threads: numpy's and OpenBLAS's), a check on how much a loaded machine slowed the wall
+clock down.  "target" is one ``set_target`` (one back-substitution); "1 point" a single-point
+``conjugate_velocity`` call, as the simulator makes once per step; "batched" the per-point cost of one call
+on 10 000 points (field plots).  The load average is printed first: on a shared machine the wall-clock
+figures are only as good as it is quiet.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 
 import numpy as np
 
-from apfcli.flow.panels import Boundary, PanelModel
+from apfcli.flow.panels import ASSEMBLY_THREADS, Boundary, PanelModel, _cpu_count
 
 
 def scene(n_panels: int) -> tuple[list[Boundary], float]:
@@ -39,11 +46,29 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
-def measure(collocation: str, wanted: int, batch: np.ndarray) -> str:
+def fastest_setup(
+    boundaries: list[Boundary], h: float, collocation: str, repeat: int
+) -> tuple[PanelModel, float]:
+    """The fastest of ``repeat`` constructions and its CPU time."""
+    best: tuple[float, PanelModel, float] | None = None
+    for _ in range(repeat):
+        cpu = time.process_time()
+        start = time.perf_counter()
+        model = PanelModel(boundaries, h, collocation=collocation)
+        wall = time.perf_counter() - start
+        cpu = time.process_time() - cpu
+        if best is None or wall < best[0]:
+            best = (wall, model, cpu)
+        del model
+    assert best is not None
+    return best[1], best[2]
+
+
+def measure(collocation: str, wanted: int, batch: np.ndarray, quick: bool) -> str:
     boundaries, h = scene(wanted)
-    setup = best_of(lambda: PanelModel(boundaries, h, collocation=collocation), 2 if wanted >= 5000 else 5)
-    model = PanelModel(boundaries, h, collocation=collocation)
-    assembly = best_of(model.influence_matrix, 2 if wanted >= 5000 else 5)
+    model, cpu = fastest_setup(boundaries, h, collocation, 1 if quick else (2 if wanted >= 5000 else 5))
+    times = model.setup_seconds
+    setup = sum(times.values())
     target = best_of(lambda: model.set_target(18.0 + 6.0j, 1.0, 1.0 + 6.0j), 5)
     gammas = np.array([0.1, -0.2, 0.3])
     point = np.array([3.0 + 2.0j])
@@ -54,22 +79,27 @@ def measure(collocation: str, wanted: int, batch: np.ndarray) -> str:
         for _ in range(calls):
             model.conjugate_velocity(point, gammas)
 
-    one = best_of(steps, 3) / calls
-    many = best_of(lambda: model.conjugate_velocity(batch, gammas), 2 if wanted >= 5000 else 5) / batch.size
+    one = best_of(steps, 1 if quick else 3) / calls
+    many = best_of(lambda: model.conjugate_velocity(batch, gammas), 1 if quick else 2) / batch.size
+    ms = {key: f"{value * 1e3:8.1f}ms" for key, value in times.items()}
     return (
-        f"{collocation:9s} {model.n_panels:7d} {setup * 1e3:8.1f}ms {assembly * 1e3:8.1f}ms {target * 1e3:7.2f}ms "
-        f"{one * 1e6:8.1f}us {many * 1e6:10.2f}us"
+        f"{collocation:9s} {model.n_panels:7d} {setup * 1e3:8.1f}ms {ms['assembly']} {ms['lu']} {ms['rest']} "
+        f"{cpu * 1e3:8.1f}ms {target * 1e3:7.2f}ms {one * 1e6:8.1f}us {many * 1e6:10.2f}us"
     )
 
 
 def main() -> None:
+    quick = "--quick" in sys.argv[1:]
+    load = ", ".join(f"{value:.1f}" for value in os.getloadavg())
+    threads = min(ASSEMBLY_THREADS, _cpu_count())
+    print(f"load average {load} on {_cpu_count()} usable cores; assembly threads: {threads}")
     rng = np.random.default_rng(0)
     batch = rng.uniform(0.5, 19.5, 10_000) + 1j * rng.uniform(0.5, 11.5, 10_000)
-    header = ("mode", "panels", "set-up", "assembly", "target", "1 point", "batched")
-    print("{:9s} {:>7s} {:>10s} {:>10s} {:>9s} {:>10s} {:>12s}".format(*header))
-    for collocation in ("flux", "midpoint"):
+    header = ("mode", "panels", "set-up", "assembly", "LU", "rest", "cpu", "target", "1 point", "batched")
+    print("{:9s} {:>7s} {:>10s} {:>10s} {:>10s} {:>10s} {:>10s} {:>9s} {:>10s} {:>12s}".format(*header))
+    for collocation in ("flux",) if quick else ("flux", "midpoint"):
         for wanted in (100, 1000, 5000):
-            print(measure(collocation, wanted, batch), flush=True)
+            print(measure(collocation, wanted, batch, quick), flush=True)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ import pytest
 from shapely.geometry import LineString, Point, Polygon, box
 
 from apfcli.flow import elements as fe
+from apfcli.flow import panels
 from apfcli.flow.panels import (
     Boundary,
     PanelModel,
@@ -335,6 +336,133 @@ def test_regular_part_at_the_compensating_source_gives_the_departure_direction()
     near = 2 + 3j + 1e-6 * np.exp(1j * np.linspace(0, 2 * np.pi, 9)[:-1])
     around = model.conjugate_velocity(near) - 1.0 / (near - (2 + 3j))  # the source's own term, as rounded
     assert np.allclose(around, regular, rtol=1e-4)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# assembly: the blocked, threaded assembly against the direct formulas, row by row
+# ----------------------------------------------------------------------------------------------------------
+
+
+def reference_flux_row(model: PanelModel, i: int) -> np.ndarray:
+    """Row ``i`` of the flux system by the direct formulas (module docstring of `_flux_columns`): the flux
+    through panel ``i`` due to every unit panel, ``-Im(conj(t_j) ∫_i Log((z - z1_j)/(z - z2_j)) dz)``, with
+    the antiderivative's branch referenced to panel ``i``'s midpoint."""
+    x1, y1 = model.z1.real, model.z1.imag
+    mid = model.control_points[i]
+    nxt = model._next
+    ends = np.array([i, nxt[i]])  # panel i runs from vertex i to vertex next(i)
+    dx = x1[ends, None] - x1[None, :]
+    dy = y1[ends, None] - y1[None, :]
+    square = dx * dx + dy * dy
+    log_size = 0.5 * np.log(np.where(square == 0.0, 1.0, square)) - 1.0
+    angle = np.arctan2(dy, dx)
+    theta_mid = np.arctan2(mid.imag - y1, mid.real - x1)
+    delta = angle - theta_mid
+    branch = angle - 2.0 * np.pi * ((delta > np.pi).astype(np.float64) - (delta <= -np.pi))
+    a_re = dx * log_size - dy * branch  # u (ln u - 1), u = vertex of panel i minus every vertex
+    a_im = dy * log_size + dx * branch
+    across_re, across_im = a_re[1] - a_re[0], a_im[1] - a_im[0]
+    gap = theta_mid - theta_mid[nxt]
+    correction = (np.mod(gap + np.pi, 2.0 * np.pi) - np.pi) - gap
+    chord = model.z2[i] - model.z1[i]
+    integral_re = across_re - across_re[nxt] - correction * chord.imag
+    integral_im = across_im - across_im[nxt] + correction * chord.real
+    row = model.tangents.imag * integral_re - model.tangents.real * integral_im
+    row[i] = np.pi * model.lengths[i]
+    return row
+
+
+def reference_midpoint_row(model: PanelModel, i: int) -> np.ndarray:
+    """Row ``i`` of the midpoint system: ``Re(n_i c_j)`` at panel ``i``'s midpoint for every unit panel."""
+    nx, ny = model.normals[i].real, model.normals[i].imag
+    tx, ty = model.tangents.real, model.tangents.imag
+    ratio = (model.control_points[i] - model.z1) / (model.control_points[i] - model.z2)
+    row = (nx * tx + ny * ty) * np.log(np.abs(ratio)) - (ny * tx - nx * ty) * np.angle(ratio)
+    row[i] = np.pi
+    return row
+
+
+def reference_matrix(model: PanelModel) -> np.ndarray:
+    n = model.n_panels
+    matrix = np.zeros((model.n_unknowns, model.n_unknowns))
+    row = reference_flux_row if model.collocation == "flux" else reference_midpoint_row
+    for i in range(n):
+        matrix[i, :n] = row(model, i)
+    if model.has_outer:
+        matrix[:n, n] = model.is_outer * (model.lengths if model.collocation == "flux" else 1.0)
+        matrix[n, :n] = model.lengths
+    return matrix
+
+
+def small_rings() -> list[Boundary]:
+    """The box and 24 small bodies of 3 to 6 sides, both orientations: rings of a few panels, so that blocks
+    of columns contain ring ends (whose next vertex is the ring's first)."""
+    rng = np.random.default_rng(3)
+    boundaries = [Boundary(BOX_RING, outer=True)]
+    for k in range(24):
+        centre = complex(2.0 + 3.2 * (k % 6), 2.0 + 2.6 * (k // 6)) + complex(*rng.uniform(-0.4, 0.4, 2))
+        sides = 3 + k % 4
+        angles = rng.uniform(0, 2 * np.pi) + 2 * np.pi * np.arange(sides)[:: 1 if k % 2 else -1] / sides
+        corners = centre + 0.5 * np.exp(1j * angles)
+        boundaries.append(Boundary(np.column_stack([corners.real, corners.imag])))
+    return boundaries
+
+
+ASSEMBLY_SCENES = {
+    "square-hole": (SCENES["square-hole"][0], 0.1),
+    "cup": (SCENES["cup"][0], H),
+    "three-bodies": (SCENES["three-bodies"][0], H),
+    "small-rings": (small_rings, 0.25),
+    # no outer boundary (no slack), discs of a few panels
+    "holes-only": (lambda: [Boundary(disc_ring(c, 0.7, 9)) for c in (3 + 2j, 6 + 2.5j, 4 + 5j)], 0.3),
+    # two squares that touch at a corner: two distinct vertices at the same place
+    "touching": (
+        lambda: [Boundary(BOX_RING, outer=True), Boundary(SQUARE_HOLE), Boundary(SQUARE_HOLE + 4.0)],
+        0.5,
+    ),
+}
+
+
+@pytest.mark.parametrize("collocation", ["flux", "midpoint"])
+@pytest.mark.parametrize("name", sorted(ASSEMBLY_SCENES))
+def test_blocked_assembly_equals_the_direct_formulas_to_the_last_bit(
+    name: str, collocation: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every entry of the fast assembly is the direct formula's, bit for bit (signed zeros included), whatever
+    the block width and the number of threads: the outputs of the planner do not depend on them."""
+    make, h = ASSEMBLY_SCENES[name]
+    model = PanelModel(make(), h, collocation=collocation)
+    if name == "touching":
+        assert len(np.unique(model.z1)) < model.n_panels  # the case is exercised
+    reference = reference_matrix(model)
+    # sanity of the reference itself (divergence theorem): a unit panel's flux through all panels into the
+    # fluid is zero in the closed box, and in unbounded fluid its whole output 2 pi l_j (which leaves to infinity)
+    if collocation == "flux":
+        sums = reference[: model.n_panels, : model.n_panels].sum(axis=0)
+        expected = 0.0 if model.has_outer else 2.0 * np.pi * model.lengths
+        assert np.max(np.abs(sums - expected)) < 1e-10
+    monkeypatch.setattr(panels, "THREADED_ASSEMBLY_PANELS", 1)
+    # the default, one column per block, and small blocks shared by four threads
+    for chunk, threads in ((panels.ASSEMBLY_CHUNK_ELEMENTS, 1), (1, 1), (8 * model.n_panels, 4)):
+        monkeypatch.setattr(panels, "ASSEMBLY_CHUNK_ELEMENTS", chunk)
+        monkeypatch.setattr(panels, "ASSEMBLY_THREADS", threads)
+        monkeypatch.setattr(panels, "_cpu_count", lambda: 4)
+        matrix = model.influence_matrix()
+        assert matrix.flags.f_contiguous
+        assert np.array_equal(matrix, reference), np.max(np.abs(matrix - reference))
+        assert np.array_equal(np.signbit(matrix), np.signbit(reference))
+
+
+def test_the_matrix_is_factored_in_place_and_the_setup_time_is_split() -> None:
+    from scipy.linalg import lu_factor
+
+    model = PanelModel(boundaries_from_polygon(discs_space()), H)
+    assert set(model.setup_seconds) == {"assembly", "lu", "rest"}
+    assert all(seconds >= 0.0 for seconds in model.setup_seconds.values())
+    matrix = model.influence_matrix()
+    lu, pivots = lu_factor(matrix, overwrite_a=True, check_finite=False)
+    assert np.shares_memory(lu, matrix)  # Fortran order: LAPACK worked on the matrix itself, no copy
+    assert np.array_equal(lu, model._factor[0]) and np.array_equal(pivots, model._factor[1])
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -44,6 +44,8 @@ numpy only at import; scipy and shapely are imported inside the functions that u
 from __future__ import annotations
 
 import math
+import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -75,6 +77,28 @@ CHUNK_ELEMENTS = 1 << 18
 #: Same for the influence-matrix assembly, whose work arrays are more numerous: smaller chunks stay in cache.
 ASSEMBLY_CHUNK_ELEMENTS = 1 << 15
 
+#: Threads that assemble the influence matrix's column blocks (at most the usable cores), from this many panels.
+ASSEMBLY_THREADS = 4
+THREADED_ASSEMBLY_PANELS = 1000
+
+
+class _Workspace:
+    """Work arrays of one assembly thread, reused from block to block: ``array(name, rows)`` is the first
+    ``rows`` rows (contiguous) of a ``(max_rows, columns)`` array allocated on first use."""
+
+    def __init__(
+        self, max_rows: int, columns: int, geometry: tuple[FloatArray, ...], coincident_vertices: bool
+    ) -> None:
+        self.max_rows, self.columns = max_rows, columns
+        self.geometry = geometry
+        self.coincident_vertices = coincident_vertices
+        self._arrays: dict[str, NDArray[Any]] = {}
+
+    def array(self, name: str, rows: int, dtype: type = np.float64) -> NDArray[Any]:
+        if name not in self._arrays:
+            self._arrays[name] = np.empty((self.max_rows, self.columns), dtype=dtype)
+        return self._arrays[name][:rows]
+
 
 @dataclass(frozen=True)
 class Boundary:
@@ -89,6 +113,13 @@ class Boundary:
     coords: FloatArray
     outer: bool = False
     vortex_point: complex | None = None
+
+
+def _cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
 
 
 def _wrap(angle: FloatArray) -> FloatArray:
@@ -205,7 +236,9 @@ class PanelModel:
 
     Attributes for callers: ``z1``, ``z2`` (panel ends), ``control_points``, ``normals`` (into the fluid),
     ``lengths``, ``is_outer``, ``vortex_points`` and ``body_rings`` (one per hole, in the order of the
-    circulations), ``outer_ring``.
+    circulations), ``outer_ring``; ``setup_seconds``: the constructor's wall-clock time split into
+    ``assembly`` (the influence matrix), ``lu`` (its factorisation) and ``rest`` (geometry, the bodies' vortex
+    points, the unit-circulation solves).
 
     After construction, call :meth:`set_target` (one back-substitution), then :meth:`conjugate_velocity`.
     """
@@ -213,8 +246,10 @@ class PanelModel:
     def __init__(
         self, boundaries: Sequence[Boundary], panel_length: float, collocation: str = "flux"
     ) -> None:
+        started = time.perf_counter()
         if collocation not in ("flux", "midpoint"):
             raise ValueError("collocation must be 'flux' or 'midpoint'")
+        self.setup_seconds: dict[str, float] = {}
         self.collocation = collocation
         outer = [b for b in boundaries if b.outer]
         if len(outer) > 1:
@@ -249,7 +284,7 @@ class PanelModel:
         start = np.concatenate(rings)
         end = np.concatenate([np.roll(v, -1, axis=0) for v in rings])
         self.boundary_index = np.concatenate(owner).astype(np.int64)
-        self.is_outer = np.array([boundaries[i].outer for i in self.boundary_index], dtype=bool)
+        self.is_outer = np.array([b.outer for b in boundaries], dtype=bool)[self.boundary_index]
         self.z1: ComplexArray = start[:, 0] + 1j * start[:, 1]
         self.z2: ComplexArray = end[:, 0] + 1j * end[:, 1]
         delta = self.z2 - self.z1
@@ -262,10 +297,14 @@ class PanelModel:
         sizes = np.array([len(v) for v in rings])
         offsets = np.repeat(np.cumsum(sizes) - sizes, sizes)
         self._next = offsets + (np.arange(len(start)) - offsets + 1) % np.repeat(sizes, sizes)
+        self._ring_ends = np.cumsum(sizes) - 1  # the panels whose next vertex is not the next index
 
         self._factor = self._factorize()
         # unit-circulation solutions: target-independent, so solved once here (one back-substitution each)
         self._circulation_solutions = self._solve(self._vortex_rhs())  # (P + slack, B)
+        self.setup_seconds["rest"] = (
+            time.perf_counter() - started - self.setup_seconds["assembly"] - self.setup_seconds["lu"]
+        )
         self._target_solution: FloatArray | None = None
         self._target_rhs: FloatArray | None = None
         self.target: complex | None = None
@@ -299,7 +338,7 @@ class PanelModel:
         Row ``i < P`` is panel ``i``'s boundary condition, column ``j < P`` a unit-strength panel ``j``:
 
         * ``collocation="flux"`` (default): the flux through panel ``i`` (integral of the normal velocity over
-          the panel, exact, :meth:`_flux_block`); the diagonal is the fluid-side limit ``pi l_i`` (half the
+          the panel, exact, :meth:`_flux_columns`); the diagonal is the fluid-side limit ``pi l_i`` (half the
           ``2 pi sigma`` jump of a source sheet).  The columns then sum to zero exactly (divergence theorem),
           so the compatibility of the closed-box problem holds exactly and the slack is round-off.
         * ``collocation="midpoint"``: the normal velocity at the control point (the panel's midpoint);
@@ -307,33 +346,73 @@ class PanelModel:
           (measured: ~1e-5 of the flow speed around discs and squares, ~1e-2 with a cup-shaped cavity).
 
         The slack column is the outer rows' response to a uniform normal velocity (``l_i``, resp. 1) and the
-        last row is ``Σ sigma_p l_p = 0``.  Rows are built in chunks so the work arrays stay
-        ``O(ASSEMBLY_CHUNK_ELEMENTS)``.
+        last row is ``Σ sigma_p l_p = 0``.
+
+        The matrix is Fortran-ordered, the layout LAPACK factors in place (``lu_factor`` would copy a
+        C-ordered one whole).  It is built by blocks of columns, whose transposes are rows of that layout, in
+        work arrays of ``O(ASSEMBLY_CHUNK_ELEMENTS)`` that are reused from block to block (fresh arrays cost
+        more than the arithmetic on them).  The blocks are independent and numpy releases the GIL in its
+        loops, so they are shared among up to ``ASSEMBLY_THREADS`` threads.  Every entry is computed by the
+        same floating-point operations whatever the block or the thread.
         """
         n, size = self.n_panels, self.n_unknowns
-        matrix = np.zeros((size, size))
-        rows = max(1, ASSEMBLY_CHUNK_ELEMENTS // max(n, 1))
-        for lo in range(0, n, rows):
-            hi = min(n, lo + rows)
-            block = self._flux_block(lo, hi) if self.collocation == "flux" else self._midpoint_block(lo, hi)
-            matrix[lo:hi, :n] = block
+        # np.empty, not np.zeros: numpy asks the kernel for huge pages only for the former (measured: the first
+        # touch of a fresh 200 MB matrix costs 0.07 s instead of 0.25-0.4 s); every entry is written below
+        matrix = np.empty((size, size), order="F")
+        by_column = matrix.T  # C-ordered view: row j is column j of the matrix
+        width = max(1, ASSEMBLY_CHUNK_ELEMENTS // max(n, 1))
+        blocks = [(lo, min(n, lo + width)) for lo in range(0, n, width)]
+        columns = self._flux_columns if self.collocation == "flux" else self._midpoint_columns
+
+        chord = self.z2 - self.z1
+        # contiguous copies (the real and imaginary parts of complex arrays are strided views)
+        geometry = tuple(
+            np.ascontiguousarray(a)
+            for a in (self.z1.real, self.z1.imag, self.control_points.real, self.control_points.imag)
+        ) + (np.ascontiguousarray(chord.real), np.ascontiguousarray(chord.imag))
+
+        # distinct vertices at the same place (rings that touch), or so close that their squared distance
+        # underflows: their logs need the guard that A(0) = 0 needs at a vertex against itself
+        tiny = [(np.abs(c) < 1e-140) & (c != 0.0) for c in (self.z1.real, self.z1.imag)]
+        coincident = len(np.unique(self.z1)) < n or bool(np.any(tiny[0] | tiny[1]))
+
+        def fill(group: Sequence[tuple[int, int]]) -> None:
+            work = _Workspace(2 * width, n, geometry, coincident)
+            for lo, hi in group:
+                columns(lo, hi, by_column[lo:hi, :n], work)
+
+        threads = min(ASSEMBLY_THREADS, _cpu_count(), len(blocks)) if n >= THREADED_ASSEMBLY_PANELS else 1
+        if threads > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            share = -(-len(blocks) // threads)  # contiguous runs of blocks, one per thread
+            with ThreadPoolExecutor(max_workers=threads) as pool:
+                list(pool.map(fill, [blocks[k : k + share] for k in range(0, len(blocks), share)]))
+        else:
+            fill(blocks)
+        diagonal = np.arange(n)
+        matrix[diagonal, diagonal] = np.pi * self.lengths if self.collocation == "flux" else np.pi
         if self.has_outer:
             matrix[:n, n] = self.is_outer * (self.lengths if self.collocation == "flux" else 1.0)
             matrix[n, :n] = self.lengths
+            matrix[n, n] = 0.0
         return matrix
 
-    def _midpoint_block(self, lo: int, hi: int) -> FloatArray:
-        """Normal velocity at control points ``lo:hi`` due to every unit panel: ``Re(n_i c_j)``."""
-        nx, ny = self.normals.real[lo:hi, None], self.normals.imag[lo:hi, None]
-        tx, ty = self.tangents.real[None, :], self.tangents.imag[None, :]
-        log_ratio, angle = self._panel_terms(self.control_points[lo:hi])
+    def _midpoint_columns(self, lo: int, hi: int, out: FloatArray, work: _Workspace) -> None:
+        """Normal velocity at every control point due to unit panels ``lo:hi``, ``Re(n_i c_j)``, into ``out``
+        transposed (``(hi - lo, P)``: row ``j - lo`` is column ``j``); the caller sets the diagonal."""
+        nx, ny = self.normals.real[None, :], self.normals.imag[None, :]
+        tx, ty = self.tangents.real[lo:hi, None], self.tangents.imag[lo:hi, None]
+        points = self.control_points[None, :]
+        ratio = (points - self.z1[lo:hi, None]) / (points - self.z2[lo:hi, None])
+        log_ratio, angle = np.log(np.abs(ratio)), np.angle(ratio)
         # Re(n_i conj(t_j) (ln|d1/d2| + i angle)), conj(t_j) being the panel's e^{-i theta}
-        block = (nx * tx + ny * ty) * log_ratio - (ny * tx - nx * ty) * angle
-        block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi
-        return block
+        np.multiply(nx * tx + ny * ty, log_ratio, out=out)
+        out -= (ny * tx - nx * ty) * angle
 
-    def _flux_block(self, lo: int, hi: int) -> FloatArray:
-        """Exact flux through panels ``lo:hi`` (towards the fluid) due to every unit panel.
+    def _flux_columns(self, lo: int, hi: int, out: FloatArray, work: _Workspace) -> None:
+        """Exact flux through every panel (towards the fluid) due to unit panels ``lo:hi``, into ``out``
+        transposed (``(hi - lo, P)``: row ``j - lo`` is column ``j``); the caller sets the diagonal.
 
         The flux through panel ``i`` towards its left normal is ``-Im ∫_i c_j dz``, with
         ``c_j = e^{-i theta_j} Log((z - z1_j)/(z - z2_j))`` continuous along panel ``i`` (its cut is panel
@@ -341,48 +420,124 @@ class PanelModel:
         continuous along panel ``i``: referenced to the principal branch at ``i``'s midpoint, since a segment
         subtends less than pi from any point off it.  The difference of the two branches from the principal
         ``Log`` of the ratio is a constant ``2 pi i k`` along the panel, read off at the midpoint.  ``A(0) = 0``
-        covers panels that share a vertex.  All vertices ``a`` are done at once (vertex ``k`` starts panel
-        ``k``) and panel ``j`` takes vertices ``j`` and ``next(j)``.
+        covers panels that share a vertex.  Vertex ``k`` starts panel ``k``; panel ``j`` takes vertices ``j``
+        and ``next(j)``, panel ``i`` is integrated from vertex ``i`` to vertex ``next(i)``.
+
+        Cost: ``A`` is evaluated once per pair of vertices with the principal angle, and the difference across
+        panel ``i`` is a shift along the receiving vertices (the next vertex is the next one but at the ends
+        of the rings).  The few pairs where a branch differs from the principal angle (panel ``i`` crosses
+        the cut, the horizontal ray left of the vertex) or where the ends of panel ``j`` straddle the cut
+        seen from ``i``'s midpoint are found by a superset test and recomputed as the direct formula does,
+        so that every entry equals the direct formula's to the last bit (tested).
         """
-        rows = np.arange(lo, hi)
-        n_rows = hi - lo
-        # vertex-to-vertex logs and angles are shared: panel i's end vertex is panel next(i)'s start vertex
-        needed, where = np.unique(np.concatenate([rows, self._next[rows]]), return_inverse=True)
-        dx = self.z1.real[needed, None] - self.z1.real[None, :]
-        dy = self.z1.imag[needed, None] - self.z1.imag[None, :]
-        square = dx * dx + dy * dy
+        width = hi - lo
+        # source vertices: the block's start vertices lo..hi-1, then the end vertices outside the block
+        # (usually just hi); `second` is the row of each panel's end vertex
+        ends = self._next[lo:hi]
+        outside = (ends < lo) | (ends >= hi)
+        extra = np.unique(ends[outside])
+        vertices = np.concatenate([np.arange(lo, hi), extra])
+        second = ends - lo
+        second[outside] = width + np.searchsorted(extra, ends[outside])
+        count = len(vertices)
+        x1, y1, x_mid, y_mid, chord_re, chord_im = work.geometry
+
+        def array(name: str, rows: int = count, dtype: type = np.float64) -> NDArray[Any]:
+            return work.array(name, rows, dtype)
+
+        def ahead(values: FloatArray) -> FloatArray:
+            """Rows of the panels' end vertices: a view when they follow the start vertices (no ring ends)."""
+            if second[0] == 1 and second[-1] == width and (width < 2 or np.all(np.diff(second) == 1)):
+                return values[1 : width + 1]
+            return values[second]
+
+        # (source vertex, receiving vertex or panel) arrays; a buffer is reused once its content is used up
+        dx = np.subtract(x1[None, :], x1[vertices, None], out=array("dx"))
+        dy = np.subtract(y1[None, :], y1[vertices, None], out=array("dy"))
+        scratch = array("scratch")
+        square = np.multiply(dx, dx, out=array("log_size"))
+        square += np.multiply(dy, dy, out=scratch)
         # u ln u -> 0 at a shared vertex: a finite log there makes A(0) = 0 without a mask
-        log_size = 0.5 * np.log(np.where(square == 0.0, 1.0, square)) - 1.0
-        angle = np.arctan2(dy, dx)
-        mid_x = self.control_points.real[lo:hi, None] - self.z1.real[None, :]
-        mid_y = self.control_points.imag[lo:hi, None] - self.z1.imag[None, :]
-        theta_mid = np.arctan2(mid_y, mid_x)
+        square[np.arange(count), vertices] = 1.0  # a vertex against itself
+        if work.coincident_vertices:  # rings that touch: other zero distances (rare)
+            square[square == 0.0] = 1.0
+        log_size = np.log(square, out=square)
+        log_size *= 0.5
+        log_size -= 1.0
+        angle = np.arctan2(dy, dx, out=array("angle"))
+        mid_dx = np.subtract(x_mid[None, :], x1[vertices, None], out=array("across_re"))
+        mid_dy = np.subtract(y_mid[None, :], y1[vertices, None], out=array("across_im"))
+        theta_mid = np.arctan2(mid_dy, mid_dx, out=array("theta_mid"))
 
-        def antiderivative(index: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
-            """Real and imaginary parts of ``u (ln u - 1)`` for ``u`` = vertex ``index`` minus every vertex."""
-            branch = _near(angle[index], theta_mid)
-            x, y, log = dx[index], dy[index], log_size[index]
-            return x * log - y * branch, y * log + x * branch
+        # A(u) with the principal angle, u = receiving vertex minus source vertex
+        a_re = np.multiply(dx, log_size, out=array("a_re"))
+        a_re -= np.multiply(dy, angle, out=scratch)
+        a_im = np.multiply(dy, log_size, out=array("a_im"))
+        a_im += np.multiply(dx, angle, out=scratch)
+        # across panel i: A(vertex next(i)) - A(vertex i), with the branches of i's midpoint
+        across_re = self._along_next(np.subtract, a_re, a_re, mid_dx)
+        across_im = self._along_next(np.subtract, a_im, a_im, mid_dy)
+        # where a branch differs from the principal angle: |angle - theta_mid| >= pi, a superset of `_near`'s
+        # shifts (> pi, <= -pi); those entries are recomputed exactly
+        shifted = array("shifted", dtype=np.bool_)
+        np.abs(np.subtract(angle, theta_mid, out=scratch), out=scratch)
+        np.greater_equal(scratch, np.pi, out=shifted)
+        np.abs(self._along_next(np.subtract, angle, theta_mid, scratch), out=scratch)
+        shifted |= np.greater_equal(scratch, np.pi, out=array("shifted_end", dtype=np.bool_))
+        rows, panels = np.divmod(np.flatnonzero(shifted), self.n_panels)  # (np.nonzero is slower in 2-D)
+        if rows.size:
+            reference = theta_mid[rows, panels]
 
-        end_re, end_im = antiderivative(where[n_rows:])
-        start_re, start_im = antiderivative(where[:n_rows])
-        across_re = end_re - start_re  # (rows, vertices)
-        across_im = end_im - start_im
-        nxt = self._next
-        gap = theta_mid - theta_mid[:, nxt]
-        correction = _wrap(gap) - gap  # 0 or ±2 pi
-        chord = self.z2[lo:hi, None] - self.z1[lo:hi, None]
-        integral_re = across_re - across_re[:, nxt] - correction * chord.imag
-        integral_im = across_im - across_im[:, nxt] + correction * chord.real
+            def exact(index: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
+                branch = _near(angle[rows, index], reference)
+                x, y, log = dx[rows, index], dy[rows, index], log_size[rows, index]
+                return x * log - y * branch, y * log + x * branch
+
+            end_re, end_im = exact(self._next[panels])
+            start_re, start_im = exact(panels)
+            across_re[rows, panels] = end_re - start_re
+            across_im[rows, panels] = end_im - start_im
+
+        # (source panel, receiving panel) arrays
+        scratch = a_re[:width]
+        gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=a_im[:width])
+        # _wrap(gap) - gap: 0 (to round-off) or ±2 pi.  For gap + pi in [0, 2 pi), which |gap| < 3 ensures,
+        # np.mod returns gap + pi itself; the others are recomputed with _wrap
+        correction = np.add(gap, np.pi, out=dx[:width])
+        correction -= np.pi
+        correction -= gap
+        np.abs(gap, out=scratch)
+        wrapped = np.greater_equal(scratch, 3.0, out=shifted[:width])
+        wrapped_rows, wrapped_panels = np.divmod(np.flatnonzero(wrapped), self.n_panels)
+        if wrapped_rows.size:
+            wrapped = gap[wrapped_rows, wrapped_panels]
+            correction[wrapped_rows, wrapped_panels] = _wrap(wrapped) - wrapped
+        integral_re = np.subtract(across_re[:width], ahead(across_re), out=dy[:width])
+        integral_re -= np.multiply(correction, chord_im, out=scratch)
+        integral_im = np.subtract(across_im[:width], ahead(across_im), out=angle[:width])
+        integral_im += np.multiply(correction, chord_re, out=scratch)
         # -Im(conj(t_j) * integral)
-        block = self.tangents.imag[None, :] * integral_re - self.tangents.real[None, :] * integral_im
-        block[np.arange(hi - lo), np.arange(lo, hi)] = np.pi * self.lengths[lo:hi]
-        return block
+        np.multiply(self.tangents.imag[lo:hi, None], integral_re, out=out)
+        out -= np.multiply(self.tangents.real[lo:hi, None], integral_im, out=scratch)
+
+    def _along_next(self, op: np.ufunc, ahead: FloatArray, here: FloatArray, out: FloatArray) -> FloatArray:
+        """``op(ahead[:, next(i)], here[:, i])`` for every column ``i`` into ``out``: a shifted slice, the ends
+        of the rings (whose next vertex is their ring's first) fixed after."""
+        op(ahead[:, 1:], here[:, :-1], out=out[:, :-1])
+        ends = self._ring_ends
+        out[:, ends] = op(ahead[:, self._next[ends]], here[:, ends])
+        return out
 
     def _factorize(self) -> Any:
         from scipy.linalg import lu_factor
 
-        return lu_factor(self.influence_matrix(), overwrite_a=True, check_finite=False)
+        started = time.perf_counter()
+        matrix = self.influence_matrix()  # Fortran-ordered: factored in place, no copy
+        assembled = time.perf_counter()
+        factor = lu_factor(matrix, overwrite_a=True, check_finite=False)
+        self.setup_seconds["assembly"] = assembled - started
+        self.setup_seconds["lu"] = time.perf_counter() - assembled
+        return factor
 
     def _solve(self, rhs: FloatArray) -> FloatArray:
         from scipy.linalg import lu_solve
