@@ -93,6 +93,7 @@ def main() -> None:
     load = ", ".join(f"{value:.1f}" for value in os.getloadavg())
     threads = min(ASSEMBLY_THREADS, _cpu_count())
     print(f"load average {load} on {_cpu_count()} usable cores; assembly threads: {threads}")
+    PanelModel(*scene(100))  # imports scipy and shapely, whose first-time cost is not the set-up's
     rng = np.random.default_rng(0)
     batch = rng.uniform(0.5, 19.5, 10_000) + 1j * rng.uniform(0.5, 11.5, 10_000)
     header = ("mode", "panels", "set-up", "assembly", "LU", "rest", "cpu", "target", "1 point", "batched")

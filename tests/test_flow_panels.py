@@ -453,6 +453,20 @@ def test_blocked_assembly_equals_the_direct_formulas_to_the_last_bit(
         assert np.array_equal(np.signbit(matrix), np.signbit(reference))
 
 
+def test_angle_of_contiguous_parts_is_numpys_angle_bit_for_bit() -> None:
+    """The velocity kernel's `_angle` (arctan2 of contiguous copies, faster) returns ``np.angle``'s numbers."""
+    rng = np.random.default_rng(8)
+    values = (rng.standard_normal(200_000) + 1j * rng.standard_normal(200_000)) * np.exp(
+        rng.uniform(-30, 30, 200_000)
+    )
+    special = [0.0, -0.0, 1.0, -1.0, np.inf, -np.inf, np.nan]
+    values = np.concatenate([values, [complex(a, b) for a in special for b in special]])
+    expected = np.angle(values)
+    got = panels._angle(values)
+    assert np.array_equal(got, expected, equal_nan=True)
+    assert np.array_equal(np.signbit(got), np.signbit(expected))
+
+
 def test_the_matrix_is_factored_in_place_and_the_setup_time_is_split() -> None:
     from scipy.linalg import lu_factor
 

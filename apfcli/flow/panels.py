@@ -83,11 +83,16 @@ THREADED_ASSEMBLY_PANELS = 1000
 
 
 class _Workspace:
-    """Work arrays of one assembly thread, reused from block to block: ``array(name, rows)`` is the first
-    ``rows`` rows (contiguous) of a ``(max_rows, columns)`` array allocated on first use."""
+    """Work arrays reused from block to block of an assembly thread, or from call to call of the velocity
+    kernel: ``array(name, rows)`` is the first ``rows`` rows (contiguous) of a ``(max_rows, columns)`` array
+    allocated on first use.  ``geometry`` and ``coincident_vertices`` are the assembly's shared inputs."""
 
     def __init__(
-        self, max_rows: int, columns: int, geometry: tuple[FloatArray, ...], coincident_vertices: bool
+        self,
+        max_rows: int,
+        columns: int,
+        geometry: tuple[FloatArray, ...] = (),
+        coincident_vertices: bool = False,
     ) -> None:
         self.max_rows, self.columns = max_rows, columns
         self.geometry = geometry
@@ -120,6 +125,12 @@ def _cpu_count() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not on Linux
         return os.cpu_count() or 1
+
+
+def _angle(values: ComplexArray) -> FloatArray:
+    """``np.angle(values)``, the same numbers: arctan2 of contiguous copies of the parts runs numpy's vector
+    loop several times faster than on the strided parts that ``np.angle`` passes (measured 5-10x)."""
+    return np.arctan2(np.ascontiguousarray(values.imag), np.ascontiguousarray(values.real))
 
 
 def _wrap(angle: FloatArray) -> FloatArray:
@@ -311,6 +322,7 @@ class PanelModel:
         self.sink_strength = 0.0
         self.source_point: complex | None = None
         self._coefficient_cache: tuple[Any, FloatArray, ComplexArray, ComplexArray] | None = None
+        self._kernel_workspace: _Workspace | None = None
 
     # --------------------------------------------------------------------------------------------------------
     # sizes
@@ -405,7 +417,7 @@ class PanelModel:
         tx, ty = self.tangents.real[lo:hi, None], self.tangents.imag[lo:hi, None]
         points = self.control_points[None, :]
         ratio = (points - self.z1[lo:hi, None]) / (points - self.z2[lo:hi, None])
-        log_ratio, angle = np.log(np.abs(ratio)), np.angle(ratio)
+        log_ratio, angle = np.log(np.abs(ratio)), _angle(ratio)
         # Re(n_i conj(t_j) (ln|d1/d2| + i angle)), conj(t_j) being the panel's e^{-i theta}
         np.multiply(nx * tx + ny * ty, log_ratio, out=out)
         out -= (ny * tx - nx * ty) * angle
@@ -477,13 +489,14 @@ class PanelModel:
         # across panel i: A(vertex next(i)) - A(vertex i), with the branches of i's midpoint
         across_re = self._along_next(np.subtract, a_re, a_re, mid_dx)
         across_im = self._along_next(np.subtract, a_im, a_im, mid_dy)
-        # where a branch differs from the principal angle: |angle - theta_mid| >= pi, a superset of `_near`'s
-        # shifts (> pi, <= -pi); those entries are recomputed exactly
+        # Where a branch differs from the principal angle (`_near` shifts it: |angle - theta_mid| > pi, or
+        # = pi after rounding), recompute exactly.  Seen from the source vertex, panel i subtends less than
+        # pi, so a shift at either end means that its two ends' principal angles differ by more than pi (the
+        # cut runs between them), or by about pi if the vertex is on the panel's line (where rounding can
+        # shift): |angle(end) - angle(start)| >= pi - 1e-6 is a superset of both ends' shifts, in one test.
         shifted = array("shifted", dtype=np.bool_)
-        np.abs(np.subtract(angle, theta_mid, out=scratch), out=scratch)
-        np.greater_equal(scratch, np.pi, out=shifted)
-        np.abs(self._along_next(np.subtract, angle, theta_mid, scratch), out=scratch)
-        shifted |= np.greater_equal(scratch, np.pi, out=array("shifted_end", dtype=np.bool_))
+        np.abs(self._along_next(np.subtract, angle, angle, scratch), out=scratch)
+        np.greater_equal(scratch, np.pi - 1e-6, out=shifted)
         rows, panels = np.divmod(np.flatnonzero(shifted), self.n_panels)  # (np.nonzero is slower in 2-D)
         if rows.size:
             reference = theta_mid[rows, panels]
@@ -569,17 +582,38 @@ class PanelModel:
     def _vortex_rhs(self) -> FloatArray:
         return self._element_rhs(self.vortex_points, np.ones(self.n_bodies), vortex=True)
 
-    def _panel_terms(self, z: ComplexArray) -> tuple[FloatArray, FloatArray]:
+    def _kernel_work(self, rows: int) -> _Workspace:
+        """The velocity kernel's work arrays for chunks of up to ``rows`` points, kept between calls (fresh
+        arrays for every call cost about a third of the kernel's time at 36 points and 5000 panels)."""
+        if self._kernel_workspace is None or self._kernel_workspace.max_rows < rows:
+            self._kernel_workspace = _Workspace(rows, self.n_panels)
+        return self._kernel_workspace
+
+    def _panel_terms(self, z: ComplexArray, work: _Workspace | None = None) -> tuple[FloatArray, FloatArray]:
         """``ln|(z - z1)/(z - z2)|`` and ``arg((z - z1)/(z - z2))`` for points ``z`` (n,) against all panels.
 
         A unit constant-source panel from ``z1`` to ``z2`` has ``c(z) = e^{-i theta} ln((z - z1)/(z - z2))``,
         the integral of ``ds/(z - ζ(s))``.  The principal log of the ratio has its cut exactly on the panel.
         ``log|r|`` and ``angle(r)`` of the ratio are measured faster than a complex ``log`` and than a
-        real-arithmetic version (fewer numpy calls, which matter at one point per call).
+        real-arithmetic version (fewer numpy calls, which matter at one point per call).  With ``work`` the
+        results are views into its arrays, overwritten by the next call.
         """
         column = z[:, None]
-        ratio = (column - self.z1) / (column - self.z2)
-        return np.log(np.abs(ratio)), np.angle(ratio)
+        if work is None:
+            ratio = (column - self.z1) / (column - self.z2)
+            return np.log(np.abs(ratio)), _angle(ratio)
+        rows = z.shape[0]
+
+        def array(name: str, dtype: type) -> NDArray[Any]:
+            return work.array(name, rows, dtype)
+
+        ratio = np.subtract(column, self.z1, out=array("ratio", np.complex128))
+        ratio /= np.subtract(column, self.z2, out=array("denominator", np.complex128))
+        log_ratio = np.log(np.abs(ratio, out=array("size", np.float64)), out=array("log_ratio", np.float64))
+        real, imag = array("real", np.float64), array("imag", np.float64)
+        np.copyto(real, ratio.real)
+        np.copyto(imag, ratio.imag)
+        return log_ratio, np.arctan2(imag, real, out=array("angle", np.float64))  # = np.angle(ratio)
 
     # --------------------------------------------------------------------------------------------------------
     # targets and circulation
@@ -667,7 +701,9 @@ class PanelModel:
         ``gammas`` are the bodies' circulations (``> 0`` clockwise; order of the hole boundaries).
         ``include_source=False`` drops the compensating source's own term: at the leg's start, where the
         source sits, that is the regular part of the field, i.e. the direction the robot departs in.  Points
-        are processed in chunks of ``CHUNK_ELEMENTS / P`` so memory stays bounded.  Points must lie in the
+        are processed in chunks of ``CHUNK_ELEMENTS / P`` so memory stays bounded; their work arrays are
+        kept for the next call (the shooting and the simulator call with the same few points again and
+        again), so a model must not be evaluated from several threads at once.  Points must lie in the
         fluid (on a panel the value is one side's limit; inside a body it is meaningless).
         """
         z = np.asarray(z, dtype=np.complex128)
@@ -678,7 +714,7 @@ class PanelModel:
         with np.errstate(divide="ignore", invalid="ignore"):
             for lo in range(0, flat.shape[0], rows):
                 chunk = flat[lo : lo + rows]
-                log_ratio, angle = self._panel_terms(chunk)
+                log_ratio, angle = self._panel_terms(chunk, self._kernel_work(min(rows, flat.shape[0])))
                 a = log_ratio @ coefficients
                 b = angle @ coefficients
                 c = (a[:, 0] - b[:, 1]) + 1j * (a[:, 1] + b[:, 0])  # (a0 + i a1) + i (b0 + i b1)
