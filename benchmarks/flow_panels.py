@@ -6,9 +6,10 @@ flux mode only, once per size.
 Scene: the 20 x 12 m box with three discs, cut into panels of the length that gives the wanted count.
 "set-up" is the constructor's wall-clock time, split (``PanelModel.setup_seconds``) into "assembly" (the
 influence matrix), "LU" (its factorisation) and "rest" (geometry, vortex points, the bodies' unit-circulation
-back-substitutions), all from the same, fastest, construction; "cpu" is the process CPU time of that
-construction (all threads: numpy's and OpenBLAS's), a check on how much a loaded machine slowed the wall
-clock down.  "target" is one ``set_target`` (one back-substitution); "1 point" a single-point
+back-substitutions), all from the same, fastest, construction.  "asm cpu" and "LU cpu" are the process CPU
+times of one more assembly and factorisation (all threads: the assembly's and OpenBLAS's), a check on how
+much a loaded machine slowed the wall clock down: on an idle machine the wall clock is about the CPU time
+divided by the threads.  "target" is one ``set_target`` (one back-substitution); "1 point" a single-point
 ``conjugate_velocity`` call, as the simulator makes once per step; "batched" the per-point cost of one call
 on 10 000 points (field plots).  The load average is printed first: on a shared machine the wall-clock
 figures are only as good as it is quiet.
@@ -46,29 +47,34 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
-def fastest_setup(
-    boundaries: list[Boundary], h: float, collocation: str, repeat: int
-) -> tuple[PanelModel, float]:
-    """The fastest of ``repeat`` constructions and its CPU time."""
-    best: tuple[float, PanelModel, float] | None = None
+def fastest_setup(boundaries: list[Boundary], h: float, collocation: str, repeat: int) -> PanelModel:
+    """The fastest of ``repeat`` constructions."""
+    best: PanelModel | None = None
     for _ in range(repeat):
-        cpu = time.process_time()
-        start = time.perf_counter()
         model = PanelModel(boundaries, h, collocation=collocation)
-        wall = time.perf_counter() - start
-        cpu = time.process_time() - cpu
-        if best is None or wall < best[0]:
-            best = (wall, model, cpu)
+        if best is None or sum(model.setup_seconds.values()) < sum(best.setup_seconds.values()):
+            best = model
         del model
     assert best is not None
-    return best[1], best[2]
+    return best
+
+
+def cpu_split(model: PanelModel) -> tuple[float, float]:
+    """Process CPU time of one assembly and of its factorisation (in place, as the constructor does)."""
+    from scipy.linalg import lu_factor
+
+    start = time.process_time()
+    matrix = model.influence_matrix()
+    assembled = time.process_time()
+    lu_factor(matrix, overwrite_a=True, check_finite=False)
+    return assembled - start, time.process_time() - assembled
 
 
 def measure(collocation: str, wanted: int, batch: np.ndarray, quick: bool) -> str:
     boundaries, h = scene(wanted)
-    model, cpu = fastest_setup(boundaries, h, collocation, 1 if quick else (2 if wanted >= 5000 else 5))
+    model = fastest_setup(boundaries, h, collocation, 1 if quick else (2 if wanted >= 5000 else 5))
     times = model.setup_seconds
-    setup = sum(times.values())
+    assembly_cpu, lu_cpu = cpu_split(model)
     target = best_of(lambda: model.set_target(18.0 + 6.0j, 1.0, 1.0 + 6.0j), 5)
     gammas = np.array([0.1, -0.2, 0.3])
     point = np.array([3.0 + 2.0j])
@@ -81,10 +87,11 @@ def measure(collocation: str, wanted: int, batch: np.ndarray, quick: bool) -> st
 
     one = best_of(steps, 1 if quick else 3) / calls
     many = best_of(lambda: model.conjugate_velocity(batch, gammas), 1 if quick else 2) / batch.size
-    ms = {key: f"{value * 1e3:8.1f}ms" for key, value in times.items()}
+    columns = [sum(times.values()), times["assembly"], times["lu"], times["rest"], assembly_cpu, lu_cpu]
+    milliseconds = " ".join(f"{seconds * 1e3:8.1f}ms" for seconds in columns)
     return (
-        f"{collocation:9s} {model.n_panels:7d} {setup * 1e3:8.1f}ms {ms['assembly']} {ms['lu']} {ms['rest']} "
-        f"{cpu * 1e3:8.1f}ms {target * 1e3:7.2f}ms {one * 1e6:8.1f}us {many * 1e6:10.2f}us"
+        f"{collocation:9s} {model.n_panels:7d} {milliseconds} {target * 1e3:7.2f}ms {one * 1e6:8.1f}us "
+        f"{many * 1e6:10.2f}us"
     )
 
 
@@ -96,8 +103,8 @@ def main() -> None:
     PanelModel(*scene(100))  # imports scipy and shapely, whose first-time cost is not the set-up's
     rng = np.random.default_rng(0)
     batch = rng.uniform(0.5, 19.5, 10_000) + 1j * rng.uniform(0.5, 11.5, 10_000)
-    header = ("mode", "panels", "set-up", "assembly", "LU", "rest", "cpu", "target", "1 point", "batched")
-    print("{:9s} {:>7s} {:>10s} {:>10s} {:>10s} {:>10s} {:>10s} {:>9s} {:>10s} {:>12s}".format(*header))
+    header = ("set-up", "assembly", "LU", "rest", "asm cpu", "LU cpu", "target", "1 point", "batched")
+    print(f"{'mode':9s} {'panels':>7s} " + " ".join(f"{name:>10s}" for name in header))
     for collocation in ("flux",) if quick else ("flux", "midpoint"):
         for wanted in (100, 1000, 5000):
             print(measure(collocation, wanted, batch, quick), flush=True)

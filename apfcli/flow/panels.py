@@ -82,6 +82,10 @@ ASSEMBLY_THREADS = 4
 THREADED_ASSEMBLY_PANELS = 1000
 
 
+#: Work arrays of the flux assembly that hold (source vertex, receiving vertex or panel) rows.
+_CARRIED = ("dx", "dy", "log_size", "angle", "theta_mid", "across_re", "across_im")
+
+
 class _Workspace:
     """Work arrays reused from block to block of an assembly thread, or from call to call of the velocity
     kernel: ``array(name, rows)`` is the first ``rows`` rows (contiguous) of a ``(max_rows, columns)`` array
@@ -97,6 +101,7 @@ class _Workspace:
         self.max_rows, self.columns = max_rows, columns
         self.geometry = geometry
         self.coincident_vertices = coincident_vertices
+        self.carried_vertex: int | None = None  # flux assembly: the vertex whose rows are in row 0
         self._arrays: dict[str, NDArray[Any]] = {}
 
     def array(self, name: str, rows: int, dtype: type = np.float64) -> NDArray[Any]:
@@ -435,9 +440,9 @@ class PanelModel:
         covers panels that share a vertex.  Vertex ``k`` starts panel ``k``; panel ``j`` takes vertices ``j``
         and ``next(j)``, panel ``i`` is integrated from vertex ``i`` to vertex ``next(i)``.
 
-        Cost: ``A`` is evaluated once per pair of vertices with the principal angle, and the difference across
-        panel ``i`` is a shift along the receiving vertices (the next vertex is the next one but at the ends
-        of the rings).  The few pairs where a branch differs from the principal angle (panel ``i`` crosses
+        Cost: ``A`` is evaluated once per pair of vertices with the principal angle (a block's end vertex is
+        the next block's first: its rows are kept in ``work``), and the difference across panel ``i`` is a
+        shift along the receiving vertices (the next vertex is the next one but at the ends of the rings).  The few pairs where a branch differs from the principal angle (panel ``i`` crosses
         the cut, the horizontal ray left of the vertex) or where the ends of panel ``j`` straddle the cut
         seen from ``i``'s midpoint are found by a superset test and recomputed as the direct formula does,
         so that every entry equals the direct formula's to the last bit (tested).
@@ -463,32 +468,37 @@ class PanelModel:
                 return values[1 : width + 1]
             return values[second]
 
-        # (source vertex, receiving vertex or panel) arrays; a buffer is reused once its content is used up
-        dx = np.subtract(x1[None, :], x1[vertices, None], out=array("dx"))
-        dy = np.subtract(y1[None, :], y1[vertices, None], out=array("dy"))
+        # (source vertex, receiving vertex or panel) arrays; a buffer is reused once its content is used up.
+        # Vertex lo's rows are the previous block's end-vertex rows when this thread did that block: they
+        # were kept in row 0 (the same numbers), and only the other rows are computed.
+        fresh = slice(1 if work.carried_vertex == lo else 0, None)
+        computed = vertices[fresh]
+        dx, dy, log_size, angle, theta_mid, across_re, across_im = (array(name) for name in _CARRIED)
         scratch = array("scratch")
-        square = np.multiply(dx, dx, out=array("log_size"))
-        square += np.multiply(dy, dy, out=scratch)
+        np.subtract(x1[None, :], x1[computed, None], out=dx[fresh])
+        np.subtract(y1[None, :], y1[computed, None], out=dy[fresh])
+        square = np.multiply(dx[fresh], dx[fresh], out=log_size[fresh])
+        square += np.multiply(dy[fresh], dy[fresh], out=scratch[fresh])
         # u ln u -> 0 at a shared vertex: a finite log there makes A(0) = 0 without a mask
-        square[np.arange(count), vertices] = 1.0  # a vertex against itself
+        square[np.arange(len(computed)), computed] = 1.0  # a vertex against itself
         if work.coincident_vertices:  # rings that touch: other zero distances (rare)
             square[square == 0.0] = 1.0
-        log_size = np.log(square, out=square)
-        log_size *= 0.5
-        log_size -= 1.0
-        angle = np.arctan2(dy, dx, out=array("angle"))
-        mid_dx = np.subtract(x_mid[None, :], x1[vertices, None], out=array("across_re"))
-        mid_dy = np.subtract(y_mid[None, :], y1[vertices, None], out=array("across_im"))
-        theta_mid = np.arctan2(mid_dy, mid_dx, out=array("theta_mid"))
+        np.log(square, out=square)
+        square *= 0.5
+        square -= 1.0
+        np.arctan2(dy[fresh], dx[fresh], out=angle[fresh])
+        mid_dx = np.subtract(x_mid[None, :], x1[computed, None], out=across_re[fresh])
+        mid_dy = np.subtract(y_mid[None, :], y1[computed, None], out=across_im[fresh])
+        np.arctan2(mid_dy, mid_dx, out=theta_mid[fresh])
 
         # A(u) with the principal angle, u = receiving vertex minus source vertex
-        a_re = np.multiply(dx, log_size, out=array("a_re"))
-        a_re -= np.multiply(dy, angle, out=scratch)
-        a_im = np.multiply(dy, log_size, out=array("a_im"))
-        a_im += np.multiply(dx, angle, out=scratch)
+        a_re = np.multiply(dx[fresh], log_size[fresh], out=array("a_re")[fresh])
+        a_re -= np.multiply(dy[fresh], angle[fresh], out=scratch[fresh])
+        a_im = np.multiply(dy[fresh], log_size[fresh], out=array("a_im")[fresh])
+        a_im += np.multiply(dx[fresh], angle[fresh], out=scratch[fresh])
         # across panel i: A(vertex next(i)) - A(vertex i), with the branches of i's midpoint
-        across_re = self._along_next(np.subtract, a_re, a_re, mid_dx)
-        across_im = self._along_next(np.subtract, a_im, a_im, mid_dy)
+        self._along_next(np.subtract, a_re, a_re, across_re[fresh])
+        self._along_next(np.subtract, a_im, a_im, across_im[fresh])
         # Where a branch differs from the principal angle (`_near` shifts it: |angle - theta_mid| > pi, or
         # = pi after rounding), recompute exactly.  Seen from the source vertex, panel i subtends less than
         # pi, so a shift at either end means that its two ends' principal angles differ by more than pi (the
@@ -512,8 +522,8 @@ class PanelModel:
             across_im[rows, panels] = end_im - start_im
 
         # (source panel, receiving panel) arrays
-        scratch = a_re[:width]
-        gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=a_im[:width])
+        scratch = array("a_re", width)
+        gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=array("a_im", width))
         # _wrap(gap) - gap: 0 (to round-off) or ±2 pi.  For gap + pi in [0, 2 pi), which |gap| < 3 ensures,
         # np.mod returns gap + pi itself; the others are recomputed with _wrap
         correction = np.add(gap, np.pi, out=dx[:width])
@@ -532,6 +542,13 @@ class PanelModel:
         # -Im(conj(t_j) * integral)
         np.multiply(self.tangents.imag[lo:hi, None], integral_re, out=out)
         out -= np.multiply(self.tangents.real[lo:hi, None], integral_im, out=scratch)
+        # keep the end vertex's rows (untouched by the (source panel, ...) part above) for the next block
+        work.carried_vertex = None
+        if count == width + 1 and vertices[-1] == hi:
+            for name in _CARRIED:
+                rows_of_vertices = array(name)
+                rows_of_vertices[0] = rows_of_vertices[-1]
+            work.carried_vertex = hi
 
     def _along_next(self, op: np.ufunc, ahead: FloatArray, here: FloatArray, out: FloatArray) -> FloatArray:
         """``op(ahead[:, next(i)], here[:, i])`` for every column ``i`` into ``out``: a shifted slice, the ends
