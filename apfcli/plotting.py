@@ -608,6 +608,52 @@ def animate(
 # apf field: a planner's velocity field as streamlines (the paper's Fig. 1)
 
 
+def stagnation_points(
+    xs: np.ndarray, ys: np.ndarray, u: np.ma.MaskedArray, v: np.ma.MaskedArray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points next to which the flow comes to rest, and whether each is a saddle.
+
+    A point counts when its speed is the least of its 3 x 3 neighbourhood and the flow's direction turns
+    by a whole turn along the ring of its 8 neighbours (the Poincaré index of the zero inside): +1 for a
+    node (a sink, a source or a centre), -1 for a saddle. A uniform stream's minima turn by nothing and are
+    left out, whatever the grid's resolution.
+    """
+    speed = np.ma.filled(np.hypot(u, v), np.inf)
+    angle = np.arctan2(np.ma.filled(v, np.nan), np.ma.filled(u, np.nan))
+    height, width = speed.shape
+    ring = [
+        (-1, -1),
+        (-1, 0),
+        (-1, 1),
+        (0, 1),
+        (1, 1),
+        (1, 0),
+        (1, -1),
+        (0, -1),
+    ]  # counter-clockwise in (y, x)
+
+    def shifted(array: np.ndarray, dy: int, dx: int) -> np.ndarray:
+        return array[1 + dy : height - 1 + dy, 1 + dx : width - 1 + dx]
+
+    inner = speed[1:-1, 1:-1]
+    neighbours = np.stack([shifted(speed, dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx])
+    minimum = (inner <= neighbours.min(axis=0)) & np.isfinite(neighbours).all(axis=0) & np.isfinite(inner)
+    angles = [shifted(angle, dy, dx) for dy, dx in ring]
+    following = angles[1:] + angles[:1]
+    turn = sum(np.mod(b - a + np.pi, 2 * np.pi) - np.pi for a, b in zip(angles, following, strict=True))
+    index = np.rint(np.nan_to_num(turn, nan=0.0) / (2 * np.pi)).astype(int)
+    rows, cols = np.nonzero(minimum & (index != 0))
+    # Neighbouring points can tie round one zero (equal speeds by symmetry): keep the slowest of each group.
+    spacing = 1.5 * max(abs(xs[1] - xs[0]), abs(ys[1] - ys[0]))
+    kept: list[int] = []
+    for k in np.argsort(inner[rows, cols], kind="stable"):
+        if all(abs(xs[cols[k]] - xs[cols[j]]) + abs(ys[rows[k]] - ys[rows[j]]) > spacing for j in kept):
+            kept.append(int(k))
+    rows, cols = rows[kept], cols[kept]
+    points = np.column_stack([xs[cols + 1], ys[rows + 1]])
+    return points, index[rows, cols] < 0
+
+
 def field_figure(
     scenario: Scenario,
     planner,
@@ -617,9 +663,15 @@ def field_figure(
     resolution: int = 160,
     arrows: bool = False,
     path: np.ndarray | None = None,
+    bodies: bool = False,
 ) -> Figure:
-    """Streamlines of ``planner.field`` over the scene at time ``t`` for target ``target_index``, coloured by
-    log10 of the speed, obstacles masked; the robot's path on top when given."""
+    """Streamlines of the planner's field over the scene at time ``t`` for target ``target_index``,
+    coloured by log10 of the underlying flow speed (:meth:`Planner.flow_velocity`: for potential-flow the
+    fluid's own speed, which spans decades, not the commanded speed, which is saturated almost
+    everywhere), obstacles masked, stagnation points (nodes) and saddles marked; ``bodies`` draws the
+    obstacle model as the planner sees it (panels, merged ellipses); the robot's path on top when given."""
+    from matplotlib.colors import Normalize
+
     from apfcli.world import World
 
     world = World(scenario)
@@ -632,21 +684,19 @@ def field_figure(
     # Masked: where the planner's own inflated obstacles are (the robot centre never goes there by design).
     inflation = getattr(planner, "inflation", world.robot_radius)
     inside = world.clearance(points, t) + world.robot_radius - inflation <= 0
-    velocity = np.full_like(points, np.nan)
     free = ~inside
-    velocity[free] = planner.field(points[free], t, target_index)
-    u = np.ma.masked_invalid(velocity[:, 0].reshape(ny, nx))
-    v = np.ma.masked_invalid(velocity[:, 1].reshape(ny, nx))
+    flow = np.full_like(points, np.nan)
+    flow[free] = planner.flow_velocity(points[free], t, target_index)
+    u = np.ma.masked_invalid(flow[:, 0].reshape(ny, nx))
+    v = np.ma.masked_invalid(flow[:, 1].reshape(ny, nx))
     speed = np.hypot(u, v)
-    log_speed = np.ma.log10(np.ma.maximum(speed, 1e-6))
+    log_speed = np.ma.log10(np.ma.maximum(speed, 1e-9))
 
     figure, axes = new_figure(scenario)
-    # Speeds near obstacles can be orders of magnitude above the rest (classic repulsion): clip the colour
-    # scale to the bulk of the field so that its structure stays readable.
-    from matplotlib.colors import Normalize
-
+    # The flow's speed spans decades (0 at stagnation points, large at the sink and near obstacles for
+    # classic's repulsion): the colour scale covers the bulk of it, from the 2nd to the 98th percentile.
     finite = log_speed.compressed()
-    low, high = np.percentile(finite, [5, 90]) if finite.size else (0.0, 1.0)
+    low, high = np.percentile(finite, [2, 98]) if finite.size else (0.0, 1.0)
     lines = axes.streamplot(
         xs,
         ys,
@@ -661,7 +711,7 @@ def field_figure(
         broken_streamlines=True,
     )
     colorbar = figure.colorbar(lines.lines, ax=axes, shrink=0.8, pad=0.01)
-    colorbar.set_label("log10 speed (m/s)")
+    colorbar.set_label("log10 flow speed")
     if arrows:
         step = max(nx // 28, 1)
         norm = np.ma.maximum(speed, 1e-12)
@@ -675,10 +725,24 @@ def field_figure(
             scale=45,
             width=0.0022,
         )
+    rest, saddle = stagnation_points(xs, ys, u, v)
     draw_scene(axes, scenario, (t,), moving_labels=False)
     target = scenario.targets[target_index].position
     axes.plot(*target, marker="*", color="#188038", ms=18, mec="black", ls="none", zorder=6)
+    if len(rest):
+        axes.plot(*rest[~saddle].T, marker="o", ms=6, mfc="white", mec="black", ls="none", zorder=7)
+        axes.plot(*rest[saddle].T, marker="X", ms=7, color="black", mec="white", mew=0.6, ls="none", zorder=7)
+    if bodies:
+        for outline in planner.model_outlines():
+            axes.plot(outline[:, 0], outline[:, 1], color="#12b5cb", lw=1.0, zorder=5)
     handles = scene_legend_handles(scenario)
+    if len(rest):
+        handles.append(
+            Line2D([], [], marker="o", mfc="white", mec="black", ls="none", label="stagnation point")
+        )
+        handles.append(Line2D([], [], marker="X", color="black", mec="white", ls="none", label="saddle"))
+    if bodies and planner.model_outlines():
+        handles.append(Line2D([], [], color="#12b5cb", lw=1.0, label="the planner's obstacle model"))
     handles.append(
         Line2D(
             [],

@@ -71,3 +71,45 @@ def test_paper_layouts_set_the_width_and_formats_and_pdf_bytes_are_deterministic
     assert path_figure(run, metrics).get_figwidth() == pytest.approx(9.0)  # outside the layout: the screen
     with pytest.raises(ValueError), figure_layout("poster"):
         pass
+
+
+def test_stagnation_points_are_found_and_told_apart_on_analytic_flows() -> None:
+    import numpy as np
+
+    from apfcli.plotting import stagnation_points
+
+    xs = np.linspace(-2.05, 2.05, 42)
+    ys = np.linspace(-1.55, 1.55, 32)
+    gx, gy = np.meshgrid(xs, ys)
+    # a saddle at (0.5, -0.3): u = x - 0.5, v = -(y + 0.3)
+    points, saddle = stagnation_points(xs, ys, np.ma.asarray(gx - 0.5), np.ma.asarray(-(gy + 0.3)))
+    assert len(points) == 1 and saddle.tolist() == [True]
+    assert np.allclose(points[0], [0.5, -0.3], atol=0.1)
+    # a sink (node) at (-1, 0.5): u = -(x + 1), v = -(y - 0.5); the uniform part of a stream has none
+    points, saddle = stagnation_points(xs, ys, np.ma.asarray(-(gx + 1.0)), np.ma.asarray(-(gy - 0.5)))
+    assert len(points) == 1 and saddle.tolist() == [False]
+    assert np.allclose(points[0], [-1.0, 0.5], atol=0.1)
+    points, _ = stagnation_points(xs, ys, np.ma.asarray(np.ones_like(gx)), np.ma.asarray(0.2 * gx))
+    assert len(points) == 0
+
+
+def test_the_field_is_coloured_by_the_flow_speed_over_decades_and_shows_the_model() -> None:
+    import numpy as np
+
+    from apfcli.engine.world import World
+    from apfcli.sim import make_planner
+
+    scenario = load_scenario(SCENARIOS / "papers" / "potential-flow-fig3-vortices.yaml")
+    planner = make_planner(scenario, World(scenario), scenario.planner_spec_for("potential-flow"))
+    points = np.array([[2.0, 0.0], [10.0, 6.0], [14.0, -4.5], [5.0, -5.0]])
+    flow = np.hypot(*planner.flow_velocity(points, 0.0).T)
+    commanded = np.hypot(*planner.field(points, 0.0).T)
+    # the commanded speed is saturated near max_speed; the flow's own speed differs by far more
+    assert commanded.max() / commanded.min() < 1.5
+    assert flow.max() / flow.min() > 3.0
+    assert planner.model_outlines()  # the bodies the flow goes round
+    from apfcli.plotting import field_figure
+
+    figure = field_figure(scenario, planner, bodies=True, resolution=60)
+    labels = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
+    assert "the planner's obstacle model" in labels

@@ -199,6 +199,17 @@ class Planner(ABC):
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
         """The planner's velocity field (N, 2) at many points at once, for target ``target_index``."""
 
+    def flow_velocity(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
+        """The planner's underlying field (N, 2) before the robot's speed is chosen from it: what
+        `apf field` colours by. By default the field itself; a planner that saturates or normalises its
+        field (potential-flow's heading at ``max_speed * M_W``) returns the raw one."""
+        return self.field(points, t, target_index)
+
+    def model_outlines(self) -> list[np.ndarray]:
+        """Polylines (K, 2) of the obstacle model as the planner sees it (potential-flow's panels or
+        ellipses), for `apf field`; none by default."""
+        return []
+
     @abstractmethod
     def command(self, obs: Observation) -> Command:
         """The desired velocity for one robot at one instant; stateful behaviour lives here."""

@@ -586,12 +586,10 @@ class PotentialFlowPlanner(Planner):
             return self.panels.conjugate_velocity(z, leg.strengths, moving)
         return self.ellipses.conjugate_velocity(z, leg.sink, leg.strengths, leg.usable, moving)
 
-    def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
-        """Desired velocity (N, 2) before the run-time guard: the flow's heading at ``max_speed * M_W``.
-
-        Uses the planner's current leg (its vortices) when it is for ``target_index``; otherwise a fresh
-        leg starting at the robot's start (first target) or at the previous target.
-        """
+    def _field_conjugate(
+        self, points: np.ndarray, t: float, target_index: int
+    ) -> tuple[np.ndarray, Leg, np.ndarray]:
+        """Points as complex numbers, the leg used and the conjugate velocity c of the flow there."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
         z = points[:, 0] + 1j * points[:, 1]
         if self.leg is not None and self.leg.index == target_index:
@@ -608,6 +606,31 @@ class PotentialFlowPlanner(Planner):
         c = self._conjugate(z, leg, self._moving(positions, velocities, rate))
         if self.leg is not None and self.panels is not None:
             self.panels.set_leg(self.leg.sink, self.leg.source)  # restore the running leg's solution
+        return z, leg, c
+
+    def flow_velocity(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
+        """The fluid's velocity conj(c) (N, 2) itself, unsaturated: its speed spans decades (0 at the
+        stagnation points, large near the sink), which is what `apf field` colours by."""
+        _, _, c = self._field_conjugate(points, t, target_index)
+        with np.errstate(invalid="ignore"):
+            velocity = np.where(np.isfinite(c), np.conj(c), np.nan)
+        return np.column_stack([velocity.real, velocity.imag])
+
+    def model_outlines(self) -> list[np.ndarray]:
+        """The bodies the flow goes round: the panel rings (the fluid's boundary, walls included) or the
+        circles and ellipses of the paper's model (merged bodies as one)."""
+        outlines = [np.asarray(ring, dtype=float) for ring in self.bodies.rings]
+        if self.panels is not None:
+            outlines.insert(0, np.asarray(self.panels.space.exterior.coords, dtype=float))
+        return outlines
+
+    def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
+        """Desired velocity (N, 2) before the run-time guard: the flow's heading at ``max_speed * M_W``.
+
+        Uses the planner's current leg (its vortices) when it is for ``target_index``; otherwise a fresh
+        leg starting at the robot's start (first target) or at the previous target.
+        """
+        z, leg, c = self._field_conjugate(points, t, target_index)
         if self.params.speed_model == "flow":
             with np.errstate(invalid="ignore"):
                 velocity = np.where(np.isfinite(c), self.kappa * np.conj(c), 0.0)
