@@ -736,10 +736,11 @@ def field_figure(
         for outline in planner.model_outlines():
             axes.plot(outline[:, 0], outline[:, 1], color="#12b5cb", lw=1.0, zorder=5)
     handles = scene_legend_handles(scenario)
-    if len(rest):
+    if (~saddle).any():
         handles.append(
             Line2D([], [], marker="o", mfc="white", mec="black", ls="none", label="stagnation point")
         )
+    if saddle.any():
         handles.append(Line2D([], [], marker="X", color="black", mec="white", ls="none", label="saddle"))
     if bodies and planner.model_outlines():
         handles.append(Line2D([], [], color="#12b5cb", lw=1.0, label="the planner's obstacle model"))
