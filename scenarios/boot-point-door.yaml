@@ -30,5 +30,6 @@ sim: {max_time: 200, stuck_time: 80}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  boot-point: {reached: true}
-  boot-point-paper: {reached: false, status: timeout}  # its trap rule fires twice, the diagonal chain fails
+  boot-point: {reached: true, max_escapes: 1}  # one trap, left through the door
+  # its trap rule fires twice, the diagonal chain fails
+  boot-point-paper: {reached: false, status: timeout, min_escapes: 2, max_escapes: 2}

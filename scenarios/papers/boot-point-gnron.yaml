@@ -28,5 +28,5 @@ sim: {max_time: 60, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  boot-point: {reached: true, max_time: 20}  # also boot-point-paper: the field alone, no trap
+  boot-point: {reached: true, max_time: 20, max_escapes: 0}  # also boot-point-paper: the field alone, no trap
   potential-flow: {reached: true}

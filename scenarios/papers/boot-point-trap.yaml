@@ -37,7 +37,9 @@ sim: {max_time: 150, stuck_time: 80}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  boot-point: {reached: true, max_time: 70}  # out by M and N after the stagnation test (reached ~62 s)
-  boot-point-paper: {reached: true, max_time: 130}  # out by M and N after the 3 N_line rule (~116 s)
+  # one trap, left through M and N: after the stagnation test (reached ~62 s) ...
+  boot-point: {reached: true, max_time: 70, min_escapes: 1, max_escapes: 1}
+  # ... or after the paper's 3 N_line rule (~116 s)
+  boot-point-paper: {reached: true, max_time: 130, min_escapes: 1, max_escapes: 1}
   follow-wall: {reached: true}
   potential-flow: {reached: true}

@@ -35,7 +35,8 @@ sim: {dt: 1.0, max_time: 1000, stuck_time: 60}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  follow-wall: {reached: true, min_clearance: 1.0}
-  follow-wall-paper: {reached: false, status: timeout}  # the paper's exit rule (8): cycling, never out
+  follow-wall: {reached: true, min_clearance: 1.0, max_escapes: 1}  # one activation, then out
+  # the paper's exit rule (8): cycling in and out of wall following (18 times in the 1000 s), never out
+  follow-wall-paper: {reached: false, status: timeout, min_escapes: 10, max_escapes: 100}
   boot-point: {reached: true}
   potential-flow: {reached: true}

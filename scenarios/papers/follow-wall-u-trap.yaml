@@ -37,6 +37,7 @@ expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
   follow-wall: {reached: true, min_clearance: 1.0}
-  follow-wall-paper: {reached: false, status: stuck}  # cup wider than 2(R + 20): (6')/(7) never fire
+  # cup wider than 2(R + 20): (6')/(7) never fire, wall following never starts
+  follow-wall-paper: {reached: false, status: stuck, max_escapes: 0}
   boot-point: {reached: true}
   potential-flow: {reached: true}

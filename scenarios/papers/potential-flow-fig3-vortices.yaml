@@ -36,4 +36,4 @@ expect:
   classic: {reached: false, status: stuck}
   potential-flow: {reached: true, min_clearance: 0.5}
   # the detour round the north side is bounded: about 6 m up and 6 m down again beside the 20 m line
-  potential-flow-paper: {reached: true, min_clearance: 0.5, max_path_length: 32}
+  potential-flow-paper: {reached: true, min_clearance: 0.5, max_path_length: 32, max_escapes: 0}

@@ -36,4 +36,4 @@ expect:
   potential-flow: {reached: true}
   # passes behind the disc without a detour; the nearest thing is the west wall behind the start (1.8 m),
   # the disc stays about 3 m away (tests/test_potential_flow.py)
-  potential-flow-paper: {reached: true, min_clearance: 1.5, max_path_length_ratio: 1.2}
+  potential-flow-paper: {reached: true, min_clearance: 1.5, max_path_length_ratio: 1.2, min_clearance_moving: 3.0}

@@ -49,5 +49,5 @@ compare:
 sim: {max_time: 180, stuck_time: 15}
 expect:
   all: {collision_free: true}
-  potential-flow: {reached: true, min_clearance: 0.05}
-  potential-flow-paper: {reached: true, min_clearance: 0.05}
+  potential-flow: {reached: true, min_clearance: 0.05, targets_reached: 7}  # every sub-target, in order
+  potential-flow-paper: {reached: true, min_clearance: 0.05, targets_reached: 7, min_clearance_moving: 0.5, max_escapes: 0}
