@@ -6,6 +6,7 @@ Kinds:
   polygons  random star-shaped (often non-convex) polygons and rotated rectangles
   traffic   discs bouncing across the robot's way, plus a few fixed circles out of their lanes
   maze      a perfect maze (randomised depth-first search) of thin walls, start and goal in far corners
+  stress    a large world: 9 000 circles on a 300 m square (the density of 1 000 on 100 m), a route across
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from apfcli.scenario import ScenarioError, scenario_from_dict
 
-KINDS = ("forest", "polygons", "traffic", "maze")
+KINDS = ("forest", "polygons", "traffic", "maze", "stress")
 _MAX_ATTEMPTS = 50
 
 
@@ -194,11 +195,54 @@ def maze(rng: np.random.Generator, name: str) -> dict[str, Any]:
     return data
 
 
+# The stress kind's size: 1 000 circles per 100 m x 100 m, the density at which issue reports were measured.
+STRESS_CIRCLES = 9000
+_STRESS_DENSITY = 1000 / 100.0**2  # circles per m²
+
+
+def stress(rng: np.random.Generator, name: str, circles: int | None = None) -> dict[str, Any]:
+    """``circles`` (default STRESS_CIRCLES) circles, radii 0.3 to 1 m, overlaps allowed, scattered uniformly
+    on a square sized for 0.1 circles per m²; the start near the middle of the left wall, the goal near the
+    right one."""
+    circles = STRESS_CIRCLES if circles is None else circles
+    side = round(math.sqrt(circles / _STRESS_DENSITY), 1)
+    start = np.array([2.0, side / 2 + rng.uniform(-0.25, 0.25) * side])
+    goal = np.array([side - 2.0, side / 2 + rng.uniform(-0.25, 0.25) * side])
+    data = _base(
+        name,
+        [0, 0, side, side],
+        start.round(2).tolist(),
+        [goal.round(2).tolist()],
+        f"A large world: {circles} circles on a {side:g} m square (generated).",
+    )
+    # Drawn in bulk (a Python loop per circle would dominate at 9 000); circles too close to the start or the
+    # goal are dropped and drawn again.
+    centres = np.empty((0, 2))
+    radii = np.empty(0)
+    while len(centres) < circles:
+        more = circles - len(centres)
+        new_centres = rng.uniform(0.5, side - 0.5, size=(more, 2))
+        new_radii = rng.uniform(0.3, 1.0, size=more)
+        clear = np.ones(more, dtype=bool)
+        for point in (start, goal):
+            clear &= np.linalg.norm(new_centres - point, axis=1) >= new_radii + 0.8
+        centres = np.concatenate([centres, new_centres[clear]])
+        radii = np.concatenate([radii, new_radii[clear]])
+    data["obstacles"] = [
+        {"type": "circle", "center": centre, "radius": radius}
+        for centre, radius in zip(centres.round(2).tolist(), radii.round(2).tolist(), strict=True)
+    ]
+    # Time to drive the route at the robot's 1 m/s twice over, whatever the detours.
+    data["sim"]["max_time"] = float(math.ceil(2.5 * side))
+    return data
+
+
 GENERATORS: dict[str, Callable[[np.random.Generator, str], dict[str, Any]]] = {
     "forest": forest,
     "polygons": polygons,
     "traffic": traffic,
     "maze": maze,
+    "stress": stress,
 }
 
 

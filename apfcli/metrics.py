@@ -57,16 +57,18 @@ def _reference_path_cached(scenario_json: str) -> ReferencePath:
 def free_space(scenario: Scenario):
     """The region the robot centre may occupy, ignoring moving discs (shapely geometry)."""
     import shapely
-    from shapely.geometry import Point, box
     from shapely.geometry import Polygon as ShapelyPolygon
+    from shapely.geometry import box
 
     radius = scenario.robot.radius
     xmin, ymin, xmax, ymax = scenario.workspace.bounds
     inner = box(xmin + radius, ymin + radius, xmax - radius, ymax - radius)
-    inflated = [
-        Point(circle.center).buffer(circle.radius + radius, quad_segs=_QUAD_SEGMENTS)
-        for _, circle in scenario.static_circles()
-    ]
+    circles = [circle for _, circle in scenario.static_circles()]
+    inflated = []
+    if circles:  # in one call: the same polygons as one buffer per circle, without a Python loop over 9 000
+        centres = shapely.points(np.array([circle.center for circle in circles], dtype=float))
+        radii = np.array([circle.radius for circle in circles], dtype=float) + radius
+        inflated = list(shapely.buffer(centres, radii, quad_segs=_QUAD_SEGMENTS))
     inflated += [
         ShapelyPolygon(points).buffer(radius, quad_segs=_QUAD_SEGMENTS)
         for _, points in scenario.static_polygons()
@@ -77,7 +79,6 @@ def free_space(scenario: Scenario):
 
 
 def _compute_reference_path(scenario: Scenario) -> ReferencePath:
-    import shapely
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import dijkstra
     from shapely.geometry import Point
@@ -103,14 +104,7 @@ def _compute_reference_path(scenario: Scenario) -> ReferencePath:
     corners, neighbours = _reflex_corners(free)
     nodes = np.concatenate([np.array(waypoints), corners]) if len(corners) else np.array(waypoints)
     n_fixed = len(waypoints)
-    i, j = np.triu_indices(len(nodes), k=1)
-    keep = _tangent_at(nodes, neighbours, i, j, n_fixed) & _tangent_at(nodes, neighbours, j, i, n_fixed)
-    i, j = i[keep], j[keep]
-    lines = shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1))
-    region = free.buffer(_COVER_TOLERANCE)
-    shapely.prepare(region)
-    visible = shapely.covers(region, lines)
-    i, j = i[visible], j[visible]
+    i, j = _visibility_edges(free, nodes, neighbours, n_fixed, _obstacle_cores(scenario))
     lengths = np.linalg.norm(nodes[i] - nodes[j], axis=1)
     graph = coo_matrix((lengths, (i, j)), shape=(len(nodes), len(nodes))).tocsr()
     distances, predecessors = dijkstra(
@@ -169,12 +163,13 @@ def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _tangent_at(
-    nodes: np.ndarray, neighbours: np.ndarray, at: np.ndarray, to: np.ndarray, n_fixed: int
+    nodes: np.ndarray, edges: np.ndarray, at: np.ndarray, to: np.ndarray, n_fixed: int
 ) -> np.ndarray:
     """Whether the segment at->to leaves each corner tangentially (both ring neighbours on one side).
 
     A shortest path only bends round a corner; a segment that would cut into the obstacle there is useless.
-    Start and targets (the first n_fixed nodes) have no such constraint.
+    Start and targets (the first n_fixed nodes) have no such constraint. ``edges`` (K, 2, 2) are each
+    corner's ring neighbours minus the corner.
     """
     result = np.ones(len(at), dtype=bool)
     corner = at >= n_fixed
@@ -182,10 +177,301 @@ def _tangent_at(
         return result
     k = at[corner] - n_fixed
     direction = nodes[to[corner]] - nodes[at[corner]]
-    side_prev = _cross2(direction, neighbours[k, 0] - nodes[at[corner]])
-    side_next = _cross2(direction, neighbours[k, 1] - nodes[at[corner]])
+    side_prev = _cross2(direction, edges[k, 0])
+    side_next = _cross2(direction, edges[k, 1])
     result[corner] = side_prev * side_next >= -1e-12
     return result
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Visibility edges without testing every pair
+#
+# A pair of nodes is an edge when the segment between them leaves both ends tangentially (`_tangent_at`) and
+# lies in the free space. Testing every pair costs the square of the node count (32 nodes per circle). Here
+# each corner's tangent directions form two narrow cones (the corner's turn angle wide, 11.25° on a circle
+# inflated with 8 chords per quarter); each cone is cut into bins and every bin gets a distance beyond which
+# it is certainly blocked, by an obstacle core that spans the whole bin. Only nodes inside a corner's cones
+# and nearer than their bin's blocking distance are candidates, found with a spatial index; the candidates
+# then go through the same two tests as before. Every pruning step only drops pairs that the tests would
+# reject, so the edges, and hence the path, are the same as with every pair tested.
+
+# Obstacle cores that block: each inflated circle's inscribed disc (the chords stay outside it) shrunk by
+# this much (m). A segment through a core passes at least this deep inside an obstacle, far beyond
+# _COVER_TOLERANCE, so the exact visibility test rejects it too.
+_CORE_MARGIN = 1e-5
+# Within this distance (m) of a corner every node is a candidate whatever its direction: the tangent test's
+# absolute tolerance (1e-12 on a product of cross products) admits directions outside the cones only there.
+_NEAR = 0.01
+# Bins per tangent cone, each with its own blocking distance.
+_CONE_BINS = 16
+# The first radius (m) searched for blocking cores; doubled for the cones with bins still open.
+_FIRST_RADIUS = 2.0
+# Up to this many nodes every pair is tested (in one block): quicker than pruning for small scenes.
+_EVERY_PAIR_UP_TO = 1000
+# Rows (corner cones) handled per block, which bounds the memory of the candidate pairs.
+_ROWS_PER_BLOCK = 8192
+
+
+@dataclass(frozen=True)
+class _TangentCones:
+    """The two tangent cones of each of K corners, as 2K rows: row k is corner k's first cone (the
+    directions between the incoming and the outgoing edge), row K + k the opposite one."""
+
+    apex: np.ndarray  # (2K, 2)
+    axis: np.ndarray  # (2K,) angle of the bisector
+    half_width: np.ndarray  # (2K,) half the opening, widened by the tangent test's tolerance
+    bounded: np.ndarray  # (2K,) False where pruning by direction is not safe (a cone near a half-plane)
+    reach: np.ndarray  # (2K, _CONE_BINS) distance beyond which no point of the bin is visible (inf: open)
+    bin_width: np.ndarray  # (2K,)
+
+    def allows(self, nodes: np.ndarray, at: np.ndarray, to: np.ndarray, n_fixed: int) -> np.ndarray:
+        """Whether node ``to`` may be visible from corner ``at`` along a tangent (waypoints: always): it lies
+        in one of the corner's cones nearer than the bin's blocking distance, or within _NEAR."""
+        result = np.ones(len(at), dtype=bool)
+        corner = at >= n_fixed
+        if not corner.any():
+            return result
+        k = at[corner] - n_fixed
+        offset = nodes[to[corner]] - nodes[at[corner]]
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        relative = _wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - self.axis[k])
+        opposite = np.abs(relative) > math.pi / 2
+        row = np.where(opposite, k + len(self.axis) // 2, k)
+        relative = np.where(opposite, _wrap_angle(relative - math.pi), relative)
+        position = np.floor((relative + self.half_width[row]) / self.bin_width[row])
+        inside = (position >= 0) & (position <= _CONE_BINS)  # == _CONE_BINS: on the far edge
+        bins = np.clip(position, 0, _CONE_BINS - 1).astype(np.intp)
+        result[corner] = (
+            ~self.bounded[row] | (distance <= _NEAR) | (inside & (distance <= self.reach[row, bins]))
+        )
+        return result
+
+
+def _obstacle_cores(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (M, 2) and radii (M,) of discs inside the inflated static circles, each at least _CORE_MARGIN
+    inside its chord polygon (polygons and walls have none: they only prune less)."""
+    circles = [circle for _, circle in scenario.static_circles()]
+    if not circles:
+        return np.empty((0, 2)), np.empty(0)
+    centres = np.array([circle.center for circle in circles], dtype=float)
+    inflated = np.array([circle.radius for circle in circles], dtype=float) + scenario.robot.radius
+    inscribed = inflated * math.cos(math.pi / (4 * _QUAD_SEGMENTS))  # the chords' distance from the centre
+    return centres, np.maximum(inscribed - _CORE_MARGIN, 0.0)
+
+
+def _wrap_angle(angle: np.ndarray) -> np.ndarray:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def _tangent_cones(corners: np.ndarray, neighbours: np.ndarray) -> _TangentCones:
+    """The cones of directions that pass `_tangent_at` at each corner, without their blocking distances."""
+    incoming = corners - neighbours[:, 0]
+    outgoing = neighbours[:, 1] - corners
+    angle_in = np.arctan2(incoming[:, 1], incoming[:, 0])
+    angle_out = np.arctan2(outgoing[:, 1], outgoing[:, 0])
+    turn = _wrap_angle(angle_in - angle_out)  # clockwise, in (0, π) at a reflex corner
+    axis = angle_in - turn / 2
+    # A direction outside the cone by ε at distance L fails the test by L² |u1| |u2| sin ε min(sin τ,
+    # cos(τ/2)) (u1, u2: the corner's edges, τ: its turn); beyond _NEAR the test's 1e-12 admits at most this ε.
+    edge_product = np.hypot(*incoming.T) * np.hypot(*outgoing.T)
+    worst = np.maximum(_NEAR**2 * edge_product * np.minimum(np.sin(turn), np.cos(turn / 2)), 1e-300)
+    tolerance = np.arcsin(np.minimum(1e-12 / worst, 1.0)) + 1e-9
+    half_width = turn / 2 + tolerance
+    bounded = (half_width < math.pi / 2 - 1e-3) & (tolerance < 1e-3)
+    twice = lambda values: np.concatenate([values, values])  # noqa: E731
+    return _TangentCones(
+        apex=twice(corners),
+        axis=np.concatenate([axis, axis + math.pi]),
+        half_width=twice(half_width),
+        bounded=twice(bounded),
+        reach=np.full((2 * len(corners), _CONE_BINS), np.inf),
+        bin_width=twice(2.0 * half_width / _CONE_BINS),
+    )
+
+
+def _open_sector_boxes(cones: _TangentCones, rows: np.ndarray, inner: np.ndarray, outer: np.ndarray):
+    """Bounding boxes of the part of each row's cone between distances inner and outer, over the bins still
+    open at ``inner`` (reach > inner; from the first such bin to the last), as the boxes' diagonals (shapely
+    segments, quicker to make than boxes: an index query without a predicate only reads the envelope)."""
+    import shapely
+
+    open_bins = cones.reach[rows] > inner[:, None]
+    first = np.argmax(open_bins, axis=1)
+    last = _CONE_BINS - 1 - np.argmax(open_bins[:, ::-1], axis=1)
+    width = cones.bin_width[rows]
+    start = cones.axis[rows] - cones.half_width[rows] + first * width
+    half = (last + 1 - first) * width / 2
+    axis, apex = start + half, cones.apex[rows]
+    far = outer / np.cos(half)  # the trapezoid between the edge rays holds the sector
+    points = []
+    for side in (-1.0, 1.0):
+        direction = np.stack([np.cos(axis + side * half), np.sin(axis + side * half)], axis=1)
+        points += [apex + inner[:, None] * direction, apex + far[:, None] * direction]
+    stacked = np.stack(points)
+    low, high = stacked.min(axis=0), stacked.max(axis=0)
+    pad = 1e-9 * (1.0 + np.abs(stacked).max(axis=0))  # rounding of the corners above
+    return shapely.linestrings(np.stack([low - pad, high + pad], axis=1))
+
+
+def _blocking_reach(cones: _TangentCones, centres: np.ndarray, radii: np.ndarray, span: float) -> None:
+    """Fill cones.reach: for each bin, the smallest far distance of a core whose angular span covers the
+    whole bin (every ray of the bin crosses that core, so nothing beyond it is visible), searching the
+    distances up to _FIRST_RADIUS, then up to twice that, ... up to ``span``."""
+    import shapely
+
+    if len(centres) == 0:
+        return
+    tree = shapely.STRtree(shapely.box(*(centres - radii[:, None]).T, *(centres + radii[:, None]).T))
+    reach = cones.reach.reshape(-1)  # a view: filled in place
+    active = np.flatnonzero(cones.bounded)
+    inner, outer = 0.0, _FIRST_RADIUS
+    while len(active):
+        boxes = _open_sector_boxes(cones, active, np.full(len(active), inner), np.full(len(active), outer))
+        row_index, core = tree.query(boxes)
+        row = active[row_index]
+        offset = centres[core] - cones.apex[row]
+        distance = np.hypot(offset[:, 0], offset[:, 1])
+        radius = radii[core]
+        outside = distance > radius  # a corner is never inside a core; kept safe all the same
+        row, offset, distance, radius = row[outside], offset[outside], distance[outside], radius[outside]
+        half_span = np.arcsin(radius / distance)
+        centre = _wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - cones.axis[row])
+        low = centre - half_span + cones.half_width[row]  # measured from the cone's first edge
+        high = centre + half_span + cones.half_width[row]
+        width = cones.bin_width[row]
+        first = np.maximum(np.ceil(low / width), 0)  # bins [first, last] lie wholly inside the span
+        last = np.minimum(np.floor(high / width) - 1, _CONE_BINS - 1)
+        count = np.maximum(last - first + 1, 0).astype(np.intp)
+        pair = np.repeat(np.arange(len(row)), count)
+        within = np.arange(len(pair)) - np.repeat(np.cumsum(count) - count, count)
+        np.minimum.at(
+            reach,
+            row[pair] * _CONE_BINS + first[pair].astype(np.intp) + within,
+            distance[pair] + radius[pair],
+        )
+        if outer >= span:
+            break
+        # A bin blocked within `outer` is final: a core not met yet has every point farther than `outer`.
+        active = active[~(cones.reach[active] <= outer).all(axis=1)]
+        inner, outer = outer, 2.0 * outer
+
+
+def _bound_by_extent(cones: _TangentCones, low: np.ndarray, high: np.ndarray) -> None:
+    """Cap each bin's reach at the farthest point of the nodes' bounding box [low, high] in its directions:
+    no node lies beyond (the box is convex, so that point is on a bin edge or is a box corner)."""
+    bounded = np.flatnonzero(cones.bounded)
+    for start in range(0, len(bounded), _ROWS_PER_BLOCK):
+        rows = bounded[start : start + _ROWS_PER_BLOCK]
+        apex, width = cones.apex[rows], cones.bin_width[rows]
+        first_edge = cones.axis[rows] - cones.half_width[rows]
+        edges = first_edge[:, None] + width[:, None] * np.arange(_CONE_BINS + 1)
+        exit_distance = np.full(edges.shape, np.inf)
+        for axis_index, trig in ((0, np.cos), (1, np.sin)):
+            component = trig(edges)
+            ahead = np.where(component > 0, high[axis_index], low[axis_index]) - apex[:, axis_index, None]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                distance = np.where(component != 0, ahead / component, np.inf)
+            np.minimum(exit_distance, distance, out=exit_distance)
+        farthest = np.maximum(exit_distance[:, :-1], exit_distance[:, 1:])
+        for corner in ([low[0], low[1]], [low[0], high[1]], [high[0], low[1]], [high[0], high[1]]):
+            offset = np.asarray(corner) - apex
+            relative = _wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - first_edge)
+            position = np.floor(relative / width)
+            at = np.flatnonzero((position >= 0) & (position < _CONE_BINS))
+            bins = position[at].astype(np.intp)
+            distance = np.hypot(offset[at, 0], offset[at, 1])
+            farthest[at, bins] = np.maximum(farthest[at, bins], distance)
+        farthest = farthest * (1.0 + 1e-9) + 1e-9  # rounding of the exits above
+        cones.reach[rows] = np.minimum(cones.reach[rows], farthest)
+
+
+def _visibility_edges(
+    free, nodes: np.ndarray, neighbours: np.ndarray, n_fixed: int, cores: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair i < j of nodes whose segment is tangent at both ends (`_tangent_at`) and covered by the
+    free space (within _COVER_TOLERANCE), sorted by (i, j): the edges of the visibility graph."""
+    import shapely
+
+    n_nodes = len(nodes)
+    edges = neighbours - nodes[n_fixed:, None, :]  # as `neighbours[k] - nodes[n_fixed + k]`: the same numbers
+    region = free.buffer(_COVER_TOLERANCE)
+    shapely.prepare(region)
+    low = nodes.min(axis=0)
+    found_i, found_j = [], []
+    if n_nodes <= _EVERY_PAIR_UP_TO:  # small scenes: every pair at once is quicker than pruning
+        blocks = [(np.triu_indices(n_nodes, k=1), None)]
+    else:
+        cones = _tangent_cones(nodes[n_fixed:], neighbours)
+        blocks = ((pairs, cones) for pairs in _candidate_pairs(nodes, n_fixed, cones, cores))
+    for (i, j), cones in blocks:
+        # The most selective test first: the far end's tangent (about 6 % pass on circles).
+        keep = _tangent_at(nodes, edges, j, i, n_fixed)
+        i, j = i[keep], j[keep]
+        if cones is not None:
+            keep = cones.allows(nodes, j, i, n_fixed)
+            i, j = i[keep], j[keep]
+            keep = cones.allows(nodes, i, j, n_fixed)
+            i, j = i[keep], j[keep]
+        keep = _tangent_at(nodes, edges, i, j, n_fixed)
+        i, j = i[keep], j[keep]
+        # Nearby segments one after another: the prepared region's index is then walked in cache order.
+        cell = np.floor((nodes[i] - low) / 4.0).astype(np.int64)
+        order = np.lexsort((cell[:, 0], cell[:, 1]))
+        i, j = i[order], j[order]
+        visible = shapely.covers(region, shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1)))
+        found_i.append(i[visible])
+        found_j.append(j[visible])
+    # A pair may come from several blocks (cone boxes overlap near their corner): once each, sorted.
+    pair = np.unique(np.concatenate(found_i) * n_nodes + np.concatenate(found_j))
+    return pair // n_nodes, pair % n_nodes
+
+
+def _candidate_pairs(
+    nodes: np.ndarray, n_fixed: int, cones: _TangentCones, cores: tuple[np.ndarray, np.ndarray]
+):
+    """Blocks of pairs (i, j), i < j, that hold every pair visible along tangents: for the start and the
+    targets, every later node; for each corner, the nodes in its cones' pieces (each cone cut at 4, 8, 16,
+    ... m, over its bins still open there) and those within _NEAR, and for the rare cones that cannot be
+    pruned by direction, every later node."""
+    import shapely
+
+    n_nodes, n_corners = len(nodes), len(nodes) - n_fixed
+    low, high = nodes.min(axis=0), nodes.max(axis=0)
+    span = float(np.hypot(*(high - low))) + 1.0
+    _blocking_reach(cones, *cores, span)
+    _bound_by_extent(cones, low, high)
+
+    for waypoint in range(n_fixed):  # they are few
+        j = np.arange(waypoint + 1, n_nodes)
+        yield np.full(len(j), waypoint), j
+
+    node_tree = shapely.STRtree(shapely.points(nodes))
+    rows = np.flatnonzero(cones.bounded)
+    extent = np.minimum(cones.reach[rows].max(axis=1), span)
+    # A long thin cone's single bounding box would hold many times the nodes its pieces' boxes do.
+    piece_count = 1 + np.maximum(np.ceil(np.log2(np.maximum(extent, 1e-300) / 4.0)), 0).astype(np.intp)
+    piece_row = np.repeat(rows, piece_count)
+    piece = np.arange(len(piece_row)) - np.repeat(np.cumsum(piece_count) - piece_count, piece_count)
+    piece_inner = np.where(piece == 0, 0.0, 4.0 * 2.0 ** (piece - 1.0))
+    piece_outer = np.minimum(4.0 * 2.0**piece, np.repeat(extent, piece_count))
+    for start in range(0, len(piece_row), _ROWS_PER_BLOCK):
+        block = slice(start, start + _ROWS_PER_BLOCK)
+        box_index, j = node_tree.query(
+            _open_sector_boxes(cones, piece_row[block], piece_inner[block], piece_outer[block])
+        )
+        i = piece_row[block][box_index] % n_corners + n_fixed
+        yield i[j > i], j[j > i]
+
+    corner_points = shapely.points(nodes[n_fixed:])
+    for start in range(0, n_corners, _ROWS_PER_BLOCK):
+        block = np.arange(start, min(start + _ROWS_PER_BLOCK, n_corners))
+        query_index, j = node_tree.query(corner_points[block], predicate="dwithin", distance=_NEAR)
+        i = block[query_index] + n_fixed
+        yield i[j > i], j[j > i]
+
+    for k in np.flatnonzero(~cones.bounded[:n_corners] | ~cones.bounded[n_corners:]):
+        j = np.arange(k + n_fixed + 1, n_nodes)
+        yield np.full(len(j), k + n_fixed), j
 
 
 # ---------------------------------------------------------------------------------------------------------
