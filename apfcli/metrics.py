@@ -205,9 +205,13 @@ _NEAR = 0.01
 # Bins per tangent cone, each with its own blocking distance.
 _CONE_BINS = 16
 # The first radius (m) searched for blocking cores; doubled for the cones with bins still open.
-_FIRST_RADIUS = 2.0
+_FIRST_RADIUS = 4.0
+# Classes of line orientations over [0, π) for the candidates' lookup; best about as wide as a cone.
+_ORIENTATION_CLASSES = 16
 # Up to this many nodes every pair is tested (in one block): quicker than pruning for small scenes.
 _EVERY_PAIR_UP_TO = 1000
+# Segments given to the exact visibility test at once (bounds the memory of their shapely geometries).
+_LINES_PER_BLOCK = 65536
 # Rows (corner cones) handled per block, which bounds the memory of the candidate pairs.
 _ROWS_PER_BLOCK = 8192
 
@@ -413,17 +417,26 @@ def _visibility_edges(
             keep = cones.allows(nodes, i, j, n_fixed)
             i, j = i[keep], j[keep]
         keep = _tangent_at(nodes, edges, i, j, n_fixed)
-        i, j = i[keep], j[keep]
-        # Nearby segments one after another: the prepared region's index is then walked in cache order.
-        cell = np.floor((nodes[i] - low) / 4.0).astype(np.int64)
-        order = np.lexsort((cell[:, 0], cell[:, 1]))
-        i, j = i[order], j[order]
-        visible = shapely.covers(region, shapely.linestrings(np.stack([nodes[i], nodes[j]], axis=1)))
-        found_i.append(i[visible])
-        found_j.append(j[visible])
-    # A pair may come from several blocks (cone boxes overlap near their corner): once each, sorted.
+        found_i.append(i[keep])
+        found_j.append(j[keep])
+    # A pair may come from several blocks (cone boxes overlap near their corner): once each.
     pair = np.unique(np.concatenate(found_i) * n_nodes + np.concatenate(found_j))
-    return pair // n_nodes, pair % n_nodes
+    i, j = pair // n_nodes, pair % n_nodes
+    # Nearby segments one after another: the prepared region's index is then walked in cache order.
+    cell = np.floor((nodes[i] - low) / 4.0).astype(np.int64)
+    order = np.lexsort((cell[:, 0], cell[:, 1]))
+    # A corner's segment to its ring neighbour is an edge of the free space's boundary, inside the region
+    # by construction (and nearly half of all edges): no need to test it.
+    k = np.maximum(i - n_fixed, 0)
+    visible = (i >= n_fixed) & (
+        (neighbours[k, 0] == nodes[j]).all(axis=1) | (neighbours[k, 1] == nodes[j]).all(axis=1)
+    )
+    order = order[~visible[order]]
+    for start in range(0, len(order), _LINES_PER_BLOCK):
+        block = order[start : start + _LINES_PER_BLOCK]
+        lines = shapely.linestrings(np.stack([nodes[i[block]], nodes[j[block]]], axis=1))
+        visible[block] = shapely.covers(region, lines)
+    return i[visible], j[visible]  # sorted by (i, j), as np.unique left them
 
 
 def _candidate_pairs(
@@ -438,30 +451,49 @@ def _candidate_pairs(
     n_nodes, n_corners = len(nodes), len(nodes) - n_fixed
     low, high = nodes.min(axis=0), nodes.max(axis=0)
     span = float(np.hypot(*(high - low))) + 1.0
+    _bound_by_extent(cones, low, high)  # first: a cone facing a near wall needs no far search
     _blocking_reach(cones, *cores, span)
-    _bound_by_extent(cones, low, high)
 
     for waypoint in range(n_fixed):  # they are few
         j = np.arange(waypoint + 1, n_nodes)
         yield np.full(len(j), waypoint), j
 
-    node_tree = shapely.STRtree(shapely.points(nodes))
+    # An index per class of line orientations (mod π): a corner is filed under the classes its tangent
+    # orientations overlap, and a cone only looks up the classes of its own orientations, since a pair
+    # needs the segment's orientation in both ends' cones (a quarter of the nodes of a plain lookup).
+    first_class, class_count = _orientation_classes(cones, n_corners)
+    member_corner = np.repeat(np.arange(n_corners), class_count)
+    member_class = (np.repeat(first_class, class_count) + _within_runs(class_count)) % _ORIENTATION_CLASSES
+    by_class = np.argsort(member_class, kind="stable")
+    members = np.split(
+        member_corner[by_class], np.cumsum(np.bincount(member_class, minlength=_ORIENTATION_CLASSES))[:-1]
+    )
+    trees = [shapely.STRtree(shapely.points(nodes[n_fixed + corners])) for corners in members]
+
     rows = np.flatnonzero(cones.bounded)
     extent = np.minimum(cones.reach[rows].max(axis=1), span)
     # A long thin cone's single bounding box would hold many times the nodes its pieces' boxes do.
     piece_count = 1 + np.maximum(np.ceil(np.log2(np.maximum(extent, 1e-300) / 4.0)), 0).astype(np.intp)
     piece_row = np.repeat(rows, piece_count)
-    piece = np.arange(len(piece_row)) - np.repeat(np.cumsum(piece_count) - piece_count, piece_count)
+    piece = _within_runs(piece_count)
     piece_inner = np.where(piece == 0, 0.0, 4.0 * 2.0 ** (piece - 1.0))
     piece_outer = np.minimum(4.0 * 2.0**piece, np.repeat(extent, piece_count))
     for start in range(0, len(piece_row), _ROWS_PER_BLOCK):
         block = slice(start, start + _ROWS_PER_BLOCK)
-        box_index, j = node_tree.query(
-            _open_sector_boxes(cones, piece_row[block], piece_inner[block], piece_outer[block])
-        )
-        i = piece_row[block][box_index] % n_corners + n_fixed
-        yield i[j > i], j[j > i]
+        boxes = _open_sector_boxes(cones, piece_row[block], piece_inner[block], piece_outer[block])
+        corner = piece_row[block] % n_corners
+        box_of = np.repeat(np.arange(len(corner)), class_count[corner])
+        box_class = (
+            np.repeat(first_class[corner], class_count[corner]) + _within_runs(class_count[corner])
+        ) % (_ORIENTATION_CLASSES)
+        for orientation in np.unique(box_class):
+            these = box_of[box_class == orientation]
+            box_index, member = trees[orientation].query(boxes[these])
+            i = corner[these[box_index]] + n_fixed
+            j = members[orientation][member] + n_fixed
+            yield i[j > i], j[j > i]
 
+    node_tree = shapely.STRtree(shapely.points(nodes))
     corner_points = shapely.points(nodes[n_fixed:])
     for start in range(0, n_corners, _ROWS_PER_BLOCK):
         block = np.arange(start, min(start + _ROWS_PER_BLOCK, n_corners))
@@ -472,6 +504,23 @@ def _candidate_pairs(
     for k in np.flatnonzero(~cones.bounded[:n_corners] | ~cones.bounded[n_corners:]):
         j = np.arange(k + n_fixed + 1, n_nodes)
         yield np.full(len(j), k + n_fixed), j
+
+
+def _within_runs(counts: np.ndarray) -> np.ndarray:
+    """0, 1, ..., counts[0] - 1, 0, 1, ..., counts[1] - 1, ...: the position of each repeated item."""
+    return np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
+def _orientation_classes(cones: _TangentCones, n_corners: int) -> tuple[np.ndarray, np.ndarray]:
+    """For each corner, the first of the consecutive orientation classes (of width π/_ORIENTATION_CLASSES,
+    mod π) that its tangent cones overlap, and how many; every class for a corner not pruned by direction."""
+    width = math.pi / _ORIENTATION_CLASSES
+    start = np.mod(cones.axis[:n_corners] - cones.half_width[:n_corners], math.pi)
+    first = np.floor(start / width).astype(np.intp)
+    last = np.floor((start + 2.0 * cones.half_width[:n_corners]) / width).astype(np.intp)
+    count = np.minimum(last - first + 1, _ORIENTATION_CLASSES)
+    count[~cones.bounded[:n_corners]] = _ORIENTATION_CLASSES
+    return first % _ORIENTATION_CLASSES, count
 
 
 # ---------------------------------------------------------------------------------------------------------
