@@ -427,10 +427,12 @@ def _visibility_edges(
     order = np.lexsort((cell[:, 0], cell[:, 1]))
     # A corner's segment to its ring neighbour is an edge of the free space's boundary, inside the region
     # by construction (and nearly half of all edges): no need to test it.
-    k = np.maximum(i - n_fixed, 0)
-    visible = (i >= n_fixed) & (
-        (neighbours[k, 0] == nodes[j]).all(axis=1) | (neighbours[k, 1] == nodes[j]).all(axis=1)
-    )
+    visible = np.zeros(len(i), dtype=bool)
+    if len(neighbours):
+        k = np.maximum(i - n_fixed, 0)
+        visible = (i >= n_fixed) & (
+            (neighbours[k, 0] == nodes[j]).all(axis=1) | (neighbours[k, 1] == nodes[j]).all(axis=1)
+        )
     order = order[~visible[order]]
     for start in range(0, len(order), _LINES_PER_BLOCK):
         block = order[start : start + _LINES_PER_BLOCK]
