@@ -326,38 +326,48 @@ def _blocking_reach(cones: _TangentCones, centres: np.ndarray, radii: np.ndarray
     if len(centres) == 0:
         return
     tree = shapely.STRtree(shapely.box(*(centres - radii[:, None]).T, *(centres + radii[:, None]).T))
-    reach = cones.reach.reshape(-1)  # a view: filled in place
     active = np.flatnonzero(cones.bounded)
     inner, outer = 0.0, _FIRST_RADIUS
     while len(active):
-        boxes = _open_sector_boxes(cones, active, np.full(len(active), inner), np.full(len(active), outer))
-        row_index, core = tree.query(boxes)
-        row = active[row_index]
-        offset = centres[core] - cones.apex[row]
-        distance = np.hypot(offset[:, 0], offset[:, 1])
-        radius = radii[core]
-        outside = distance > radius  # a corner is never inside a core; kept safe all the same
-        row, offset, distance, radius = row[outside], offset[outside], distance[outside], radius[outside]
-        half_span = np.arcsin(radius / distance)
-        centre = _wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - cones.axis[row])
-        low = centre - half_span + cones.half_width[row]  # measured from the cone's first edge
-        high = centre + half_span + cones.half_width[row]
-        width = cones.bin_width[row]
-        first = np.maximum(np.ceil(low / width), 0)  # bins [first, last] lie wholly inside the span
-        last = np.minimum(np.floor(high / width) - 1, _CONE_BINS - 1)
-        count = np.maximum(last - first + 1, 0).astype(np.intp)
-        pair = np.repeat(np.arange(len(row)), count)
-        within = np.arange(len(pair)) - np.repeat(np.cumsum(count) - count, count)
-        np.minimum.at(
-            reach,
-            row[pair] * _CONE_BINS + first[pair].astype(np.intp) + within,
-            distance[pair] + radius[pair],
-        )
+        for start in range(0, len(active), _ROWS_PER_BLOCK):
+            _block_by_cores(
+                cones, active[start : start + _ROWS_PER_BLOCK], inner, outer, tree, centres, radii
+            )
         if outer >= span:
             break
         # A bin blocked within `outer` is final: a core not met yet has every point farther than `outer`.
         active = active[~(cones.reach[active] <= outer).all(axis=1)]
         inner, outer = outer, 2.0 * outer
+
+
+def _block_by_cores(cones: _TangentCones, rows: np.ndarray, inner: float, outer: float, tree, centres, radii):
+    """Lower the reach of the rows' bins by the cores that meet their cones between inner and outer."""
+    boxes = _open_sector_boxes(cones, rows, np.full(len(rows), inner), np.full(len(rows), outer))
+    row_index, core = tree.query(boxes)
+    row = rows[row_index]
+    offset = centres[core] - cones.apex[row]
+    distance = np.hypot(offset[:, 0], offset[:, 1])
+    radius = radii[core]
+    outside = distance > radius  # a corner is never inside a core; kept safe all the same
+    row, offset, distance, radius = row[outside], offset[outside], distance[outside], radius[outside]
+    half_span = np.arcsin(radius / distance)
+    centre = _wrap_angle(np.arctan2(offset[:, 1], offset[:, 0]) - cones.axis[row])
+    width = cones.bin_width[row]
+    # Bins [first, last] lie wholly inside the core's span (angles measured from the cone's first edge).
+    first = np.maximum(np.ceil((centre - half_span + cones.half_width[row]) / width), 0).astype(np.intp)
+    last = np.minimum(np.floor((centre + half_span + cones.half_width[row]) / width) - 1, _CONE_BINS - 1)
+    count = np.maximum(last.astype(np.intp) - first + 1, 0)
+    far = distance + radius
+    # A core over the whole cone (most near ones) lowers the row at once; the others bin by bin.
+    whole = count == _CONE_BINS
+    row_reach = np.full(len(cones.axis), np.inf)
+    np.minimum.at(row_reach, row[whole], far[whole])
+    touched = np.unique(row[whole])
+    cones.reach[touched] = np.minimum(cones.reach[touched], row_reach[touched, None])
+    part = np.flatnonzero(~whole & (count > 0))
+    pair = np.repeat(part, count[part])
+    flat = row[pair] * _CONE_BINS + first[pair] + _within_runs(count[part])
+    np.minimum.at(cones.reach.reshape(-1), flat, far[pair])  # reshape of a contiguous array: a view
 
 
 def _bound_by_extent(cones: _TangentCones, low: np.ndarray, high: np.ndarray) -> None:
