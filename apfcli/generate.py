@@ -6,11 +6,13 @@ Kinds:
   polygons  random star-shaped (often non-convex) polygons and rotated rectangles
   traffic   discs bouncing across the robot's way, plus a few fixed circles out of their lanes
   maze      a perfect maze (randomised depth-first search) of thin walls, start and goal in far corners
-  stress    a large world: 9 000 circles on a 300 m square (the density of 1 000 on 100 m), a route across
+  stress    a large world: 1 000 circles on a 100 m square, a route across; ``generate(..., circles=N)``
+            keeps the density on a larger square (9 000 circles: 300 m)
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -195,8 +197,8 @@ def maze(rng: np.random.Generator, name: str) -> dict[str, Any]:
     return data
 
 
-# The stress kind's size: 1 000 circles per 100 m x 100 m, the density at which issue reports were measured.
-STRESS_CIRCLES = 9000
+# The stress kind's default size, and its density: 1 000 circles per 100 m x 100 m.
+STRESS_CIRCLES = 1000
 _STRESS_DENSITY = 1000 / 100.0**2  # circles per m²
 
 
@@ -246,18 +248,24 @@ GENERATORS: dict[str, Callable[[np.random.Generator, str], dict[str, Any]]] = {
 }
 
 
-def generate(kind: str, seed: int, count: int) -> list[dict[str, Any]]:
-    """``count`` valid, solvable scenarios of ``kind``; the same seed gives the same scenarios."""
+def generate(kind: str, seed: int, count: int, circles: int | None = None) -> list[dict[str, Any]]:
+    """``count`` valid, solvable scenarios of ``kind``; the same seed gives the same scenarios. ``circles``
+    sizes the stress kind (default STRESS_CIRCLES)."""
     from apfcli.metrics import reference_path
 
     if kind not in GENERATORS:
         raise ValueError(f"unknown kind {kind!r}; kinds: {', '.join(KINDS)}")
+    if circles is not None and kind != "stress":
+        raise ValueError(f"circles sizes the stress kind only, not {kind!r}")
+    if circles is not None and circles < 1:
+        raise ValueError("circles must be at least 1")
+    make = GENERATORS[kind] if circles is None else functools.partial(stress, circles=circles)
     out = []
     for index in range(count):
         name = f"{kind}-s{seed}-{index:03d}"
         for attempt in range(_MAX_ATTEMPTS):
             rng = np.random.default_rng([seed, index, attempt])
-            data = GENERATORS[kind](rng, name)
+            data = make(rng, name)
             try:
                 scenario = scenario_from_dict(data)
             except ScenarioError:

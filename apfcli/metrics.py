@@ -43,7 +43,10 @@ class ReferencePath:
 
 def reference_path(scenario: Scenario) -> ReferencePath:
     """Shortest path for the robot centre through the targets in order, walls and static obstacles inflated
-    by the robot radius: a visibility graph over the free space's reflex corners, solved with scipy."""
+    by the robot radius: a visibility graph over the free space's reflex corners, solved with scipy. Its
+    edges are found without testing every pair of corners (`_visibility_edges`): the cost grows about
+    linearly with the corners of a forest of obstacles, not with their square (benchmarks/reference_path.py
+    measures it)."""
     return _reference_path_cached(scenario.model_dump_json())
 
 

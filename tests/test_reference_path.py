@@ -304,11 +304,16 @@ def test_stress_kind_is_listed_and_sized() -> None:
     assert metrics.reference_path(scenario).length is not None
 
 
-def test_stress_generation_is_reproducible(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_stress_generation_is_reproducible_and_sized(monkeypatch: pytest.MonkeyPatch) -> None:
     import apfcli.generate as generate_module
 
-    monkeypatch.setattr(generate_module, "STRESS_CIRCLES", 200)  # 9 000 by default: too slow for a test
+    monkeypatch.setattr(generate_module, "STRESS_CIRCLES", 200)  # the default size, 1 000, takes longer
     first, again = generate("stress", 5, 2), generate("stress", 5, 2)
     assert first == again
     assert len(first[0]["obstacles"]) == 200
     assert first[0]["obstacles"] != first[1]["obstacles"]
+    [sized] = generate("stress", 5, 1, circles=300)
+    assert len(sized["obstacles"]) == 300
+    assert sized["workspace"]["bounds"][2] == pytest.approx(math.sqrt(300 / 0.1), abs=0.05)
+    with pytest.raises(ValueError, match="stress kind only"):
+        generate("forest", 5, 1, circles=300)
