@@ -193,10 +193,13 @@ def _tangent_at(
 # lies in the free space. Testing every pair costs the square of the node count (32 nodes per circle). Here
 # each corner's tangent directions form two narrow cones (the corner's turn angle wide, 11.25° on a circle
 # inflated with 8 chords per quarter); each cone is cut into bins and every bin gets a distance beyond which
-# it is certainly blocked, by an obstacle core that spans the whole bin. Only nodes inside a corner's cones
-# and nearer than their bin's blocking distance are candidates, found with a spatial index; the candidates
-# then go through the same two tests as before. Every pruning step only drops pairs that the tests would
-# reject, so the edges, and hence the path, are the same as with every pair tested.
+# it is certainly blocked, by an obstacle core that spans the whole bin (or by the end of the nodes' bounding
+# box). Only nodes inside a corner's cones and nearer than their bin's blocking distance are candidates,
+# found with spatial indexes (one per class of tangent orientations: both ends must be tangent); the
+# candidates then go through the same two tests as before, but that a corner's segment to its own ring
+# neighbour, an edge of the free space's boundary, passes the visibility test by construction. Every
+# pruning step only drops pairs that the tests would reject, so the edges, and hence the path, are the
+# same as with every pair tested (tests/test_reference_path.py checks it against that implementation).
 
 # Obstacle cores that block: each inflated circle's inscribed disc (the chords stay outside it) shrunk by
 # this much (m). A segment through a core passes at least this deep inside an obstacle, far beyond
@@ -278,14 +281,18 @@ def _tangent_cones(corners: np.ndarray, neighbours: np.ndarray) -> _TangentCones
     angle_out = np.arctan2(outgoing[:, 1], outgoing[:, 0])
     turn = _wrap_angle(angle_in - angle_out)  # clockwise, in (0, π) at a reflex corner
     axis = angle_in - turn / 2
-    # A direction outside the cone by ε at distance L fails the test by L² |u1| |u2| sin ε min(sin τ,
-    # cos(τ/2)) (u1, u2: the corner's edges, τ: its turn); beyond _NEAR the test's 1e-12 admits at most this ε.
+    # For a direction outside the cone by ε at distance L the test's product is below -L² |u1| |u2| sin ε
+    # min(sin τ, cos(τ/2)) (u1, u2: the corner's edges, τ: its turn), so beyond _NEAR its tolerance of 1e-12
+    # admits at most this ε: the cone is widened by it.
     edge_product = np.hypot(*incoming.T) * np.hypot(*outgoing.T)
     worst = np.maximum(_NEAR**2 * edge_product * np.minimum(np.sin(turn), np.cos(turn / 2)), 1e-300)
     tolerance = np.arcsin(np.minimum(1e-12 / worst, 1.0)) + 1e-9
     half_width = turn / 2 + tolerance
     bounded = (half_width < math.pi / 2 - 1e-3) & (tolerance < 1e-3)
-    twice = lambda values: np.concatenate([values, values])  # noqa: E731
+
+    def twice(values: np.ndarray) -> np.ndarray:
+        return np.concatenate([values, values])
+
     return _TangentCones(
         apex=twice(corners),
         axis=np.concatenate([axis, axis + math.pi]),
