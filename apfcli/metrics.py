@@ -490,7 +490,8 @@ def _candidate_pairs(
     members = np.split(
         member_corner[by_class], np.cumsum(np.bincount(member_class, minlength=_ORIENTATION_CLASSES))[:-1]
     )
-    trees = [shapely.STRtree(shapely.points(nodes[n_fixed + corners])) for corners in members]
+    points = shapely.points(nodes)  # made once, shared by every index
+    trees = [shapely.STRtree(points[n_fixed + corners]) for corners in members]
 
     rows = np.flatnonzero(cones.bounded)
     extent = np.minimum(cones.reach[rows].max(axis=1), span)
@@ -515,8 +516,8 @@ def _candidate_pairs(
             j = members[orientation][member] + n_fixed
             yield i[j > i], j[j > i]
 
-    node_tree = shapely.STRtree(shapely.points(nodes))
-    corner_points = shapely.points(nodes[n_fixed:])
+    node_tree = shapely.STRtree(points)
+    corner_points = points[n_fixed:]
     for start in range(0, n_corners, _ROWS_PER_BLOCK):
         block = np.arange(start, min(start + _ROWS_PER_BLOCK, n_corners))
         query_index, j = node_tree.query(corner_points[block], predicate="dwithin", distance=_NEAR)
