@@ -207,8 +207,12 @@ def test_speeds_beyond_the_limit_are_refused(tmp_path):
     assert problem.field == "robot.max_speed" and "a speed beyond" in problem.message
 
 
-def test_too_many_static_corners_for_the_reference_path_are_refused(tmp_path):
-    # 126 circles: 126 * 32 = 4032 estimated corners, over the 4000 that the visibility graph may take.
+def test_too_many_static_corners_for_the_reference_path_are_refused(tmp_path, monkeypatch):
+    # The limit is 400 000 corners (about 12 500 circles); a file of that size takes minutes to build and
+    # load, so the rule is checked against a limit of 4 000: 126 circles, 126 * 32 = 4032 estimated corners.
+    from apfcli.scenario import checks
+
+    monkeypatch.setattr(checks, "MAX_REFERENCE_CORNERS", 4000)
     circles = ", ".join(
         f"{{type: circle, center: [{1 + 0.15 * (i % 120):.2f}, {5 + 2 * (i // 120)}], radius: 0.01}}"
         for i in range(126)
