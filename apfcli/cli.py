@@ -1,7 +1,8 @@
 """The `apf` command line: parses arguments, calls the library, renders results with rich. No algorithms.
 
 Exit codes: 0 all good; 1 an expectation failed; 2 bad input or usage; 3 an internal error.
-Human output goes to stderr; ``--json`` puts machine output on stdout. Heavy modules (numpy-based
+Results (tables, `ok` lines, "written" lines, or with ``--json`` the same as JSON) go to stdout; progress
+bars, warnings and errors go to stderr. Heavy modules (numpy-based
 simulation, matplotlib, scipy) are imported inside the commands that need them, so that `apf --help`,
 `apf validate` and `apf planners` start quickly.
 """
@@ -35,8 +36,19 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode="rich",
 )
-# Off a terminal (CI logs, pipes) rich would wrap at 80 columns; tables read better wider.
-console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 150)
+
+
+def _make_console(stderr: bool) -> Console:
+    # Off a terminal (CI logs, pipes) rich would wrap at 80 columns; tables read better wider. No emoji
+    # codes: "file:100:1:" must not become a picture.
+    stream = sys.stderr if stderr else sys.stdout
+    return Console(stderr=stderr, highlight=False, emoji=False, width=None if stream.isatty() else 150)
+
+
+# Results (tables, `ok` lines, "written" lines) go to stdout so that pipes and `tee` capture them;
+# progress bars, warnings and errors go to stderr.
+out_console = _make_console(stderr=False)
+err_console = _make_console(stderr=True)
 _state = {"debug": False}
 
 F = TypeVar("F", bound=Callable[..., Any])
@@ -81,7 +93,7 @@ def handle_errors(command: F) -> F:
             _print_problem(str(error))
             raise typer.Exit(EXIT_USAGE) from None
         except KeyboardInterrupt:
-            console.print("[yellow]interrupted[/yellow]")
+            err_console.print("[yellow]interrupted[/yellow]")
             raise typer.Exit(130) from None
         except OSError as error:  # an output (or input) path that cannot be used: the user's to fix
             where = f"{error.filename}: " if error.filename else ""
@@ -90,10 +102,10 @@ def handle_errors(command: F) -> F:
         except Exception as error:
             if _state["debug"]:
                 raise
-            console.print(
+            err_console.print(
                 f"[red]internal error[/red] {type(error).__name__}: {_escape(str(error))}", soft_wrap=True
             )
-            console.print("This is a bug in apf or a planner; rerun with --debug for the traceback.")
+            err_console.print("This is a bug in apf or a planner; rerun with --debug for the traceback.")
             raise typer.Exit(EXIT_INTERNAL) from None
 
     return wrapper  # type: ignore[return-value]
@@ -102,13 +114,20 @@ def handle_errors(command: F) -> F:
 def _print_problem(text: str) -> None:
     # soft_wrap: one problem stays on one line whatever the terminal width (rich would otherwise wrap at
     # 80 columns when stderr is not a terminal), so that CI logs and grep see file:line and field together.
-    console.print(f"[red]error[/red] {_escape(text)}", soft_wrap=True)
+    err_console.print(f"[red]error[/red] {_escape(text)}", soft_wrap=True)
 
 
 def _escape(text: str) -> str:
     from rich.markup import escape
 
     return escape(text)
+
+
+def _print_json(data: Any) -> None:
+    """Machine output on stdout: plain JSON, non-finite floats as null."""
+    from apfcli.outputs import json_ready
+
+    typer.echo(json.dumps(json_ready(data), indent=2, default=str))
 
 
 def main() -> None:
@@ -224,7 +243,7 @@ def _sim_progress(
     scenario, planner_name: str, quiet: bool
 ) -> Iterator[Callable[[float, float], None] | None]:
     """A transient bar of simulated time on stderr (terminals only)."""
-    if quiet or not console.is_terminal:
+    if quiet or not err_console.is_terminal:
         yield None
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
@@ -234,7 +253,7 @@ def _sim_progress(
         BarColumn(),
         TextColumn("sim t = {task.completed:.1f} / {task.total:.0f} s"),
         TimeElapsedColumn(),
-        console=console,
+        console=err_console,
         transient=True,
     ) as progress:
         task = progress.add_task("run", total=scenario.sim.max_time)
@@ -244,7 +263,7 @@ def _sim_progress(
 @contextmanager
 def _jobs_progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
     """A bar of finished runs on stderr; quiet when not a terminal or with --json."""
-    if quiet or not console.is_terminal or total == 0:
+    if quiet or not err_console.is_terminal or total == 0:
         yield lambda label: None
         return
     from rich.progress import (
@@ -263,7 +282,7 @@ def _jobs_progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
         TimeElapsedColumn(),
         TimeRemainingColumn(),
         TextColumn("{task.description}"),
-        console=console,
+        console=err_console,
         transient=True,
     ) as progress:
         task = progress.add_task("", total=total)
@@ -329,10 +348,10 @@ def _print_run_summary(result: dict[str, Any]) -> None:
         table.add_row(
             "collision", f"[red]{c['obstacle']} at ({c['x']:.3f}, {c['y']:.3f}), t = {c['t']:.2f} s[/red]"
         )
-    console.print(table)
+    out_console.print(table)
     for failure in result["failures"]:
-        console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
-    console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
+        out_console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
+    out_console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -343,22 +362,34 @@ def _print_run_summary(result: dict[str, Any]) -> None:
 @handle_errors
 def validate(
     files: list[Path] = typer.Argument(..., help="Scenario files to check.", show_default=False),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print every file with its problems as JSON on stdout."
+    ),
 ) -> None:
-    """Check scenario files against the format; list every problem (exit 2 if any)."""
+    """Check scenario files against the format; list every problem (exit 2 if any).
+
+    `ok FILE` lines go to stdout, problems (`file:line:col: field: message`) to stderr.
+    """
     from apfcli.scenario import ScenarioError, load_scenario
 
-    bad = 0
+    checked = []
     for path in files:
         try:
             load_scenario(path)
         except ScenarioError as error:
-            bad += 1
-            for problem in error.problems:
-                _print_problem(str(problem))
+            problems = [str(problem) for problem in error.problems]
+            for problem in problems:
+                _print_problem(problem)
         else:
-            console.print(f"[green]ok[/green] {_escape(str(path))}", soft_wrap=True)
+            problems = []
+            if not as_json:
+                out_console.print(f"[green]ok[/green] {_escape(str(path))}", soft_wrap=True)
+        checked.append({"file": str(path), "valid": not problems, "problems": problems})
+    bad = sum(1 for entry in checked if not entry["valid"])
+    if as_json:
+        _print_json({"files": checked})
     if bad:
-        console.print(f"{bad} of {len(files)} file(s) invalid")
+        err_console.print(f"{bad} of {len(files)} file(s) invalid")
         raise typer.Exit(EXIT_USAGE)
 
 
@@ -393,10 +424,10 @@ def planners(as_json: bool = typer.Option(False, "--json", help="Print as JSON o
                 _escape(json.dumps(param["default"], default=str)),
                 _escape(param["description"]),
             )
-        console.print(table)
+        out_console.print(table)
         if planner["doc"]:
-            console.print(_escape(planner["doc"]), style="dim")
-        console.print()
+            out_console.print(_escape(planner["doc"]), style="dim")
+        out_console.print()
 
 
 @app.command()
@@ -413,7 +444,7 @@ def schema(
         sys.stdout.write(text)
     else:
         write_text(out, text)
-        console.print(f"schema written to {out}")
+        out_console.print(f"schema written to {out}")
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -581,7 +612,9 @@ def compare(
 
             write_animation(scenario, runs, folder / "compare.gif")
         if not as_json:
-            console.print(_results_table(f"{scenario.name}  ({folder}/compare.csv)", [r for _, _, r in mine]))
+            out_console.print(
+                _results_table(f"{scenario.name}  ({folder}/compare.csv)", [r for _, _, r in mine])
+            )
     if len(loaded) > 1:
         from apfcli.outputs import write_text
 
@@ -592,7 +625,7 @@ def compare(
 
             save_figure(aggregate_figure(rows), aggregate_folder / "aggregate")
         if not as_json:
-            console.print(_aggregate_table(rows))
+            out_console.print(_aggregate_table(rows))
     failed = any(row["expectations_failed"] for row in rows)
     if as_json:
         from apfcli.outputs import json_ready
@@ -686,7 +719,7 @@ def batch(
         else:
             to_run.append(job)
     if resume and not as_json:
-        console.print(f"resuming: {len(results)} run(s) already done, {len(to_run)} to run")
+        err_console.print(f"resuming: {len(results)} run(s) already done, {len(to_run)} to run")
 
     from apfcli.batch import default_workers
 
@@ -740,28 +773,28 @@ def batch(
         )
     else:
         if rows:
-            console.print(
+            out_console.print(
                 _results_table(
                     f"{len(rows)} run(s)",
                     [dict(r, run=f"{r['scenario']} · {r['planner']}") for r in rows],
                     first="run",
                 )
             )
-            console.print(_aggregate_table(rows))
+            out_console.print(_aggregate_table(rows))
         if plan.invalid:
-            console.print(
+            err_console.print(
                 f"[red]{len(plan.invalid)} invalid file(s)[/red]: "
                 + ", ".join(b.source for b in plan.invalid)
             )
-        console.print(f"summary in [bold]{_escape(str(summary_folder))}[/bold]", soft_wrap=True)
+        out_console.print(f"summary in [bold]{_escape(str(summary_folder))}[/bold]", soft_wrap=True)
     if interrupted is not None:
-        console.print(
+        err_console.print(
             f"[yellow]interrupted[/yellow]: {len(finished)} of {len(plan.jobs)} run(s) finished and kept; "
             "rerun with --resume to do the rest"
         )
         raise typer.Exit(128 + interrupted.signal_number)
     if stopped:
-        console.print("[red]stopped at the first unmet expectation (--fail-fast)[/red]")
+        err_console.print("[red]stopped at the first unmet expectation (--fail-fast)[/red]")
     if plan.invalid:
         raise typer.Exit(EXIT_USAGE)
     raise typer.Exit(EXIT_EXPECTATION if failed else EXIT_OK)
@@ -778,6 +811,7 @@ def generate(
     seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same files."),
     count: int = typer.Option(10, "--count", "-n", help="How many scenarios."),
     out: Path = typer.Option(Path("generated"), "--out", "-o", help="Folder for the files."),
+    as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
     """Write random scenario files, valid by construction and solvable (checked with the shortest path)."""
     from apfcli.generate import KINDS, write_scenarios
@@ -788,7 +822,10 @@ def generate(
     if count < 1:
         raise UserError("--count must be at least 1")
     paths = write_scenarios(make(kind, seed, count), out)
-    console.print(
+    if as_json:
+        _print_json({"kind": kind, "seed": seed, "files": [str(p) for p in paths]})
+        return
+    out_console.print(
         f"wrote {len(paths)} {kind} scenario(s) to [bold]{_escape(str(out))}[/bold]", soft_wrap=True
     )
 
@@ -812,6 +849,7 @@ def field(
         None, "--set", "-s", help="Override a field (repeatable).", metavar="PATH=VALUE"
     ),
     out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
     """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1).
 
@@ -837,7 +875,10 @@ def field(
     path = _previous_path(folder / "trajectory.csv")
     figure = field_figure(loaded, instance, t, target - 1, resolution=resolution, arrows=arrows, path=path)
     written = save_figure(figure, folder / "field")
-    console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold] and .svg", soft_wrap=True)
+    if as_json:
+        _print_json({"files": [str(p) for p in written], "path_drawn": path is not None})
+        return
+    out_console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold] and .svg", soft_wrap=True)
 
 
 def _previous_path(csv_path: Path):

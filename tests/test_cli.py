@@ -1,8 +1,9 @@
 """The `apf` command line: exit codes, located error messages, outputs, overrides, start-up cost.
 
-Most tests go through typer's CliRunner (stdout and stderr are captured separately: human output and errors
-on stderr, `--json` on stdout). A few run `python -m apfcli` in a real subprocess, where the installed entry
-point, the bundled showcase and the imports of a fresh interpreter are what is being tested.
+Most tests go through typer's CliRunner (stdout and stderr are captured separately: results, tables or
+`--json`, on stdout; progress, warnings and errors on stderr). A few run `python -m apfcli` in a real
+subprocess, where the installed entry point, the bundled showcase and the imports of a fresh interpreter
+are what is being tested.
 """
 
 from __future__ import annotations
@@ -606,10 +607,10 @@ def test_version():
 def test_planners_lists_classic_with_parameters_and_defaults():
     result = invoke("planners")
     assert result.exit_code == 0
-    assert "classic" in result.stderr
+    assert "classic" in result.stdout and result.stderr == ""  # a result: on stdout
     for name, default in (("k", "1.0"), ("eta", "1.0"), ("rho0", "2.0"), ("safety_margin", "0.1")):
         # A table row: the parameter's name, then its default in the next column.
-        assert re.search(rf"^\W+{name}\s+\W+\s*{re.escape(default)}\s", result.stderr, re.MULTILINE), name
+        assert re.search(rf"^\W+{name}\s+\W+\s*{re.escape(default)}\s", result.stdout, re.MULTILINE), name
 
 
 def test_planners_json():
@@ -661,13 +662,20 @@ def test_validate_ok_and_mixed(tmp_path):
 
     result = invoke("validate", good)
     assert result.exit_code == 0
-    assert f"ok {good}" in result.stderr
+    assert result.stdout == f"ok {good}\n" and result.stderr == ""
 
     result = invoke("validate", good, bad)
     assert result.exit_code == 2
-    assert f"ok {good}" in result.stderr
+    assert result.stdout == f"ok {good}\n"  # results on stdout, problems on stderr
     assert "1 of 2 file(s) invalid" in result.stderr
     assert len(error_lines(result.stderr)) == 1
+
+    result = invoke("validate", good, bad, "--json")
+    assert result.exit_code == 2
+    files = json.loads(result.stdout)["files"]
+    assert [(f["file"], f["valid"]) for f in files] == [(str(good), True), (str(bad), False)]
+    assert len(files[1]["problems"]) == 1 and "nme" in files[1]["problems"][0]
+    assert files[0]["problems"] == []
 
 
 def test_run_json_writes_every_output(tmp_path):
@@ -695,8 +703,8 @@ def test_run_json_writes_every_output(tmp_path):
 def test_run_without_json_prints_a_summary(tmp_path):
     result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", tmp_path / "out", "--no-plot")
     assert result.exit_code == 0
-    assert result.stdout == ""  # human output goes to stderr
-    assert "reached" in result.stderr and "outputs in" in result.stderr
+    assert result.stderr == ""  # the summary is the result: stdout; no progress bar off a terminal
+    assert "reached" in result.stdout and "outputs in" in result.stdout
 
 
 def test_run_no_plot_skips_the_figures(tmp_path):
@@ -715,11 +723,11 @@ def test_unmet_expectation_exits_1_with_the_measured_value(tmp_path):
 
     result = invoke("run", path, "--out", tmp_path / "a", "--no-plot")
     assert result.exit_code == 1
-    match = re.search(r"expectation failed max_time: expected <= 1\.0, measured (\d+\.\d+)", result.stderr)
-    assert match, result.stderr
+    match = re.search(r"expectation failed max_time: expected <= 1\.0, measured (\d+\.\d+)", result.stdout)
+    assert match, result.stdout
     assert float(match.group(1)) > 1
     assert "reached" not in " ".join(
-        line for line in result.stderr.splitlines() if "expectation failed" in line
+        line for line in result.stdout.splitlines() if "expectation failed" in line
     )
 
     result = invoke("run", path, "--out", tmp_path / "b", "--no-plot", "--json")

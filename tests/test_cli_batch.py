@@ -66,7 +66,7 @@ def test_compare_exits_1_on_an_unmet_expectation(tmp_path: Path) -> None:
         app, ["compare", str(path), "--planners", "classic", "--out", str(tmp_path / "o"), "--no-plot"]
     )
     assert result.exit_code == 1
-    assert "reached: expected True, measured False" in result.stderr
+    assert "reached: expected True, measured False" in result.stdout  # in the results table
 
 
 def test_compare_with_bad_input_exits_2_before_running(tmp_path: Path) -> None:
@@ -153,6 +153,31 @@ def test_batch_fail_fast_and_usage_errors(tmp_path: Path) -> None:
     result = runner.invoke(app, ["batch", str(folder), "--json", "--out", out, "-j", "1"])
     assert result.exit_code == 0
     assert json.loads(result.stdout)["runs"][0]["scenario"] == "open-field"
+
+
+def test_results_go_to_stdout_and_diagnostics_to_stderr(tmp_path: Path) -> None:
+    folder = tmp_path / "suite"
+    copy_scenarios(folder, ["open-field"])
+    (folder / "broken.yml").write_text("version: 1\nname: broken\n")
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(folder), "--out", str(out), "-j", "1"])
+    assert result.exit_code == 2
+    assert "open-field · classic" in result.stdout and "summary in" in result.stdout
+    assert "broken.yml" in result.stderr and "open-field" not in result.stderr
+    result = runner.invoke(app, ["generate", "maze", "--count", "1", "--out", str(tmp_path / "g")])
+    assert result.exit_code == 0 and "wrote 1 maze scenario(s)" in result.stdout and result.stderr == ""
+    result = runner.invoke(app, ["generate", "maze", "--count", "1", "--json", "--out", str(tmp_path / "h")])
+    assert json.loads(result.stdout) == {
+        "kind": "maze",
+        "seed": 0,
+        "files": [str(tmp_path / "h" / "maze-s0-000.yaml")],
+    }
+    scenario = str(ROOT / "scenarios" / "open-field.yaml")
+    result = runner.invoke(app, ["field", scenario, "--resolution", "20", "--json", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    written = json.loads(result.stdout)
+    assert [Path(p).name for p in written["files"]] == ["field.png", "field.svg"]
+    assert written["path_drawn"] is True  # the batch ran open-field with classic into the same folder
 
 
 def test_generate_writes_reproducible_valid_files(tmp_path: Path) -> None:
