@@ -35,6 +35,8 @@ class Job:
     planner: dict[str, Any]  # {"name": ..., "params": {...}}
     plot: bool = False
     straighten: bool | None = None  # None: the planner's default (on for boot-point)
+    # Conditions demanded of every run (--require), true unless the scenario's own entry sets them.
+    require: tuple[str, ...] = ()
 
     @property
     def scenario_name(self) -> str:
@@ -96,14 +98,42 @@ def job_for(
     spec: PlannerSpec,
     plot: bool = False,
     straighten: bool | None = None,
+    require: Sequence[str] = (),
 ) -> Job:
     data = scenario.model_dump(mode="json")
     planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
-    return Job(index, source, data, scenario_hash(scenario), planner, plot, straighten)
+    return Job(index, source, data, scenario_hash(scenario), planner, plot, straighten, tuple(require))
+
+
+# Conditions that --require can demand of every run: the boolean expectations, demanded true.
+REQUIRABLE = ("reached", "collision_free")
+
+
+def check_job_expectations(scenario: Scenario, job: Job, metrics: dict[str, Any]) -> tuple[list[Any], int]:
+    """The unmet expectations of a finished job and how many conditions were checked (0: nothing was
+    expected of this run, which is not the same as a run that met its expectations).
+
+    The scenario's `expect` entries come first; each condition of ``job.require`` that they do not set
+    is demanded true (a file that expects `reached: false`, a known trap, keeps its own verdict).
+    """
+    from apfcli.expectations import Failure, check_expectations
+
+    failures = check_expectations(scenario, job.planner_type, metrics, job.planner.get("label"))
+    expectation = scenario.expectation_for(job.planner_type, job.planner.get("label"))
+    own = expectation.model_dump(exclude_none=True) if expectation is not None else {}
+    added = [condition for condition in job.require if condition not in own]
+    for condition in added:
+        if metrics[condition] is not True:
+            failures.append(Failure(condition, True, metrics[condition], "required by --require"))
+    return failures, len(own) + len(added)
 
 
 def plan_jobs(
-    files: Sequence[Path], selection: str = "scenario", plot: bool = False, straighten: bool | None = None
+    files: Sequence[Path],
+    selection: str = "scenario",
+    plot: bool = False,
+    straighten: bool | None = None,
+    require: Sequence[str] = (),
 ) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner)."""
     plan = JobPlan()
@@ -127,7 +157,7 @@ def plan_jobs(
             continue
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten))
+            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten, require))
     return plan
 
 
@@ -153,7 +183,6 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     """
     import json
 
-    from apfcli.expectations import check_expectations
     from apfcli.outputs import run_folder
     from apfcli.planners import load_planner_class
 
@@ -178,14 +207,13 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
         job.plot and not (folder / "path.png").is_file()
     ):
         return None
-    failures = check_expectations(
-        Scenario.model_validate(job.scenario), job.planner_type, metrics, job.planner.get("label")
-    )
+    failures, checked = check_job_expectations(Scenario.model_validate(job.scenario), job, metrics)
     return {
         "index": job.index,
         "metrics": metrics,
         "timing": timing,
         "failures": [asdict(f) for f in failures],
+        "expectations_checked": checked,
         "run": None,
         "plots": None,
         "resumed": True,
@@ -198,7 +226,6 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
 
 def execute(job: Job, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
     """Run one job and return plain results (in a worker process, or in the parent when sequential)."""
-    from apfcli.expectations import check_expectations
     from apfcli.metrics import compute_metrics, reference_path, timing_metrics
     from apfcli.planners import load_planner_class
     from apfcli.sim import simulate
@@ -217,12 +244,13 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         straight = straighten_run(run)
         straightened = straight.points
         metrics["path_length_straightened"] = straight.length
-    failures = check_expectations(scenario, spec.name, metrics, spec.label)
+    failures, checked = check_job_expectations(scenario, job, metrics)
     result: dict[str, Any] = {
         "index": job.index,
         "metrics": metrics,
         "timing": timing_metrics(run),
         "failures": [asdict(f) for f in failures],
+        "expectations_checked": checked,
         "run": run_to_plain(run),
         "plots": None,
         "straightened": straightened,

@@ -202,6 +202,13 @@ def run(
         help="Shortcut the path by line of sight (trajectory_straightened.csv); default: on for boot-point.",
         show_default=False,
     ),
+    require: str | None = typer.Option(
+        None,
+        "--require",
+        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
+        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
+        metavar="COND,...",
+    ),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -209,9 +216,12 @@ def run(
     Exit code 1 when the scenario's expectations are not met.
     """
     _check_planner_name(planner)
+    required = _required_conditions(require)
     loaded = load(scenario, overrides, planner)
     _writable_folder(out)
-    result = _run_one(loaded, out, plot=not no_plot, quiet=as_json, animate=animate, straighten=straighten)
+    result = _run_one(
+        loaded, out, plot=not no_plot, quiet=as_json, animate=animate, straighten=straighten, require=required
+    )
     if as_json:
         typer.echo(json.dumps(_json_result(result), indent=2))
     else:
@@ -219,14 +229,36 @@ def run(
     raise typer.Exit(EXIT_EXPECTATION if result["failures"] else EXIT_OK)
 
 
+def _required_conditions(text: str | None) -> tuple[str, ...]:
+    """Check a --require value: conditions from batch.REQUIRABLE separated by commas."""
+    if text is None:
+        return ()
+    from apfcli.batch import REQUIRABLE
+
+    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
+    unknown = [n for n in names if n not in REQUIRABLE]
+    if not names or unknown:
+        raise UserError(
+            f"--require: unknown condition(s) {', '.join(unknown) or repr(text)}; use {', '.join(REQUIRABLE)}"
+        )
+    return names
+
+
 def _run_one(
-    scenario, out: Path, *, plot: bool, quiet: bool, animate: bool = False, straighten: bool | None = None
+    scenario,
+    out: Path,
+    *,
+    plot: bool,
+    quiet: bool,
+    animate: bool = False,
+    straighten: bool | None = None,
+    require: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Run the scenario's planner in this process, through the same job code as compare and batch."""
     from apfcli.batch import execute, job_for, run_from_plain, write_result
     from apfcli.expectations import Failure
 
-    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot, straighten)
+    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot, straighten, require)
     with _sim_progress(scenario, job.planner_name, quiet) as progress:
         result = execute(job, progress=progress)
     folder = write_result(out, job, result)
@@ -235,7 +267,13 @@ def _run_one(
 
         write_animation(scenario, [run_from_plain(scenario, result["run"])], folder / "run.gif")
     failures = [Failure(**f) for f in result["failures"]]
-    return {"metrics": result["metrics"], "timing": result["timing"], "failures": failures, "folder": folder}
+    return {
+        "metrics": result["metrics"],
+        "timing": result["timing"],
+        "failures": failures,
+        "expectations_checked": result["expectations_checked"],
+        "folder": folder,
+    }
 
 
 @contextmanager
@@ -291,11 +329,13 @@ def _jobs_progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
 
 def _json_result(result: dict[str, Any]) -> dict[str, Any]:
     from apfcli.outputs import json_ready
+    from apfcli.reports import expectations_verdict
 
     return json_ready(
         {
             **result["metrics"],
             **result["timing"],
+            "expectations": expectations_verdict(result["expectations_checked"], result["failures"]),
             "expectations_failed": [str(f) for f in result["failures"]],
             "output_folder": str(result["folder"]),
         }
@@ -349,6 +389,10 @@ def _print_run_summary(result: dict[str, Any]) -> None:
             "collision", f"[red]{c['obstacle']} at ({c['x']:.3f}, {c['y']:.3f}), t = {c['t']:.2f} s[/red]"
         )
     out_console.print(table)
+    if not result["expectations_checked"]:
+        out_console.print(
+            "[yellow]expectations: none[/yellow] (the scenario expects nothing of this planner)"
+        )
     for failure in result["failures"]:
         out_console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
     out_console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
@@ -504,7 +548,12 @@ def _results_table(title: str, rows: list[dict[str, Any]], first: str = "planner
     table.add_column("expectations")
     for row in rows:
         failed = row["expectations_failed"]
-        verdict = "[red]" + _escape("; ".join(failed)) + "[/red]" if failed else "[green]ok[/green]"
+        if failed:
+            verdict = "[red]" + _escape("; ".join(failed)) + "[/red]"
+        elif row["expectations"] == "none":
+            verdict = "[yellow]none[/yellow]"
+        else:
+            verdict = "[green]ok[/green]"
         table.add_row(_escape(str(row[first])), *(_cell(key, row[key]) for key, _ in RESULT_COLUMNS), verdict)
     return table
 
@@ -555,6 +604,13 @@ def compare(
     straighten: bool = typer.Option(
         False, "--straighten", help="Straighten every path (boot-point's always is)."
     ),
+    require: str | None = typer.Option(
+        None,
+        "--require",
+        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
+        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
+        metavar="COND,...",
+    ),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
@@ -566,6 +622,7 @@ def compare(
     from apfcli.reports import TIMING_FILE_COLUMNS, rows_csv, summary_row
 
     selection = _planner_selection(planners)
+    required = _required_conditions(require)
     _check_jobs(jobs)
     loaded = [load(path) for path in scenarios]  # bad input stops here, before anything runs or is written
     _writable_folder(out)
@@ -576,7 +633,9 @@ def compare(
     for path, scenario in zip(scenarios, loaded, strict=True):
         specs = scenario.compare_specs() if selection is None else planner_specs_for(scenario, selection)
         forced = True if straighten else None
-        plan.extend(job_for(len(plan), str(path), scenario, spec, not no_plot, forced) for spec in specs)
+        plan.extend(
+            job_for(len(plan), str(path), scenario, spec, not no_plot, forced, required) for spec in specs
+        )
     results = _execute_all(
         plan,
         n_jobs=jobs,
@@ -669,6 +728,13 @@ def batch(
     as_json: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout (no progress bar)."
     ),
+    require: str | None = typer.Option(
+        None,
+        "--require",
+        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
+        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
+        metavar="COND,...",
+    ),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
 
@@ -692,6 +758,7 @@ def batch(
     except ValueError as error:
         raise UserError(f"--name: {error}") from None
     selection = _planner_selection(planners) or "scenario"
+    required = _required_conditions(require)
     missing = [str(p) for p in paths if not p.exists()]
     if missing:
         raise UserError(f"no such file or folder: {', '.join(missing)}")
@@ -703,7 +770,7 @@ def batch(
         if junit.is_dir():
             raise UserError(f"--junit {junit}: is a folder; give a file name such as report.xml")
         _writable_folder(junit.parent)
-    plan = plan_jobs(files, selection, plot=plots, straighten=True if straighten else None)
+    plan = plan_jobs(files, selection, plot=plots, straighten=True if straighten else None, require=required)
     for bad in plan.invalid:
         for problem in bad.problems:
             _print_problem(problem)

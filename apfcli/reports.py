@@ -46,7 +46,13 @@ SUMMARY_COLUMNS = (
     RUN_KEY_COLUMNS
     + ("scenario_hash",)
     + METRIC_COLUMNS
-    + ("path_length_straightened", "collision_obstacle", "expectations_failed", "planner_params")
+    + (
+        "path_length_straightened",
+        "collision_obstacle",
+        "expectations",
+        "expectations_failed",
+        "planner_params",
+    )
 )
 TIMING_FILE_COLUMNS = RUN_KEY_COLUMNS + TIMING_COLUMNS
 
@@ -64,9 +70,21 @@ def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
     row.update({key: timing[key] for key in TIMING_COLUMNS})
     row["path_length_straightened"] = metrics.get("path_length_straightened")
     row["collision_obstacle"] = metrics["collision"]["obstacle"] if metrics["collision"] else None
+    row["expectations"] = expectations_verdict(result.get("expectations_checked", 0), result["failures"])
     row["expectations_failed"] = [failure_text(f) for f in result["failures"]]
     row["planner_params"] = metrics["planner_params"]
     return row
+
+
+# A run nothing was expected of is neither a pass nor a failure: it is marked, never silently green.
+NO_EXPECTATIONS = "none"
+
+
+def expectations_verdict(checked: int, failures: Sequence[Any]) -> str:
+    """`failed`, `met`, or `none` when the run had no expectation to check."""
+    if failures:
+        return "failed"
+    return "met" if checked else NO_EXPECTATIONS
 
 
 def failure_text(failure: dict[str, Any]) -> str:
@@ -168,12 +186,19 @@ def aggregate(rows: Sequence[dict[str, Any]]) -> list[PlannerAggregate]:
 # JUnit XML
 
 
+SKIPPED_MESSAGE = (
+    "no expectations: the scenario has no `expect` entry for this planner "
+    "(add one, or run with --require collision_free,reached)"
+)
+
+
 def junit_xml(rows: Sequence[dict[str, Any]], invalid: Sequence[Any], suite_name: str = "apf") -> str:
     """One testcase per scenario × planner (a failure per unmet expectation, metrics as properties), and
     one erroring testcase per scenario file that does not validate."""
     from xml.etree import ElementTree as ET
 
     failures = sum(1 for row in rows if row["expectations_failed"])
+    skipped = sum(1 for row in rows if row.get("expectations") == NO_EXPECTATIONS)
     suites = ET.Element("testsuites", name=suite_name)
     suite = ET.SubElement(
         suites,
@@ -182,12 +207,13 @@ def junit_xml(rows: Sequence[dict[str, Any]], invalid: Sequence[Any], suite_name
         tests=str(len(rows) + len(invalid)),
         failures=str(failures),
         errors=str(len(invalid)),
-        skipped="0",
+        skipped=str(skipped),
         time=f"{sum(row['wall_time'] for row in rows):.3f}",
     )
     suites.set("tests", suite.get("tests"))
     suites.set("failures", suite.get("failures"))
     suites.set("errors", suite.get("errors"))
+    suites.set("skipped", suite.get("skipped"))
     for row in rows:
         case = ET.SubElement(
             suite,
@@ -202,6 +228,9 @@ def junit_xml(rows: Sequence[dict[str, Any]], invalid: Sequence[Any], suite_name
         for text in row["expectations_failed"]:
             failure = ET.SubElement(case, "failure", message=text, type="expectation")
             failure.text = text
+        if row.get("expectations") == NO_EXPECTATIONS:
+            # Ran, but nothing was checked: CI shows it as skipped rather than passed.
+            ET.SubElement(case, "skipped", message=SKIPPED_MESSAGE)
     for bad in invalid:
         case = ET.SubElement(
             suite, "testcase", classname=bad.source, name=f"{Path(bad.source).name}[validate]", time="0"

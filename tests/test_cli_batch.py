@@ -139,6 +139,60 @@ def test_batch_exits_1_on_an_unmet_expectation_and_reports_it_in_junit(tmp_path:
     assert "measured 19.0" in " ".join(f.get("message") for f in failures)
 
 
+HEAD_ON = """\
+version: 1
+name: head-on
+workspace: {bounds: [0, 0, 10, 10]}
+robot: {start: [1, 5], max_speed: 1.0}
+targets: [[9, 5]]
+obstacles:
+  - {type: moving_disc, radius: 0.5, start: [9, 5], velocity: [-3, 0]}
+planner: {name: classic}
+sim: {max_time: 20}
+"""
+
+
+def test_a_run_without_expectations_is_marked_and_require_demands_defaults(tmp_path: Path) -> None:
+    """A disc driving head-on into the robot: a collision, in a file with no `expect`."""
+    folder = tmp_path / "suite"
+    folder.mkdir()
+    (folder / "head-on.yaml").write_text(HEAD_ON)
+    copy_scenarios(folder, ["u-cup"])  # expects classic to be stuck (reached: false): its verdict holds
+    out, report = tmp_path / "out", tmp_path / "report.xml"
+    args = ["batch", str(folder), "--out", str(out), "--junit", str(report), "-j", "1"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output  # nothing was expected of the collision...
+    rows = {r["scenario"]: r for r in read_csv(out / "batch" / "summary.csv")}
+    assert rows["head-on"]["status"] == "collision"
+    assert rows["head-on"]["expectations"] == "none"  # ...but it is not reported as a pass
+    assert rows["u-cup"]["expectations"] == "met"
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert suite is not None and (suite.get("failures"), suite.get("skipped")) == ("0", "1")
+    [skipped] = suite.findall("testcase/skipped")
+    assert "no expectations" in skipped.get("message")
+    assert suite.find("testcase[@name='head-on[classic]']/skipped") is not None
+
+    result = runner.invoke(app, [*args, "--require", "collision_free,reached"])
+    assert result.exit_code == 1, result.output
+    rows = {r["scenario"]: r for r in read_csv(out / "batch" / "summary.csv")}
+    assert rows["head-on"]["expectations"] == "failed"
+    assert "collision_free: expected True, measured False" in rows["head-on"]["expectations_failed"]
+    assert rows["u-cup"]["expectations"] == "met"  # its own `reached: false` is kept
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert suite is not None and (suite.get("failures"), suite.get("skipped")) == ("1", "0")
+
+    # compare and run take --require too; unknown conditions are usage errors.
+    path = str(folder / "head-on.yaml")
+    compare = ["compare", path, "--planners", "classic", "--no-plot", "--out", str(out)]
+    assert runner.invoke(app, compare).exit_code == 0
+    assert runner.invoke(app, [*compare, "--require", "collision_free"]).exit_code == 1
+    run = ["run", path, "--no-plot", "--out", str(out)]
+    assert "expectations: none" in runner.invoke(app, run).stdout
+    assert runner.invoke(app, [*run, "--require", "reached"]).exit_code == 1
+    result = runner.invoke(app, [*run, "--require", "fast"])
+    assert result.exit_code == 2 and "--require: unknown condition(s) fast" in result.stderr
+
+
 def test_batch_fail_fast_and_usage_errors(tmp_path: Path) -> None:
     folder = tmp_path / "suite"
     copy_scenarios(folder, ["open-field"])
