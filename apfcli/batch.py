@@ -3,7 +3,7 @@
 Workers receive plain data (the validated scenario as a dict and the planner spec) and return plain data
 (metrics, timings, unmet expectations, the trajectory arrays and, when asked, the rendered plot bytes).
 Only the parent process writes files and prints. The backend is joblib's `loky` process pool by default;
-`dask` (the optional extra ``apfcli[dask]``) runs the same jobs on a Dask cluster, local or remote.
+`dask` (the optional extra ``dask``: ``pip install -e '.[dask]'`` from the apf folder) runs the same jobs on a Dask cluster, local or remote.
 Results come back in any order and are put back in job order, so every backend gives the same output.
 """
 
@@ -22,6 +22,23 @@ from apfcli import __version__
 from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
 
 BACKENDS = ("loky", "dask", "sequential")
+# apf is installed from a checkout (it is not published on PyPI), so the extra is named by the folder.
+DASK_INSTALL = "pip install -e '.[dask]' (or pip install '.[dask]') in the apf folder"
+
+
+class MissingExtra(Exception):
+    """An optional dependency that the chosen backend needs is not installed: the user's to install."""
+
+
+def require_dask() -> None:
+    """Fail early, before any run, when the dask backend cannot be used."""
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError as error:
+        raise MissingExtra(
+            f"--backend dask needs the optional dask extra, which is not installed ({error}); "
+            f"install it with {DASK_INSTALL}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -387,10 +404,9 @@ def _results(jobs: Sequence[Job], n_jobs: int | None, backend: str, scheduler: s
 @contextmanager
 def _dask_client(scheduler: str | None, workers: int):
     """A client for the scheduler at ``scheduler``, or for a local cluster of ``workers`` processes."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError:  # pragma: no cover - depends on the installation
-        raise RuntimeError("the dask backend needs the optional extra: pip install 'apfcli[dask]'") from None
+    require_dask()
+    from dask.distributed import Client, LocalCluster
+
     if scheduler:
         client = Client(scheduler)
         try:

@@ -708,7 +708,9 @@ def batch(
         "scenario", "--planners", help="`scenario` (each file's), `all`, or a,b,..."
     ),
     backend: str = typer.Option(
-        "loky", "--backend", help="`loky` (local processes) or `dask` (apfcli[dask])."
+        "loky",
+        "--backend",
+        help="`loky` (local processes) or `dask` (the optional extra \\[dask]: pip install -e '.\\[dask]').",
     ),
     scheduler: str | None = typer.Option(
         None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786; default: a local cluster."
@@ -750,6 +752,13 @@ def batch(
         raise UserError(f"--backend: use loky or dask, not {backend!r}")
     if scheduler and backend != "dask":
         raise UserError("--scheduler needs --backend dask")
+    if backend == "dask":
+        from apfcli.batch import MissingExtra, require_dask
+
+        try:
+            require_dask()
+        except MissingExtra as error:
+            raise UserError(str(error)) from None
     _check_jobs(jobs)
     from apfcli.outputs import run_folder
 

@@ -234,6 +234,26 @@ def test_results_go_to_stdout_and_diagnostics_to_stderr(tmp_path: Path) -> None:
     assert written["path_drawn"] is True  # the batch ran open-field with classic into the same folder
 
 
+def test_dask_backend_without_the_extra_exits_2_before_any_run(tmp_path: Path, monkeypatch) -> None:
+    # None in sys.modules makes `import dask.distributed` raise ImportError, as without the extra.
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    folder = tmp_path / "suite"
+    copy_scenarios(folder, ["open-field"])
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(folder), "--backend", "dask", "--out", str(out)])
+    assert result.exit_code == 2, result.output
+    [line] = result.stderr.splitlines()
+    assert "--backend dask needs the optional dask extra" in line
+    assert "pip install -e '.[dask]'" in line and "apfcli[dask]" not in line
+    assert not out.exists()  # nothing ran, nothing written
+
+
+def test_help_shows_the_extra_literally() -> None:
+    result = runner.invoke(app, ["batch", "--help"], env={"COLUMNS": "200"})
+    assert "pip install -e '.[dask]'" in result.stdout
+
+
 def test_generate_writes_reproducible_valid_files(tmp_path: Path) -> None:
     for attempt in ("a", "b"):
         result = runner.invoke(
