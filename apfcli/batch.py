@@ -151,8 +151,13 @@ def plan_jobs(
     plot: bool = False,
     straighten: bool | None = None,
     require: Sequence[str] = (),
+    summary_folder: str | None = None,
 ) -> JobPlan:
-    """Load every file (collecting invalid ones) and make one job per (scenario, planner)."""
+    """Load every file (collecting invalid ones) and make one job per (scenario, planner).
+
+    A scenario named like ``summary_folder`` (the folder under OUT that the summaries go to) is refused
+    as invalid: its run folders would be mixed with the summary files.
+    """
     plan = JobPlan()
     seen_names: dict[str, str] = {}
     for path in files:
@@ -160,6 +165,17 @@ def plan_jobs(
             scenario = load_scenario(path)
         except ScenarioError as error:
             plan.invalid.append(InvalidFile(str(path), [str(p) for p in error.problems]))
+            continue
+        if scenario.name == summary_folder:
+            plan.invalid.append(
+                InvalidFile(
+                    str(path),
+                    [
+                        f"{path}: name: {scenario.name!r} is the name of the summary folder; rename the "
+                        "scenario or give the summaries another folder with --name"
+                    ],
+                )
+            )
             continue
         if scenario.name in seen_names:
             plan.invalid.append(

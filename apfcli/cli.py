@@ -10,9 +10,11 @@ simulation, matplotlib, scipy) are imported inside the commands that need them, 
 from __future__ import annotations
 
 import functools
+import inspect
 import json
 import math
 import sys
+import typing
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from importlib import resources
@@ -26,6 +28,8 @@ from rich.table import Table
 from apfcli import __version__
 
 EXIT_OK, EXIT_EXPECTATION, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+# Where `apf compare` with several scenarios writes its aggregate: OUT/compare/.
+AGGREGATE_FOLDER = "compare"
 SHOWCASE = "showcase.yaml"
 
 app = typer.Typer(
@@ -75,12 +79,18 @@ def _main(
 
 
 def handle_errors(command: F) -> F:
-    """Turn user errors into exit 2 with located messages and internal errors into exit 3."""
+    """Turn user errors into exit 2 with located messages and internal errors into exit 3.
+
+    Also gives the command its own ``--debug`` option, so that ``apf run x.yaml --debug`` works as well as
+    ``apf --debug run x.yaml``.
+    """
 
     @functools.wraps(command)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
+    def wrapper(*args: Any, debug: bool = False, **kwargs: Any) -> Any:
         from apfcli.scenario import ScenarioError
 
+        if debug:
+            _state["debug"] = True
         try:
             return command(*args, **kwargs)
         except (typer.Exit, typer.Abort):
@@ -108,6 +118,18 @@ def handle_errors(command: F) -> F:
             err_console.print("This is a bug in apf or a planner; rerun with --debug for the traceback.")
             raise typer.Exit(EXIT_INTERNAL) from None
 
+    # typer reads the options from the signature: the command's own, plus --debug.
+    signature = inspect.signature(command, eval_str=True)
+    debug_option = inspect.Parameter(
+        "debug",
+        inspect.Parameter.KEYWORD_ONLY,
+        default=typer.Option(False, "--debug", help="Show tracebacks of internal errors."),
+        annotation=bool,
+    )
+    wrapper.__signature__ = signature.replace(  # type: ignore[attr-defined]
+        parameters=[*signature.parameters.values(), debug_option]
+    )
+    wrapper.__annotations__ = {**typing.get_type_hints(command), "debug": bool}
     return wrapper  # type: ignore[return-value]
 
 
@@ -256,7 +278,6 @@ def _run_one(
 ) -> dict[str, Any]:
     """Run the scenario's planner in this process, through the same job code as compare and batch."""
     from apfcli.batch import execute, job_for, run_from_plain, write_result
-    from apfcli.expectations import Failure
 
     job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot, straighten, require)
     with _sim_progress(scenario, job.planner_name, quiet) as progress:
@@ -266,7 +287,9 @@ def _run_one(
         from apfcli.plotting import animate as write_animation
 
         write_animation(scenario, [run_from_plain(scenario, result["run"])], folder / "run.gif")
-    failures = [Failure(**f) for f in result["failures"]]
+    from apfcli.reports import failure_text
+
+    failures = [failure_text(f) for f in result["failures"]]
     return {
         "metrics": result["metrics"],
         "timing": result["timing"],
@@ -336,7 +359,7 @@ def _json_result(result: dict[str, Any]) -> dict[str, Any]:
             **result["metrics"],
             **result["timing"],
             "expectations": expectations_verdict(result["expectations_checked"], result["failures"]),
-            "expectations_failed": [str(f) for f in result["failures"]],
+            "expectations_failed": result["failures"],
             "output_folder": str(result["folder"]),
         }
     )
@@ -394,7 +417,7 @@ def _print_run_summary(result: dict[str, Any]) -> None:
             "[yellow]expectations: none[/yellow] (the scenario expects nothing of this planner)"
         )
     for failure in result["failures"]:
-        out_console.print(f"[red]expectation failed[/red] {_escape(str(failure))}", soft_wrap=True)
+        out_console.print(f"[red]expectation failed[/red] {_escape(failure)}", soft_wrap=True)
     out_console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
 
 
@@ -629,6 +652,12 @@ def compare(
     names = [s.name for s in loaded]
     if len(set(names)) != len(names):
         raise UserError("two scenarios share a name; their output folders would collide")
+    if len(loaded) > 1 and AGGREGATE_FOLDER in names:
+        path = scenarios[names.index(AGGREGATE_FOLDER)]
+        raise UserError(
+            f"{path}: name: {AGGREGATE_FOLDER!r} is the name of the folder of the aggregate over several "
+            "scenarios; rename the scenario"
+        )
     plan = []
     for path, scenario in zip(scenarios, loaded, strict=True):
         specs = scenario.compare_specs() if selection is None else planner_specs_for(scenario, selection)
@@ -677,7 +706,7 @@ def compare(
     if len(loaded) > 1:
         from apfcli.outputs import write_text
 
-        aggregate_folder = out / "compare"
+        aggregate_folder = out / AGGREGATE_FOLDER
         write_text(aggregate_folder / "aggregate.csv", rows_csv(rows))
         if not no_plot:
             from apfcli.plotting import aggregate_figure, save_figure
@@ -779,7 +808,14 @@ def batch(
         if junit.is_dir():
             raise UserError(f"--junit {junit}: is a folder; give a file name such as report.xml")
         _writable_folder(junit.parent)
-    plan = plan_jobs(files, selection, plot=plots, straighten=True if straighten else None, require=required)
+    plan = plan_jobs(
+        files,
+        selection,
+        plot=plots,
+        straighten=True if straighten else None,
+        require=required,
+        summary_folder=name,
+    )
     for bad in plan.invalid:
         for problem in bad.problems:
             _print_problem(problem)
@@ -887,6 +923,7 @@ def generate(
     seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same files."),
     count: int = typer.Option(10, "--count", "-n", help="How many scenarios."),
     out: Path = typer.Option(Path("generated"), "--out", "-o", help="Folder for the files."),
+    force: bool = typer.Option(False, "--force", help="Overwrite files that already exist."),
     as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
     """Write random scenario files, valid by construction and solvable (checked with the shortest path)."""
@@ -897,7 +934,12 @@ def generate(
         raise UserError(f"unknown kind {kind!r}; kinds: {', '.join(KINDS)}")
     if count < 1:
         raise UserError("--count must be at least 1")
-    paths = write_scenarios(make(kind, seed, count), out)
+    scenarios = make(kind, seed, count)
+    existing = [out / f"{data['name']}.yaml" for data in scenarios if (out / f"{data['name']}.yaml").exists()]
+    if existing and not force:
+        shown = ", ".join(str(p) for p in existing[:3]) + (" ..." if len(existing) > 3 else "")
+        raise UserError(f"{len(existing)} file(s) already exist: {shown}; pass --force to overwrite them")
+    paths = write_scenarios(scenarios, out)
     if as_json:
         _print_json({"kind": kind, "seed": seed, "files": [str(p) for p in paths]})
         return
@@ -929,8 +971,8 @@ def field(
 ) -> None:
     """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1).
 
-    Writes OUT/<scenario>/<planner>/field.png and field.svg; the path of an earlier `apf run` into the same
-    folder (its trajectory.csv) is drawn on top.
+    Writes OUT/<scenario>/<planner>/field.png and field.svg; the path of an earlier run into the same
+    folder (its trajectory.csv) is drawn on top when it is of the same scenario and planner parameters.
     """
     _check_planner_name(planner)
     loaded = load(scenario, overrides, planner)
@@ -940,6 +982,7 @@ def field(
         raise UserError("--resolution must be between 10 and 1000")
     if not math.isfinite(t) or t < 0:
         raise UserError("--t must be a finite time >= 0")
+    from apfcli.batch import scenario_hash
     from apfcli.outputs import run_folder
     from apfcli.plotting import field_figure, save_figure
     from apfcli.sim import make_planner
@@ -948,7 +991,11 @@ def field(
     spec = loaded.planner_spec
     instance = make_planner(loaded, World(loaded), spec)
     folder = run_folder(out, loaded.name, spec.name)
-    path = _previous_path(folder / "trajectory.csv")
+    # The scene as `apf run --planner P` saw it, or as compare and batch did (the file's own planner).
+    hashes = {scenario_hash(loaded)}
+    if planner is not None:
+        hashes.add(scenario_hash(load(scenario, overrides)))
+    path = _previous_path(folder, hashes, spec)
     figure = field_figure(loaded, instance, t, target - 1, resolution=resolution, arrows=arrows, path=path)
     written = save_figure(figure, folder / "field")
     if as_json:
@@ -957,9 +1004,35 @@ def field(
     out_console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold] and .svg", soft_wrap=True)
 
 
-def _previous_path(csv_path: Path):
-    """The x, y columns of an earlier run's trajectory.csv, or None."""
+def _previous_path(folder: Path, scenario_hashes: set[str], spec):
+    """The x, y columns of an earlier run's trajectory.csv in ``folder``, or None.
+
+    The path is drawn only when that run was of this very scene and planner: its metrics.json must name
+    one of ``scenario_hashes`` and the same planner parameters; otherwise a warning says why it is left out.
+    """
+    csv_path, metrics_path = folder / "trajectory.csv", folder / "metrics.json"
     if not csv_path.is_file():
+        return None
+    from apfcli.planners import load_planner_class
+
+    try:
+        metrics = json.loads(metrics_path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        metrics = None
+    params = load_planner_class(spec.name).Params.model_validate(spec.params).model_dump(mode="json")
+    if not isinstance(metrics, dict):
+        reason = f"{metrics_path} is missing or unreadable"
+    elif metrics.get("scenario_hash") not in scenario_hashes:
+        reason = "it was run on a different scenario (another scenario_hash in metrics.json)"
+    elif metrics.get("planner_type") != spec.name or metrics.get("planner_params") != params:
+        reason = "it was run with other planner parameters"
+    else:
+        reason = None
+    if reason is not None:
+        err_console.print(
+            f"[yellow]warning[/yellow] the path in {_escape(str(csv_path))} is not drawn: {_escape(reason)}",
+            soft_wrap=True,
+        )
         return None
     import numpy as np
 

@@ -17,7 +17,15 @@ from apfcli.sim import Run
 
 TRAJECTORY_COLUMNS = ("t", "x", "y", "heading_deg", "speed", "target", "mode", "clearance")
 # Optional outputs of a run folder, removed when a new run into the folder does not produce them.
-STALE_IF_NOT_REWRITTEN = ("path.png", "path.svg", "run.gif", "trajectory_straightened.csv")
+# field.png/svg draw the folder's earlier path on top: a new run makes them stale too.
+STALE_IF_NOT_REWRITTEN = (
+    "path.png",
+    "path.svg",
+    "run.gif",
+    "trajectory_straightened.csv",
+    "field.png",
+    "field.svg",
+)
 
 
 def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = False) -> None:

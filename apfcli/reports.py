@@ -88,9 +88,31 @@ def expectations_verdict(checked: int, failures: Sequence[Any]) -> str:
 
 
 def failure_text(failure: dict[str, Any]) -> str:
-    from apfcli.expectations import Failure
+    """An unmet expectation in the words of the scenario file: `reached: expected true, measured false`
+    (YAML's true/false/null, not Python's True/False/None)."""
+    condition = failure["condition"]
+    bound = "<= " if condition.startswith("max_") else ">= " if condition.startswith("min_") else ""
+    note = f" ({failure['note']})" if failure.get("note") else ""
+    expected, measured = yaml_scalar(failure["expected"]), yaml_scalar(failure["measured"])
+    return f"{condition}: expected {bound}{expected}, measured {measured}{note}"
 
-    return str(Failure(**failure))
+
+def yaml_scalar(value: Any) -> str:
+    """A value as a YAML file would spell it."""
+    if value is None:
+        return "null"
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (float, np.floating)):
+        value = float(value)
+        if value != value:
+            return ".nan"
+        if value in (float("inf"), float("-inf")):
+            return ".inf" if value > 0 else "-.inf"
+        return repr(value)
+    if isinstance(value, str):
+        return value
+    return json.dumps(json_ready(value))
 
 
 def _csv_value(value: Any) -> str:

@@ -69,7 +69,7 @@ def test_summary_rows_junit_and_aggregate_agree_with_the_runs() -> None:
     # u-cup expects classic to be stuck: it is, so every expectation holds here.
     assert all(not row["expectations_failed"] for row in rows)
 
-    failing = dict(rows[0], expectations_failed=["reached: expected True, measured False"])
+    failing = dict(rows[0], expectations_failed=["reached: expected true, measured false"])
     tree = ET.fromstring(junit_xml([failing, *rows[1:]], plan.invalid))
     suite = tree.find("testsuite")
     assert suite is not None

@@ -767,6 +767,20 @@ def test_debug_lets_the_traceback_through(tmp_path, monkeypatch):
     assert "Traceback" in formatted and "in boom" in formatted
 
 
+def test_debug_works_after_the_subcommand_too(tmp_path, monkeypatch):
+    monkeypatch.setattr("apfcli.sim.simulate", boom)
+    result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", tmp_path / "out", "--debug")
+    assert isinstance(result.exception, RuntimeError)
+    assert "in boom" in "".join(traceback.format_exception(*result.exc_info))
+
+
+def test_expectation_messages_speak_yaml(tmp_path):
+    path = write(tmp_path, OPEN_FIELD + "expect:\n  all: {reached: false, collision_free: true}\n")
+    result = invoke("run", path, "--out", tmp_path / "out", "--no-plot", "--json")
+    assert result.exit_code == 1
+    assert json.loads(result.stdout)["expectations_failed"] == ["reached: expected false, measured true"]
+
+
 def test_debug_does_not_stick_to_later_invocations(tmp_path, monkeypatch):
     monkeypatch.setattr("apfcli.sim.simulate", boom)
     path = write(tmp_path, OPEN_FIELD)

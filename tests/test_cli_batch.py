@@ -66,7 +66,7 @@ def test_compare_exits_1_on_an_unmet_expectation(tmp_path: Path) -> None:
         app, ["compare", str(path), "--planners", "classic", "--out", str(tmp_path / "o"), "--no-plot"]
     )
     assert result.exit_code == 1
-    assert "reached: expected True, measured False" in result.stdout  # in the results table
+    assert "reached: expected true, measured false" in result.stdout  # in the results table
 
 
 def test_compare_with_bad_input_exits_2_before_running(tmp_path: Path) -> None:
@@ -176,7 +176,7 @@ def test_a_run_without_expectations_is_marked_and_require_demands_defaults(tmp_p
     assert result.exit_code == 1, result.output
     rows = {r["scenario"]: r for r in read_csv(out / "batch" / "summary.csv")}
     assert rows["head-on"]["expectations"] == "failed"
-    assert "collision_free: expected True, measured False" in rows["head-on"]["expectations_failed"]
+    assert "collision_free: expected true, measured false" in rows["head-on"]["expectations_failed"]
     assert rows["u-cup"]["expectations"] == "met"  # its own `reached: false` is kept
     suite = ET.parse(report).getroot().find("testsuite")
     assert suite is not None and (suite.get("failures"), suite.get("skipped")) == ("1", "0")
@@ -252,6 +252,66 @@ def test_dask_backend_without_the_extra_exits_2_before_any_run(tmp_path: Path, m
 def test_help_shows_the_extra_literally() -> None:
     result = runner.invoke(app, ["batch", "--help"], env={"COLUMNS": "200"})
     assert "pip install -e '.[dask]'" in result.stdout
+
+
+def test_scenarios_named_like_a_summary_folder_are_refused(tmp_path: Path) -> None:
+    folder = tmp_path / "suite"
+    copy_scenarios(folder, ["open-field"])
+    data = yaml.safe_load((ROOT / "scenarios" / "open-field.yaml").read_text())
+    (folder / "named-batch.yaml").write_text(yaml.safe_dump(dict(data, name="batch")))
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(folder), "--out", str(out), "-j", "1"])
+    assert result.exit_code == 2, result.output  # reported after the valid file ran
+    assert "named-batch.yaml: name: 'batch' is the name of the summary folder" in result.stderr
+    assert [r["scenario"] for r in read_csv(out / "batch" / "summary.csv")] == ["open-field"]
+    assert not (out / "batch" / "classic").exists()
+    # With --name elsewhere the same file is fine; a scenario named like --name is refused.
+    result = runner.invoke(app, ["batch", str(folder), "--out", str(out), "--name", "suite", "-j", "1"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["batch", str(folder), "--out", str(out), "--name", "open-field", "-j", "1"])
+    assert result.exit_code == 2 and "'open-field' is the name of the summary folder" in result.stderr
+
+    (folder / "named-compare.yaml").write_text(yaml.safe_dump(dict(data, name="compare")))
+    files = [str(folder / "open-field.yaml"), str(folder / "named-compare.yaml")]
+    compare_out = tmp_path / "compare-out"
+    result = runner.invoke(app, ["compare", *files, "--planners", "classic", "--out", str(compare_out)])
+    assert result.exit_code == 2 and "'compare' is the name of the folder of the aggregate" in result.stderr
+    assert not compare_out.exists()  # refused before anything ran
+
+
+def test_generate_refuses_to_overwrite_without_force(tmp_path: Path) -> None:
+    args = ["generate", "forest", "--seed", "1", "--count", "2", "--out", str(tmp_path)]
+    assert runner.invoke(app, args).exit_code == 0
+    first = tmp_path / "forest-s1-000.yaml"
+    first.write_text("# edited by hand\n")
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2 and "2 file(s) already exist" in result.stderr and "--force" in result.stderr
+    assert first.read_text() == "# edited by hand\n"
+    assert runner.invoke(app, [*args, "--force"]).exit_code == 0
+    fresh = tmp_path / "fresh"
+    assert runner.invoke(app, [*args[:-1], str(fresh)]).exit_code == 0
+    assert first.read_bytes() == (fresh / first.name).read_bytes()  # overwritten with the generated file
+
+
+def test_field_is_stale_after_a_new_run_and_skips_a_path_of_another_scenario(tmp_path: Path) -> None:
+    scenario, out = str(ROOT / "scenarios" / "open-field.yaml"), tmp_path / "out"
+    folder = out / "open-field" / "classic"
+    field = ["field", scenario, "--resolution", "20", "--json", "--out", str(out)]
+    assert runner.invoke(app, ["run", scenario, "--no-plot", "--out", str(out)]).exit_code == 0
+    result = runner.invoke(app, field)
+    assert json.loads(result.stdout)["path_drawn"] is True and result.stderr == ""
+    assert (folder / "field.png").is_file()
+    # A new run into the folder removes the field figure that drew the old path.
+    changed = ["--set", "robot.max_speed=0.5", "--no-plot", "--out", str(out)]
+    assert runner.invoke(app, ["run", scenario, *changed]).exit_code in (0, 1)
+    assert not (folder / "field.png").exists() and not (folder / "field.svg").exists()
+    # That run was of another scene (another max_speed): its path is not drawn over this field.
+    result = runner.invoke(app, field)
+    assert result.exit_code == 0
+    assert json.loads(result.stdout)["path_drawn"] is False
+    assert "is not drawn: it was run on a different scenario" in result.stderr
+    result = runner.invoke(app, [*field, "--set", "robot.max_speed=0.5"])
+    assert json.loads(result.stdout)["path_drawn"] is True
 
 
 def test_generate_writes_reproducible_valid_files(tmp_path: Path) -> None:
