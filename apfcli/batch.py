@@ -54,6 +54,7 @@ class Job:
     straighten: bool | None = None  # None: the planner's default (on for boot-point)
     # Conditions demanded of every run (--require), true unless the scenario's own entry sets them.
     require: tuple[str, ...] = ()
+    animate: bool = False  # run.gif, drawn by the parent: resume needs it in the folder too
 
     @property
     def scenario_name(self) -> str:
@@ -116,10 +117,13 @@ def job_for(
     plot: bool = False,
     straighten: bool | None = None,
     require: Sequence[str] = (),
+    animate: bool = False,
 ) -> Job:
     data = scenario.model_dump(mode="json")
     planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
-    return Job(index, source, data, scenario_hash(scenario), planner, plot, straighten, tuple(require))
+    return Job(
+        index, source, data, scenario_hash(scenario), planner, plot, straighten, tuple(require), animate
+    )
 
 
 # Conditions that --require can demand of every run: the boolean expectations, demanded true.
@@ -152,6 +156,8 @@ def plan_jobs(
     straighten: bool | None = None,
     require: Sequence[str] = (),
     summary_folder: str | None = None,
+    overrides: Sequence[str] = (),
+    animate: bool = False,
 ) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner).
 
@@ -162,7 +168,7 @@ def plan_jobs(
     seen_names: dict[str, str] = {}
     for path in files:
         try:
-            scenario = load_scenario(path)
+            scenario = load_scenario(path, overrides)
         except ScenarioError as error:
             plan.invalid.append(InvalidFile(str(path), [str(p) for p in error.problems]))
             continue
@@ -190,7 +196,9 @@ def plan_jobs(
             continue
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten, require))
+            plan.jobs.append(
+                job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten, require, animate)
+            )
     return plan
 
 
@@ -321,6 +329,49 @@ def run_to_plain(run) -> dict[str, Any]:
         "readings": run.readings,
         "reading_names": list(run.reading_names),
     }
+
+
+def load_run(job: Job, folder: Path, metrics: dict[str, Any]):
+    """A Run rebuilt from an earlier run's trajectory.csv and metrics.json (for the figures of a resumed
+    compare). Positions carry the file's 6 decimals; per-step clearances and costs are not kept."""
+    import numpy as np
+
+    from apfcli.sim import Collision, Run
+
+    with (folder / "trajectory.csv").open(encoding="utf-8") as f:
+        header = f.readline().strip().split(",")
+        rows = [line.rstrip("\n").split(",") for line in f if line.strip()]
+    column = {name: k for k, name in enumerate(header)}
+
+    def numbers(name: str) -> np.ndarray:
+        return np.array([float(row[column[name]]) for row in rows])
+
+    collision = metrics.get("collision")
+    return Run(
+        scenario=Scenario.model_validate(job.scenario),
+        planner_name=metrics["planner"],
+        planner_params=metrics["planner_params"],
+        status=metrics["status"],
+        t=numbers("t"),
+        x=numbers("x"),
+        y=numbers("y"),
+        heading=np.radians(numbers("heading_deg")),
+        speed=numbers("speed"),
+        target=numbers("target").astype(int),
+        mode=[row[column["mode"]] for row in rows],
+        clearance=numbers("clearance"),
+        swept_static=np.array([]),
+        swept_moving=np.array([]),
+        targets_reached=metrics["targets_reached"],
+        collision=None
+        if not collision
+        else Collision(collision["t"], (collision["x"], collision["y"]), collision["obstacle"]),
+        planner_time=0.0,
+        sim_time=0.0,
+        wall_time=0.0,
+        escape_modes=frozenset(),
+        planner_type=metrics.get("planner_type", job.planner_type),
+    )
 
 
 def run_from_plain(scenario: Scenario, data: dict[str, Any]):

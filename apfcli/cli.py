@@ -17,7 +17,7 @@ import sys
 import typing
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from importlib import resources
+from enum import Enum
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -26,17 +26,15 @@ from rich.console import Console
 from rich.table import Table
 
 from apfcli import __version__
+from apfcli.app.errors import AppError
 
 EXIT_OK, EXIT_EXPECTATION, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
-# Where `apf compare` with several scenarios writes its aggregate: OUT/compare/.
-AGGREGATE_FOLDER = "compare"
-SHOWCASE = "showcase.yaml"
 
 app = typer.Typer(
     name="apf",
     help="Scenario runner for 2-D mobile-robot path planning with artificial potential fields.",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
     pretty_exceptions_enable=False,
     rich_markup_mode="rich",
 )
@@ -58,8 +56,9 @@ _state = {"debug": False}
 F = TypeVar("F", bound=Callable[..., Any])
 
 
-class UserError(Exception):
-    """Bad input or usage: reported in one line, exit code 2, no traceback."""
+# Bad input or usage: reported in one line, exit code 2, no traceback. The workflows (apfcli.app) raise
+# the same type.
+UserError = AppError
 
 
 def _version(value: bool) -> None:
@@ -158,31 +157,14 @@ def main() -> None:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Scenario loading shared by the commands
+# Shared by the commands: loading, checks, the common options
 
 
 def load(scenario_path: Path | None, overrides: list[str] | None = None, planner: str | None = None):
     """Load a scenario file, or the bundled showcase when no path is given."""
-    from apfcli.scenario import load_scenario
+    from apfcli.app.run import load as load_or_showcase
 
-    if scenario_path is None:
-        text = resources.files("apfcli.data").joinpath(SHOWCASE).read_text(encoding="utf-8")
-        return load_scenario(f"{SHOWCASE} (bundled)", overrides or (), planner, text=text)
-    return load_scenario(scenario_path, overrides or (), planner)
-
-
-def _writable_folder(folder: Path) -> None:
-    """Check an output folder up front (without creating it), so that an unusable path fails before the
-    work rather than after it: the folder, or its nearest existing ancestor, must be a writable folder."""
-    import os
-
-    existing = folder
-    while not existing.exists() and existing != existing.parent:
-        existing = existing.parent
-    if not existing.is_dir():
-        raise UserError(f"{folder}: {existing} is not a folder")
-    if not os.access(existing, os.W_OK | os.X_OK):
-        raise UserError(f"{folder}: {existing} is not writable")
+    return load_or_showcase(scenario_path, overrides or (), planner)
 
 
 def _check_planner_name(name: str | None) -> None:
@@ -192,6 +174,118 @@ def _check_planner_name(name: str | None) -> None:
 
     if name not in planner_names():
         raise UserError(f"--planner: unknown planner {name!r}; known: {', '.join(planner_names())}")
+
+
+def _deprecated(old: str, new: str) -> None:
+    err_console.print(
+        f"[yellow]warning[/yellow] {old} is deprecated and will be removed; use {new}", soft_wrap=True
+    )
+
+
+def _plots_choice(plots: bool | None, no_plot_deprecated: bool, default: bool) -> bool:
+    """--plots/--no-plots, with the old --no-plot still accepted (with a warning)."""
+    if no_plot_deprecated:
+        _deprecated("--no-plot", "--no-plots")
+        return False
+    return default if plots is None else plots
+
+
+class Backend(str, Enum):
+    loky = "loky"
+    dask = "dask"
+
+
+# One spelling of each option across the commands.
+def _planners_option(help: str, default: str | None = None):
+    return typer.Option(default, "--planners", help=help, metavar="NAMES")
+
+
+def _set_option():
+    return typer.Option(
+        None,
+        "--set",
+        "-s",
+        help="Override a field, e.g. --set planner.params.k=2 (repeatable; checked like the file).",
+        metavar="PATH=VALUE",
+    )
+
+
+def _out_option(help: str = "Output root folder."):
+    return typer.Option(Path("outputs"), "--out", "-o", help=help, file_okay=False)
+
+
+def _plots_option(default_text: str):
+    return typer.Option(
+        None,
+        "--plots/--no-plots",
+        help=f"Write path.png/svg per run (default: {default_text}).",
+        show_default=False,
+    )
+
+
+def _no_plot_option():
+    return typer.Option(False, "--no-plot", hidden=True, help="Deprecated spelling of --no-plots.")
+
+
+def _straighten_option():
+    return typer.Option(
+        None,
+        "--straighten/--no-straighten",
+        help="Shortcut each path by line of sight (trajectory_straightened.csv); default: on for boot-point.",
+        show_default=False,
+    )
+
+
+def _require_option():
+    return typer.Option(
+        None,
+        "--require",
+        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
+        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
+        metavar="COND,...",
+    )
+
+
+def _jobs_option():
+    return typer.Option(None, "--jobs", "-j", help="Parallel worker processes (default: all cores).")
+
+
+def _backend_option():
+    return typer.Option(
+        Backend.loky,
+        "--backend",
+        help="loky (local processes) or dask (the optional extra \\[dask]: pip install -e '.\\[dask]').",
+    )
+
+
+def _scheduler_option():
+    return typer.Option(
+        None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786; default: a local cluster."
+    )
+
+
+def _junit_option():
+    return typer.Option(None, "--junit", help="Write a JUnit XML report to this file.", dir_okay=False)
+
+
+def _db_option():
+    return typer.Option(None, "--db", help="Append the runs to this SQLite database file.")
+
+
+def _resume_option():
+    return typer.Option(
+        False,
+        "--resume",
+        help="Skip runs whose complete results are in OUT for the same scenario and parameters.",
+    )
+
+
+def _animate_option(help: str):
+    return typer.Option(False, "--animate", help=help)
+
+
+def _command_line() -> str:
+    return " ".join(["apf", *sys.argv[1:]])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -205,98 +299,40 @@ def run(
         None, help="Scenario YAML file; default: the bundled showcase scenario.", show_default=False
     ),
     planner: str | None = typer.Option(None, "--planner", "-p", help="Planner to use instead of the file's."),
-    overrides: list[str] | None = typer.Option(
-        None,
-        "--set",
-        "-s",
-        help="Override a field, e.g. --set planner.params.k=2 (repeatable).",
-        metavar="PATH=VALUE",
-    ),
-    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    overrides: list[str] | None = _set_option(),
+    out: Path = _out_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the metrics as JSON on stdout."),
-    no_plot: bool = typer.Option(False, "--no-plot", help="Skip path.png and path.svg."),
-    animate: bool = typer.Option(
-        False, "--animate", help="Also write run.gif: the robot, its trail and the discs."
-    ),
-    straighten: bool | None = typer.Option(
-        None,
-        "--straighten/--no-straighten",
-        help="Shortcut the path by line of sight (trajectory_straightened.csv); default: on for boot-point.",
-        show_default=False,
-    ),
-    require: str | None = typer.Option(
-        None,
-        "--require",
-        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
-        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
-        metavar="COND,...",
-    ),
+    plots: bool | None = _plots_option("on"),
+    no_plot: bool = _no_plot_option(),
+    animate: bool = _animate_option("Also write run.gif: the robot, its trail and the discs."),
+    straighten: bool | None = _straighten_option(),
+    require: str | None = _require_option(),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
     Outputs go to OUT/<scenario>/<planner>/: trajectory.csv, metrics.json, timing.json, path.png, path.svg.
     Exit code 1 when the scenario's expectations are not met.
+
+    Example: apf run scenarios/u-cup.yaml --planner boot-point --set sim.max_time=60
     """
+    from apfcli.app.common import RunOptions, required_conditions
+    from apfcli.app.run import run_scenario
+
     _check_planner_name(planner)
-    required = _required_conditions(require)
-    loaded = load(scenario, overrides, planner)
-    _writable_folder(out)
-    result = _run_one(
-        loaded, out, plot=not no_plot, quiet=as_json, animate=animate, straighten=straighten, require=required
+    options = RunOptions(
+        plots=_plots_choice(plots, no_plot, default=True),
+        straighten=straighten,
+        animate=animate,
+        require=required_conditions(require),
     )
+    loaded = load(scenario, overrides, planner)
+    with _sim_progress(loaded, loaded.planner_spec.label or loaded.planner_spec.name, as_json) as progress:
+        record = run_scenario(loaded, out, options=options, progress=progress)
     if as_json:
-        typer.echo(json.dumps(_json_result(result), indent=2))
+        _print_json(_json_record(record))
     else:
-        _print_run_summary(result)
-    raise typer.Exit(EXIT_EXPECTATION if result["failures"] else EXIT_OK)
-
-
-def _required_conditions(text: str | None) -> tuple[str, ...]:
-    """Check a --require value: conditions from batch.REQUIRABLE separated by commas."""
-    if text is None:
-        return ()
-    from apfcli.batch import REQUIRABLE
-
-    names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
-    unknown = [n for n in names if n not in REQUIRABLE]
-    if not names or unknown:
-        raise UserError(
-            f"--require: unknown condition(s) {', '.join(unknown) or repr(text)}; use {', '.join(REQUIRABLE)}"
-        )
-    return names
-
-
-def _run_one(
-    scenario,
-    out: Path,
-    *,
-    plot: bool,
-    quiet: bool,
-    animate: bool = False,
-    straighten: bool | None = None,
-    require: tuple[str, ...] = (),
-) -> dict[str, Any]:
-    """Run the scenario's planner in this process, through the same job code as compare and batch."""
-    from apfcli.batch import execute, job_for, run_from_plain, write_result
-
-    job = job_for(0, scenario.name, scenario, scenario.planner_spec, plot, straighten, require)
-    with _sim_progress(scenario, job.planner_name, quiet) as progress:
-        result = execute(job, progress=progress)
-    folder = write_result(out, job, result)
-    if animate:
-        from apfcli.plotting import animate as write_animation
-
-        write_animation(scenario, [run_from_plain(scenario, result["run"])], folder / "run.gif")
-    from apfcli.reports import failure_text
-
-    failures = [failure_text(f) for f in result["failures"]]
-    return {
-        "metrics": result["metrics"],
-        "timing": result["timing"],
-        "failures": failures,
-        "expectations_checked": result["expectations_checked"],
-        "folder": folder,
-    }
+        _print_run_summary(record)
+    raise typer.Exit(EXIT_EXPECTATION if record.failures else EXIT_OK)
 
 
 @contextmanager
@@ -321,48 +357,14 @@ def _sim_progress(
         yield lambda t, total: progress.update(task, completed=t)
 
 
-@contextmanager
-def _jobs_progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
-    """A bar of finished runs on stderr; quiet when not a terminal or with --json."""
-    if quiet or not err_console.is_terminal or total == 0:
-        yield lambda label: None
-        return
-    from rich.progress import (
-        BarColumn,
-        MofNCompleteColumn,
-        Progress,
-        TextColumn,
-        TimeElapsedColumn,
-        TimeRemainingColumn,
-    )
-
-    with Progress(
-        TextColumn("[bold]runs[/bold]"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TimeElapsedColumn(),
-        TimeRemainingColumn(),
-        TextColumn("{task.description}"),
-        console=err_console,
-        transient=True,
-    ) as progress:
-        task = progress.add_task("", total=total)
-        yield lambda label: progress.update(task, advance=1, description=_escape(label))
-
-
-def _json_result(result: dict[str, Any]) -> dict[str, Any]:
-    from apfcli.outputs import json_ready
-    from apfcli.reports import expectations_verdict
-
-    return json_ready(
-        {
-            **result["metrics"],
-            **result["timing"],
-            "expectations": expectations_verdict(result["expectations_checked"], result["failures"]),
-            "expectations_failed": result["failures"],
-            "output_folder": str(result["folder"]),
-        }
-    )
+def _json_record(record) -> dict[str, Any]:
+    return {
+        **record.metrics,
+        **record.timing,
+        "expectations": record.verdict,
+        "expectations_failed": record.failure_texts,
+        "output_folder": str(record.folder),
+    }
 
 
 STATUS_STYLE = {
@@ -381,8 +383,8 @@ def _fmt(value: Any, digits: int = 3, unit: str = "") -> str:
     return f"{value}{unit}"
 
 
-def _print_run_summary(result: dict[str, Any]) -> None:
-    m, timing = result["metrics"], result["timing"]
+def _print_run_summary(record) -> None:
+    m, timing = record.metrics, record.timing
     table = Table(title=f"{m['scenario']} · {m['planner']}", show_header=False, title_justify="left")
     table.add_column("metric", style="dim")
     table.add_column("value")
@@ -409,16 +411,17 @@ def _print_run_summary(result: dict[str, Any]) -> None:
     if m["collision"]:
         c = m["collision"]
         table.add_row(
-            "collision", f"[red]{c['obstacle']} at ({c['x']:.3f}, {c['y']:.3f}), t = {c['t']:.2f} s[/red]"
+            "collision",
+            f"[red]{_escape(c['obstacle'])} at ({c['x']:.3f}, {c['y']:.3f}), t = {c['t']:.2f} s[/red]",
         )
     out_console.print(table)
-    if not result["expectations_checked"]:
+    if record.verdict == "none":
         out_console.print(
             "[yellow]expectations: none[/yellow] (the scenario expects nothing of this planner)"
         )
-    for failure in result["failures"]:
+    for failure in record.failure_texts:
         out_console.print(f"[red]expectation failed[/red] {_escape(failure)}", soft_wrap=True)
-    out_console.print(f"outputs in [bold]{_escape(str(result['folder']))}[/bold]", soft_wrap=True)
+    out_console.print(f"outputs in [bold]{_escape(str(record.folder))}[/bold]", soft_wrap=True)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -497,45 +500,39 @@ def planners(as_json: bool = typer.Option(False, "--json", help="Print as JSON o
         out_console.print()
 
 
+SCHEMA_FILE = "scenario.schema.json"
+
+
 @app.command()
 @handle_errors
 def schema(
-    out: Path | None = typer.Option(None, "--out", "-o", help="Write to this file instead of stdout."),
+    out: Path | None = typer.Option(
+        None, "--out", "-o", help=f"Write {SCHEMA_FILE} into this folder instead of printing it."
+    ),
 ) -> None:
-    """Print the JSON Schema of the scenario format (Draft-07, for editors' YAML servers)."""
+    """Print the JSON Schema of the scenario format (Draft-07, for editors' YAML servers).
+
+    Example: apf schema -o scenarios/
+    """
     from apfcli.outputs import write_text
     from apfcli.scenario import json_schema
 
     text = json.dumps(json_schema(), indent=2) + "\n"
     if out is None:
         sys.stdout.write(text)
+        return
+    if out.suffix == ".json" and not out.is_dir():
+        # The old form named the file; -o/--out is a folder in every command now.
+        _deprecated(f"--out FILE ({out})", "--out FOLDER")
+        target = out
     else:
-        write_text(out, text)
-        out_console.print(f"schema written to {out}")
+        target = out / SCHEMA_FILE
+    write_text(target, text)
+    out_console.print(f"schema written to {_escape(str(target))}", soft_wrap=True)
 
 
 # ---------------------------------------------------------------------------------------------------------
 # apf compare and apf batch
-
-
-def _planner_selection(text: str | None) -> str | None:
-    """Check a --planners value: `scenario`, `all`, or known planner names separated by commas."""
-    if text is None or text in ("scenario", "all"):
-        return text
-    from apfcli.planners import planner_names
-
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    unknown = [n for n in names if n not in planner_names()]
-    if not names or unknown:
-        raise UserError(
-            f"--planners: unknown planner(s) {', '.join(unknown) or text!r}; known: {', '.join(planner_names())}"
-        )
-    return ",".join(names)
-
-
-def _check_jobs(jobs: int | None) -> None:
-    if jobs is not None and jobs < 1:
-        raise UserError("-j/--jobs must be at least 1")
 
 
 RESULT_COLUMNS = (
@@ -581,149 +578,161 @@ def _results_table(title: str, rows: list[dict[str, Any]], first: str = "planner
     return table
 
 
-def _aggregate_table(rows: list[dict[str, Any]]) -> Table:
-    from apfcli.reports import aggregate
-
+def _aggregate_table(aggregates) -> Table:
     table = Table(title="per planner (medians and IQRs over successful runs)", title_justify="left")
     for header in ("planner", "success", "collisions", "× shortest (IQR)", "time s (IQR)"):
         table.add_column(header, justify="left" if header == "planner" else "right")
-    for a in aggregate(rows):
+    for a in aggregates:
         ratio = f"{a.ratio_median:.2f} ({a.ratio_iqr:.2f})" if a.ratio_median is not None else "—"
         time = f"{a.time_median:.1f} ({a.time_iqr:.1f})" if a.time_median is not None else "—"
-        table.add_row(a.planner, f"{a.success_rate:.0%} of {a.runs}", str(a.collisions), ratio, time)
+        table.add_row(_escape(a.planner), f"{a.success_rate:.0%} of {a.runs}", str(a.collisions), ratio, time)
     return table
 
 
-def _execute_all(jobs, *, n_jobs, backend, scheduler, quiet, on_each=None):
-    """Run jobs with a progress bar; returns results in job order (a thin wrapper over batch.run_jobs)."""
-    from apfcli.batch import run_jobs
+class _JobsBar:
+    """A bar of finished runs on stderr, started when the workflow knows how many runs are left; silent off
+    a terminal or with --json. Also prints what --resume and planning found."""
 
-    with _jobs_progress(len(jobs), quiet) as advance:
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.progress = None
+        self.task = None
 
-        def on_result(job, result) -> None:
-            if on_each is not None:
-                on_each(job, result)
-            advance(f"{job.scenario_name} · {job.planner_name}")
+    def start(self, start) -> None:
+        for bad in start.invalid:
+            for problem in bad.problems:
+                _print_problem(problem)
+        if start.resumed and not self.quiet:
+            err_console.print(f"resuming: {start.resumed} run(s) already done, {start.to_run} to run")
+        if self.quiet or not err_console.is_terminal or start.to_run == 0:
+            return
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
 
-        return run_jobs(jobs, n_jobs=n_jobs, backend=backend, scheduler=scheduler, on_result=on_result)
+        self.progress = Progress(
+            TextColumn("[bold]runs[/bold]"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TimeRemainingColumn(),
+            TextColumn("{task.description}"),
+            console=err_console,
+            transient=True,
+        )
+        self.progress.start()
+        self.task = self.progress.add_task("", total=start.to_run)
+
+    def advance(self, record) -> None:
+        if self.progress is not None:
+            label = f"{record.scenario_name} · {record.planner_name}"
+            self.progress.update(self.task, advance=1, description=_escape(label))
+
+    def __enter__(self) -> _JobsBar:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+
+
+def _execution(jobs, backend, scheduler, resume, db, fail_fast=False):
+    from apfcli.app.common import ExecutionOptions
+
+    return ExecutionOptions(
+        jobs=jobs,
+        backend=backend.value if isinstance(backend, Enum) else backend,
+        scheduler=scheduler,
+        resume=resume,
+        fail_fast=fail_fast,
+        database=db,
+        command=_command_line(),
+    )
+
+
+def _report_interruption(outcome) -> None:
+    if outcome.interrupted_by is None:
+        return
+    err_console.print(
+        f"[yellow]interrupted[/yellow]: {len(outcome.records)} of {outcome.planned} run(s) finished and "
+        "kept; rerun with --resume to do the rest"
+    )
+    raise typer.Exit(128 + outcome.interrupted_by)
 
 
 @app.command()
 @handle_errors
 def compare(
     scenarios: list[Path] = typer.Argument(..., help="Scenario files.", show_default=False),
-    planners: str | None = typer.Option(
-        None,
-        "--planners",
-        help="Comma-separated planners, or `all`; default: each file's `compare` list, else all.",
+    planners: str | None = _planners_option(
+        "Comma-separated planners, or `all`; default: each file's `compare` list, else all."
     ),
-    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
-    jobs: int | None = typer.Option(
-        None, "--jobs", "-j", help="Parallel worker processes (default: all cores)."
-    ),
-    as_json: bool = typer.Option(False, "--json", help="Print the rows (and aggregate) as JSON on stdout."),
-    no_plot: bool = typer.Option(False, "--no-plot", help="Skip the per-run and overlay figures."),
-    animate: bool = typer.Option(False, "--animate", help="Also write compare.gif per scenario."),
-    straighten: bool = typer.Option(
-        False, "--straighten", help="Straighten every path (boot-point's always is)."
-    ),
-    require: str | None = typer.Option(
-        None,
-        "--require",
-        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
-        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
-        metavar="COND,...",
-    ),
+    overrides: list[str] | None = _set_option(),
+    out: Path = _out_option(),
+    jobs: int | None = _jobs_option(),
+    backend: Backend = _backend_option(),
+    scheduler: str | None = _scheduler_option(),
+    as_json: bool = typer.Option(False, "--json", help="Print the rows as JSON on stdout."),
+    plots: bool | None = _plots_option("on; also the overlay and aggregate figures"),
+    no_plot: bool = _no_plot_option(),
+    animate: bool = _animate_option("Also write compare.gif per scenario."),
+    straighten: bool | None = _straighten_option(),
+    require: str | None = _require_option(),
+    junit: Path | None = _junit_option(),
+    db: Path | None = _db_option(),
+    resume: bool = _resume_option(),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
     Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv, compare.png, compare.svg
     (every path over the scene). With several scenarios, also OUT/compare/aggregate.csv and box plots of
     the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
+
+    Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
-    from apfcli.batch import job_for, planner_specs_for, run_from_plain, write_result
-    from apfcli.reports import TIMING_FILE_COLUMNS, rows_csv, summary_row
+    from apfcli.app.common import RunOptions, planner_selection, required_conditions
+    from apfcli.app.compare import compare as run_compare
 
-    selection = _planner_selection(planners)
-    required = _required_conditions(require)
-    _check_jobs(jobs)
-    loaded = [load(path) for path in scenarios]  # bad input stops here, before anything runs or is written
-    _writable_folder(out)
-    names = [s.name for s in loaded]
-    if len(set(names)) != len(names):
-        raise UserError("two scenarios share a name; their output folders would collide")
-    if len(loaded) > 1 and AGGREGATE_FOLDER in names:
-        path = scenarios[names.index(AGGREGATE_FOLDER)]
-        raise UserError(
-            f"{path}: name: {AGGREGATE_FOLDER!r} is the name of the folder of the aggregate over several "
-            "scenarios; rename the scenario"
-        )
-    plan = []
-    for path, scenario in zip(scenarios, loaded, strict=True):
-        specs = scenario.compare_specs() if selection is None else planner_specs_for(scenario, selection)
-        forced = True if straighten else None
-        plan.extend(
-            job_for(len(plan), str(path), scenario, spec, not no_plot, forced, required) for spec in specs
-        )
-    results = _execute_all(
-        plan,
-        n_jobs=jobs,
-        backend="loky",
-        scheduler=None,
-        quiet=as_json,
-        on_each=lambda job, result: write_result(out, job, result),
+    options = RunOptions(
+        plots=_plots_choice(plots, no_plot, default=True),
+        straighten=straighten,
+        animate=animate,
+        require=required_conditions(require),
     )
-    rows = [summary_row(job.source, result) for job, result in zip(plan, results, strict=True)]
-
-    for scenario in loaded:
-        mine = [
-            (job, result, row)
-            for job, result, row in zip(plan, results, rows, strict=True)
-            if job.scenario_name == scenario.name
-        ]
-        folder = out / scenario.name
-        from apfcli.outputs import write_text
-
-        write_text(folder / "compare.csv", rows_csv([row for _, _, row in mine]))
-        write_text(folder / "compare_timing.csv", rows_csv([row for _, _, row in mine], TIMING_FILE_COLUMNS))
-        runs = [run_from_plain(scenario, result["run"]) for _, result, _ in mine]
-        if not no_plot:
-            from apfcli.metrics import reference_path
-            from apfcli.plotting import compare_figure, save_figure
-
-            figure = compare_figure(
-                scenario, runs, [r["metrics"] for _, r, _ in mine], reference_path(scenario).points
-            )
-            save_figure(figure, folder / "compare")
-        if animate:
-            from apfcli.plotting import animate as write_animation
-
-            write_animation(scenario, runs, folder / "compare.gif")
-        if not as_json:
-            out_console.print(
-                _results_table(f"{scenario.name}  ({folder}/compare.csv)", [r for _, _, r in mine])
-            )
-    if len(loaded) > 1:
-        from apfcli.outputs import write_text
-
-        aggregate_folder = out / AGGREGATE_FOLDER
-        write_text(aggregate_folder / "aggregate.csv", rows_csv(rows))
-        if not no_plot:
-            from apfcli.plotting import aggregate_figure, save_figure
-
-            save_figure(aggregate_figure(rows), aggregate_folder / "aggregate")
-        if not as_json:
-            out_console.print(_aggregate_table(rows))
-    failed = any(row["expectations_failed"] for row in rows)
+    selection = planner_selection(planners)
+    execution = _execution(jobs, backend, scheduler, resume, db)
+    with _JobsBar(quiet=as_json) as bar:
+        result = run_compare(
+            scenarios,
+            out,
+            planners=selection,
+            overrides=overrides or (),
+            options=options,
+            execution=execution,
+            junit=junit,
+            on_start=bar.start,
+            on_finished=bar.advance,
+        )
+    _report_interruption(result.outcome)
+    rows = [record.summary_row() for record in result.records]
     if as_json:
-        from apfcli.outputs import json_ready
-
-        typer.echo(json.dumps(json_ready({"runs": rows}), indent=2))
-    raise typer.Exit(EXIT_EXPECTATION if failed else EXIT_OK)
-
-
-class _StopBatch(Exception):
-    """--fail-fast: a run broke an expectation."""
+        _print_json({"runs": rows})
+    else:
+        for comparison in result.comparisons:
+            out_console.print(
+                _results_table(
+                    f"{comparison.scenario.name}  ({comparison.folder}/compare.csv)",
+                    [r.summary_row() for r in comparison.records],
+                )
+            )
+        if result.aggregate is not None:
+            out_console.print(_aggregate_table(result.aggregate))
+    raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
 
 
 @app.command()
@@ -732,39 +741,23 @@ def batch(
     paths: list[Path] = typer.Argument(
         ..., help="Scenario files or folders (searched recursively for *.yaml/*.yml).", show_default=False
     ),
-    jobs: int | None = typer.Option(None, "--jobs", "-j", help="Parallel workers (default: all cores)."),
-    planners: str = typer.Option(
-        "scenario", "--planners", help="`scenario` (each file's), `all`, or a,b,..."
-    ),
-    backend: str = typer.Option(
-        "loky",
-        "--backend",
-        help="`loky` (local processes) or `dask` (the optional extra \\[dask]: pip install -e '.\\[dask]').",
-    ),
-    scheduler: str | None = typer.Option(
-        None, "--scheduler", help="Dask scheduler address, e.g. tcp://host:8786; default: a local cluster."
-    ),
-    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    planners: str = _planners_option("`scenario` (each file's), `all`, or a,b,...", default="scenario"),
+    overrides: list[str] | None = _set_option(),
+    out: Path = _out_option(),
+    jobs: int | None = _jobs_option(),
+    backend: Backend = _backend_option(),
+    scheduler: str | None = _scheduler_option(),
     name: str = typer.Option("batch", "--name", help="Folder under OUT for summary.csv and summary.json."),
-    junit: Path | None = typer.Option(None, "--junit", help="Write a JUnit XML report here."),
-    db: Path | None = typer.Option(None, "--db", help="Append the runs to this SQLite database."),
+    junit: Path | None = _junit_option(),
+    db: Path | None = _db_option(),
     fail_fast: bool = typer.Option(False, "--fail-fast", help="Stop at the first unmet expectation."),
-    resume: bool = typer.Option(
-        False, "--resume", help="Skip runs already in OUT with the same scenario and parameters."
-    ),
-    plots: bool = typer.Option(False, "--plots", help="Also write path.png/svg for every run."),
-    straighten: bool = typer.Option(
-        False, "--straighten", help="Straighten every path (boot-point's always is)."
-    ),
+    resume: bool = _resume_option(),
+    plots: bool | None = _plots_option("off"),
+    animate: bool = _animate_option("Also write run.gif for every run."),
+    straighten: bool | None = _straighten_option(),
+    require: str | None = _require_option(),
     as_json: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout (no progress bar)."
-    ),
-    require: str | None = typer.Option(
-        None,
-        "--require",
-        help="Demand these conditions of every run, e.g. collision_free,reached (true unless the "
-        "scenario's own expect entry sets them); a run nothing is expected of is marked `none`.",
-        metavar="COND,...",
     ),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
@@ -773,118 +766,42 @@ def batch(
     every metric and the unmet expectations). Exit 0 when every expectation holds, 1 when one fails, 2 when
     a file is invalid (after the valid ones ran). Ctrl-C or SIGTERM stops the workers and keeps the finished
     runs; --resume then does the rest.
+
+    Example: apf batch scenarios/ --junit report.xml --require collision_free -j 4
     """
-    from apfcli.batch import BACKENDS, Interrupted, discover, plan_jobs, previous_result, write_result
-    from apfcli.reports import ResultsDatabase, summary_row, write_junit, write_summary
+    from apfcli.app.batch import batch as run_batch
+    from apfcli.app.common import RunOptions, planner_selection, required_conditions
 
-    if backend not in BACKENDS or backend == "sequential":
-        raise UserError(f"--backend: use loky or dask, not {backend!r}")
-    if scheduler and backend != "dask":
-        raise UserError("--scheduler needs --backend dask")
-    if backend == "dask":
-        from apfcli.batch import MissingExtra, require_dask
-
-        try:
-            require_dask()
-        except MissingExtra as error:
-            raise UserError(str(error)) from None
-    _check_jobs(jobs)
-    from apfcli.outputs import run_folder
-
-    try:
-        run_folder(out, name, "summary")  # refuses unsafe --name values before anything runs
-    except ValueError as error:
-        raise UserError(f"--name: {error}") from None
-    selection = _planner_selection(planners) or "scenario"
-    required = _required_conditions(require)
-    missing = [str(p) for p in paths if not p.exists()]
-    if missing:
-        raise UserError(f"no such file or folder: {', '.join(missing)}")
-    files = discover(paths)
-    if not files:
-        raise UserError(f"no *.yaml or *.yml files under {', '.join(str(p) for p in paths)}")
-    _writable_folder(out)
-    if junit is not None:
-        if junit.is_dir():
-            raise UserError(f"--junit {junit}: is a folder; give a file name such as report.xml")
-        _writable_folder(junit.parent)
-    plan = plan_jobs(
-        files,
-        selection,
-        plot=plots,
-        straighten=True if straighten else None,
-        require=required,
-        summary_folder=name,
+    options = RunOptions(
+        plots=_plots_choice(plots, False, default=False),
+        straighten=straighten,
+        animate=animate,
+        require=required_conditions(require),
     )
-    for bad in plan.invalid:
-        for problem in bad.problems:
-            _print_problem(problem)
-    if fail_fast and plan.invalid:
+    selection = planner_selection(planners) or "scenario"
+    execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
+    with _JobsBar(quiet=as_json) as bar:
+        result = run_batch(
+            paths,
+            out,
+            planners=selection,
+            overrides=overrides or (),
+            options=options,
+            execution=execution,
+            name=name,
+            junit=junit,
+            on_start=bar.start,
+            on_finished=bar.advance,
+        )
+    if execution.fail_fast and result.invalid and not result.records:
         raise typer.Exit(EXIT_USAGE)
-
-    results: dict[int, dict[str, Any]] = {}
-    to_run = []
-    for job in plan.jobs:
-        previous = previous_result(out, job) if resume else None
-        if previous is not None:
-            results[job.index] = previous
-        else:
-            to_run.append(job)
-    if resume and not as_json:
-        err_console.print(f"resuming: {len(results)} run(s) already done, {len(to_run)} to run")
-
-    from apfcli.batch import default_workers
-
-    workers = jobs or default_workers()
-    database = None
-    if db is not None:
-        import sqlite3
-
-        try:
-            database = ResultsDatabase(db, " ".join(["apf", *sys.argv[1:]]), backend, workers)
-        except sqlite3.DatabaseError as error:
-            raise UserError(f"--db {db}: {error}") from None
-    # Resumed runs are not added again: the database records runs when they are executed.
-
-    def on_each(job, result) -> None:
-        write_result(out, job, result)
-        results[job.index] = result
-        if database is not None:
-            database.add(summary_row(job.source, result))
-        if fail_fast and result["failures"]:
-            raise _StopBatch
-
-    interrupted: Interrupted | None = None
-    stopped = False
-    try:
-        _execute_all(
-            to_run, n_jobs=jobs, backend=backend, scheduler=scheduler, quiet=as_json, on_each=on_each
-        )
-    except Interrupted as error:
-        interrupted = error
-    except _StopBatch:
-        stopped = True
-    finally:
-        if database is not None:
-            database.close()
-
-    finished = [job for job in plan.jobs if job.index in results]
-    rows = [summary_row(job.source, results[job.index]) for job in finished]
-    summary_folder = out / name
-    write_summary(summary_folder, rows, plan.invalid, {"complete": len(finished) == len(plan.jobs)})
-    if junit is not None:
-        write_junit(junit, rows, plan.invalid)
-    failed = any(row["expectations_failed"] for row in rows)
+    rows = [record.summary_row() for record in result.records]
     if as_json:
-        from apfcli.outputs import json_ready
-
-        typer.echo(
-            json.dumps(
-                json_ready({"runs": rows, "invalid_files": [b.source for b in plan.invalid]}), indent=2
-            )
-        )
+        _print_json({"runs": rows, "invalid_files": [b.source for b in result.invalid]})
     else:
         if rows:
+            from apfcli.reports import aggregate
+
             out_console.print(
                 _results_table(
                     f"{len(rows)} run(s)",
@@ -892,59 +809,65 @@ def batch(
                     first="run",
                 )
             )
-            out_console.print(_aggregate_table(rows))
-        if plan.invalid:
+            out_console.print(_aggregate_table(aggregate(rows)))
+        if result.invalid:
             err_console.print(
-                f"[red]{len(plan.invalid)} invalid file(s)[/red]: "
-                + ", ".join(b.source for b in plan.invalid)
+                f"[red]{len(result.invalid)} invalid file(s)[/red]: "
+                + _escape(", ".join(b.source for b in result.invalid)),
+                soft_wrap=True,
             )
-        out_console.print(f"summary in [bold]{_escape(str(summary_folder))}[/bold]", soft_wrap=True)
-    if interrupted is not None:
-        err_console.print(
-            f"[yellow]interrupted[/yellow]: {len(finished)} of {len(plan.jobs)} run(s) finished and kept; "
-            "rerun with --resume to do the rest"
-        )
-        raise typer.Exit(128 + interrupted.signal_number)
-    if stopped:
+        out_console.print(f"summary in [bold]{_escape(str(result.summary_folder))}[/bold]", soft_wrap=True)
+    _report_interruption(result.outcome)
+    if result.outcome.stopped_early:
         err_console.print("[red]stopped at the first unmet expectation (--fail-fast)[/red]")
-    if plan.invalid:
+    if result.invalid:
         raise typer.Exit(EXIT_USAGE)
-    raise typer.Exit(EXIT_EXPECTATION if failed else EXIT_OK)
+    raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
 
 
 # ---------------------------------------------------------------------------------------------------------
 # apf generate
 
 
+class Kind(str, Enum):
+    """The scenario families of apfcli.generate (a test checks that the two lists agree)."""
+
+    forest = "forest"
+    polygons = "polygons"
+    traffic = "traffic"
+    maze = "maze"
+
+
 @app.command()
 @handle_errors
 def generate(
-    kind: str = typer.Argument(..., help="forest, polygons, traffic or maze.", show_default=False),
+    kind: Kind = typer.Argument(..., help="The family of scenarios.", show_default=False),
     seed: int = typer.Option(0, "--seed", help="Random seed; the same seed gives the same files."),
     count: int = typer.Option(10, "--count", "-n", help="How many scenarios."),
-    out: Path = typer.Option(Path("generated"), "--out", "-o", help="Folder for the files."),
+    out: Path = typer.Option(Path("generated"), "--out", "-o", help="Folder for the files.", file_okay=False),
     force: bool = typer.Option(False, "--force", help="Overwrite files that already exist."),
     as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
-    """Write random scenario files, valid by construction and solvable (checked with the shortest path)."""
-    from apfcli.generate import KINDS, write_scenarios
-    from apfcli.generate import generate as make
+    """Write random scenario files, valid by construction and solvable (checked with the shortest path).
 
-    if kind not in KINDS:
-        raise UserError(f"unknown kind {kind!r}; kinds: {', '.join(KINDS)}")
+    Example: apf generate forest --seed 3 --count 20 -o generated/forest
+    """
+    from apfcli.generate import generate as make
+    from apfcli.generate import write_scenarios
+
     if count < 1:
         raise UserError("--count must be at least 1")
-    scenarios = make(kind, seed, count)
+    scenarios = make(kind.value, seed, count)
     existing = [out / f"{data['name']}.yaml" for data in scenarios if (out / f"{data['name']}.yaml").exists()]
     if existing and not force:
         shown = ", ".join(str(p) for p in existing[:3]) + (" ..." if len(existing) > 3 else "")
         raise UserError(f"{len(existing)} file(s) already exist: {shown}; pass --force to overwrite them")
     paths = write_scenarios(scenarios, out)
     if as_json:
-        _print_json({"kind": kind, "seed": seed, "files": [str(p) for p in paths]})
+        _print_json({"kind": kind.value, "seed": seed, "files": [str(p) for p in paths]})
         return
     out_console.print(
-        f"wrote {len(paths)} {kind} scenario(s) to [bold]{_escape(str(out))}[/bold]", soft_wrap=True
+        f"wrote {len(paths)} {kind.value} scenario(s) to [bold]{_escape(str(out))}[/bold]", soft_wrap=True
     )
 
 
@@ -959,29 +882,45 @@ def field(
     planner: str | None = typer.Option(
         None, "--planner", "-p", help="Planner whose field to draw (default: the file's)."
     ),
-    t: float = typer.Option(0.0, "--t", help="Time (s): where the moving discs are."),
-    target: int = typer.Option(1, "--target", help="Active target, numbered from 1 as in the plots."),
+    time: float = typer.Option(0.0, "--time", "-t", help="Time (s): where the moving discs are."),
+    time_deprecated: float | None = typer.Option(
+        None, "--t", hidden=True, help="Deprecated spelling of -t/--time."
+    ),
+    target: int | None = typer.Option(
+        None,
+        "--target",
+        help="Active target, counted from 0 as in trajectory.csv's target column (apf 0.1 counted "
+        "from 1) [default: 0].",
+        show_default=False,
+    ),
     arrows: bool = typer.Option(False, "--arrows", help="Overlay unit arrows of the flow direction."),
     resolution: int = typer.Option(160, "--resolution", help="Grid points across the workspace."),
-    overrides: list[str] | None = typer.Option(
-        None, "--set", "-s", help="Override a field (repeatable).", metavar="PATH=VALUE"
-    ),
-    out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
+    overrides: list[str] | None = _set_option(),
+    out: Path = _out_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
     """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1).
 
     Writes OUT/<scenario>/<planner>/field.png and field.svg; the path of an earlier run into the same
     folder (its trajectory.csv) is drawn on top when it is of the same scenario and planner parameters.
+
+    Example: apf field scenarios/u-cup.yaml -p potential-flow -t 2.5 --target 0
     """
     _check_planner_name(planner)
+    if time_deprecated is not None:
+        _deprecated("--t", "-t/--time")
+        time = time_deprecated
     loaded = load(scenario, overrides, planner)
-    if not 1 <= target <= len(loaded.targets):
-        raise UserError(f"--target: the scenario has targets 1 to {len(loaded.targets)}, not {target}")
+    last = len(loaded.targets) - 1
+    if target is None:
+        target = 0
+    elif not 0 <= target <= last:
+        hint = "; targets are counted from 0 now, as in trajectory.csv" if target == last + 1 else ""
+        raise UserError(f"--target: the scenario has targets 0 to {last}, not {target}{hint}")
     if resolution < 10 or resolution > 1000:
         raise UserError("--resolution must be between 10 and 1000")
-    if not math.isfinite(t) or t < 0:
-        raise UserError("--t must be a finite time >= 0")
+    if not math.isfinite(time) or time < 0:
+        raise UserError("-t/--time must be a finite time >= 0")
     from apfcli.batch import scenario_hash
     from apfcli.outputs import run_folder
     from apfcli.plotting import field_figure, save_figure
@@ -996,7 +935,7 @@ def field(
     if planner is not None:
         hashes.add(scenario_hash(load(scenario, overrides)))
     path = _previous_path(folder, hashes, spec)
-    figure = field_figure(loaded, instance, t, target - 1, resolution=resolution, arrows=arrows, path=path)
+    figure = field_figure(loaded, instance, time, target, resolution=resolution, arrows=arrows, path=path)
     written = save_figure(figure, folder / "field")
     if as_json:
         _print_json({"files": [str(p) for p in written], "path_drawn": path is not None})

@@ -529,7 +529,7 @@ def test_very_deep_nesting_is_refused_without_traceback(tmp_path, opening):
 
 
 def run_json(*args: str) -> dict:
-    result = invoke("run", *args, "--json", "--no-plot")
+    result = invoke("run", *args, "--json", "--no-plots")
     assert result.exit_code == 0, result.output
     return json.loads(result.stdout)
 
@@ -650,10 +650,16 @@ def test_schema_validates_scenarios():
     assert list(validator.iter_errors(data))
 
 
-def test_schema_out_writes_the_same_text(tmp_path):
-    target = tmp_path / "schema.json"
-    assert invoke("schema", "--out", target).exit_code == 0
-    assert target.read_text(encoding="utf-8") == invoke("schema").stdout
+def test_schema_out_is_a_folder_and_the_old_file_form_still_works(tmp_path):
+    result = invoke("schema", "--out", tmp_path)
+    assert result.exit_code == 0 and result.stderr == ""
+    written = tmp_path / "scenario.schema.json"
+    assert written.read_text(encoding="utf-8") == invoke("schema").stdout
+    old_form = tmp_path / "named.json"
+    result = invoke("schema", "-o", old_form)
+    assert result.exit_code == 0
+    assert "--out FILE" in result.stderr and "deprecated" in result.stderr
+    assert old_form.read_text(encoding="utf-8") == written.read_text(encoding="utf-8")
 
 
 def test_validate_ok_and_mixed(tmp_path):
@@ -701,15 +707,62 @@ def test_run_json_writes_every_output(tmp_path):
 
 
 def test_run_without_json_prints_a_summary(tmp_path):
-    result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", tmp_path / "out", "--no-plot")
+    result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", tmp_path / "out", "--no-plots")
     assert result.exit_code == 0
     assert result.stderr == ""  # the summary is the result: stdout; no progress bar off a terminal
     assert "reached" in result.stdout and "outputs in" in result.stdout
 
 
+def test_old_option_spellings_work_with_a_deprecation_warning(tmp_path):
+    path = write(tmp_path, OPEN_FIELD)
+    result = invoke("run", path, "--out", tmp_path / "out", "--no-plot", "--json")
+    assert result.exit_code == 0
+    assert "--no-plot is deprecated" in result.stderr and "--no-plots" in result.stderr
+    assert not (tmp_path / "out" / "open-field" / "classic" / "path.png").exists()
+    assert json.loads(result.stdout)["status"] == "reached"  # stdout stays pure JSON
+
+
+def test_help_shows_choices_flags_and_completion():
+    env = {"COLUMNS": "200"}
+    top = runner.invoke(app, ["--help"], env=env).stdout
+    assert "--install-completion" in top
+    batch = runner.invoke(app, ["batch", "--help"], env=env).stdout
+    assert "loky" in batch and "dask" in batch and "[dask]" in batch
+    assert "--plots" in batch and "--no-plots" in batch and "--no-plot " not in batch  # the alias is hidden
+    generate = runner.invoke(app, ["generate", "--help"], env=env).stdout
+    assert "forest|polygons|traffic|maze" in generate
+    run = runner.invoke(app, ["run", "--help"], env=env).stdout
+    json_line = next(line for line in run.splitlines() if "--json" in line)
+    assert "<bool>" not in json_line and "BOOLEAN" not in json_line  # a flag, not an option with a value
+    for command in ("run", "compare", "batch"):
+        text = runner.invoke(app, [command, "--help"], env=env).stdout
+        for option in (
+            "--set",
+            "--plots",
+            "--straighten",
+            "--no-straighten",
+            "--require",
+            "--out",
+            "--debug",
+        ):
+            assert option in text, (command, option)
+    for option in ("--junit", "--db", "--resume", "--backend", "--scheduler", "--animate"):
+        assert option in runner.invoke(app, ["compare", "--help"], env=env).stdout, option
+        assert option in batch, option
+
+
+def test_generate_kinds_are_the_library_kinds():
+    from apfcli.cli import Kind
+    from apfcli.generate import KINDS
+
+    assert tuple(k.value for k in Kind) == KINDS
+    result = invoke("generate", "lava")
+    assert result.exit_code == 2 and "forest" in result.stderr
+
+
 def test_run_no_plot_skips_the_figures(tmp_path):
     out = tmp_path / "out"
-    result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", out, "--no-plot")
+    result = invoke("run", write(tmp_path, OPEN_FIELD), "--out", out, "--no-plots")
     assert result.exit_code == 0
     assert sorted(p.name for p in (out / "open-field" / "classic").iterdir()) == [
         "metrics.json",
@@ -721,7 +774,7 @@ def test_run_no_plot_skips_the_figures(tmp_path):
 def test_unmet_expectation_exits_1_with_the_measured_value(tmp_path):
     path = write(tmp_path, OPEN_FIELD + "expect:\n  all: {reached: true, max_time: 1}\n")
 
-    result = invoke("run", path, "--out", tmp_path / "a", "--no-plot")
+    result = invoke("run", path, "--out", tmp_path / "a", "--no-plots")
     assert result.exit_code == 1
     match = re.search(r"expectation failed max_time: expected <= 1\.0, measured (\d+\.\d+)", result.stdout)
     assert match, result.stdout
@@ -730,7 +783,7 @@ def test_unmet_expectation_exits_1_with_the_measured_value(tmp_path):
         line for line in result.stdout.splitlines() if "expectation failed" in line
     )
 
-    result = invoke("run", path, "--out", tmp_path / "b", "--no-plot", "--json")
+    result = invoke("run", path, "--out", tmp_path / "b", "--no-plots", "--json")
     assert result.exit_code == 1
     metrics = json.loads(result.stdout)
     assert metrics["expectations_failed"] == [
@@ -740,7 +793,7 @@ def test_unmet_expectation_exits_1_with_the_measured_value(tmp_path):
 
 def test_met_expectation_exits_0(tmp_path):
     path = write(tmp_path, OPEN_FIELD + "expect:\n  all: {reached: true}\n  classic: {max_time: 29}\n")
-    assert invoke("run", path, "--out", tmp_path / "out", "--no-plot").exit_code == 0
+    assert invoke("run", path, "--out", tmp_path / "out", "--no-plots").exit_code == 0
 
 
 def boom(*args, **kwargs):
@@ -776,7 +829,7 @@ def test_debug_works_after_the_subcommand_too(tmp_path, monkeypatch):
 
 def test_expectation_messages_speak_yaml(tmp_path):
     path = write(tmp_path, OPEN_FIELD + "expect:\n  all: {reached: false, collision_free: true}\n")
-    result = invoke("run", path, "--out", tmp_path / "out", "--no-plot", "--json")
+    result = invoke("run", path, "--out", tmp_path / "out", "--no-plots", "--json")
     assert result.exit_code == 1
     assert json.loads(result.stdout)["expectations_failed"] == ["reached: expected false, measured true"]
 

@@ -63,7 +63,7 @@ def test_compare_exits_1_on_an_unmet_expectation(tmp_path: Path) -> None:
     data["expect"] = {"classic": {"reached": True}}
     path.write_text(yaml.safe_dump(data))
     result = runner.invoke(
-        app, ["compare", str(path), "--planners", "classic", "--out", str(tmp_path / "o"), "--no-plot"]
+        app, ["compare", str(path), "--planners", "classic", "--out", str(tmp_path / "o"), "--no-plots"]
     )
     assert result.exit_code == 1
     assert "reached: expected true, measured false" in result.stdout  # in the results table
@@ -183,10 +183,10 @@ def test_a_run_without_expectations_is_marked_and_require_demands_defaults(tmp_p
 
     # compare and run take --require too; unknown conditions are usage errors.
     path = str(folder / "head-on.yaml")
-    compare = ["compare", path, "--planners", "classic", "--no-plot", "--out", str(out)]
+    compare = ["compare", path, "--planners", "classic", "--no-plots", "--out", str(out)]
     assert runner.invoke(app, compare).exit_code == 0
     assert runner.invoke(app, [*compare, "--require", "collision_free"]).exit_code == 1
-    run = ["run", path, "--no-plot", "--out", str(out)]
+    run = ["run", path, "--no-plots", "--out", str(out)]
     assert "expectations: none" in runner.invoke(app, run).stdout
     assert runner.invoke(app, [*run, "--require", "reached"]).exit_code == 1
     result = runner.invoke(app, [*run, "--require", "fast"])
@@ -297,12 +297,12 @@ def test_field_is_stale_after_a_new_run_and_skips_a_path_of_another_scenario(tmp
     scenario, out = str(ROOT / "scenarios" / "open-field.yaml"), tmp_path / "out"
     folder = out / "open-field" / "classic"
     field = ["field", scenario, "--resolution", "20", "--json", "--out", str(out)]
-    assert runner.invoke(app, ["run", scenario, "--no-plot", "--out", str(out)]).exit_code == 0
+    assert runner.invoke(app, ["run", scenario, "--no-plots", "--out", str(out)]).exit_code == 0
     result = runner.invoke(app, field)
     assert json.loads(result.stdout)["path_drawn"] is True and result.stderr == ""
     assert (folder / "field.png").is_file()
     # A new run into the folder removes the field figure that drew the old path.
-    changed = ["--set", "robot.max_speed=0.5", "--no-plot", "--out", str(out)]
+    changed = ["--set", "robot.max_speed=0.5", "--no-plots", "--out", str(out)]
     assert runner.invoke(app, ["run", scenario, *changed]).exit_code in (0, 1)
     assert not (folder / "field.png").exists() and not (folder / "field.svg").exists()
     # That run was of another scene (another max_speed): its path is not drawn over this field.
@@ -375,11 +375,11 @@ def test_run_and_compare_animate_write_gifs(tmp_path: Path) -> None:
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump(data))
     out = tmp_path / "out"
-    result = runner.invoke(app, ["run", str(path), "--animate", "--no-plot", "--out", str(out)])
+    result = runner.invoke(app, ["run", str(path), "--animate", "--no-plots", "--out", str(out)])
     assert result.exit_code == 0, result.output
     assert (out / "crossing-disc" / "classic" / "run.gif").read_bytes()[:6] == b"GIF89a"
     result = runner.invoke(
-        app, ["compare", str(path), "--planners", "classic", "--animate", "--no-plot", "--out", str(out)]
+        app, ["compare", str(path), "--planners", "classic", "--animate", "--no-plots", "--out", str(out)]
     )
     assert result.exit_code == 0, result.output
     assert (out / "crossing-disc" / "compare.gif").read_bytes()[:6] == b"GIF89a"
@@ -388,7 +388,7 @@ def test_run_and_compare_animate_write_gifs(tmp_path: Path) -> None:
 def test_field_draws_streamlines_with_the_last_run_on_top(tmp_path: Path) -> None:
     scenario = str(ROOT / "scenarios" / "u-cup.yaml")
     out = tmp_path / "out"
-    assert runner.invoke(app, ["run", scenario, "--no-plot", "--out", str(out)]).exit_code == 0
+    assert runner.invoke(app, ["run", scenario, "--no-plots", "--out", str(out)]).exit_code == 0
     result = runner.invoke(app, ["field", scenario, "--out", str(out), "--arrows", "--resolution", "60"])
     assert result.exit_code == 0, result.output
     folder = out / "u-cup" / "classic"
@@ -404,14 +404,91 @@ def test_field_draws_streamlines_with_the_last_run_on_top(tmp_path: Path) -> Non
     )
     # Without the earlier run there is no path on top; otherwise the same figure.
     assert (again / "u-cup" / "classic" / "field.svg").read_text() != svg
-    assert runner.invoke(app, ["field", scenario, "--target", "2", "--out", str(out)]).exit_code == 2
+    # Targets count from 0, as in trajectory.csv: u-cup has one target, 0.
+    result = runner.invoke(app, ["field", scenario, "--target", "1", "--out", str(out)])
+    assert result.exit_code == 2 and "targets 0 to 0, not 1; targets are counted from 0 now" in result.stderr
     assert runner.invoke(app, ["field", scenario, "--planner", "nope", "--out", str(out)]).exit_code == 2
+
+
+def test_field_time_and_zero_based_target(tmp_path: Path) -> None:
+    scenario = str(ROOT / "scenarios" / "crossing-disc.yaml")  # one moving disc: time matters
+    common = ["field", scenario, "--resolution", "24"]
+
+    def svg(*args: str) -> str:
+        out = tmp_path / str(len(list(tmp_path.iterdir())))
+        result = runner.invoke(app, [*common, *args, "--out", str(out)])
+        assert result.exit_code == 0, result.output
+        return (out / "crossing-disc" / "classic" / "field.svg").read_text()
+
+    at_zero, at_three = svg(), svg("-t", "3")
+    assert at_three != at_zero  # the disc has moved
+    assert svg("--time", "3") == at_three
+    result = runner.invoke(app, [*common, "--t", "3", "--out", str(tmp_path / "old")])
+    assert result.exit_code == 0 and "--t is deprecated" in result.stderr
+    assert (tmp_path / "old" / "crossing-disc" / "classic" / "field.svg").read_text() == at_three
+    # open-field has three targets, 0 to 2; --target 0 is the default, the first target.
+    scenario = str(ROOT / "scenarios" / "open-field.yaml")
+    common = ["field", scenario, "--resolution", "24"]
+    first, default, last = (
+        runner.invoke(app, [*common, *extra, "--out", str(tmp_path / name)])
+        for name, extra in (("t0", ["--target", "0"]), ("td", []), ("t2", ["--target", "2"]))
+    )
+    assert first.exit_code == default.exit_code == last.exit_code == 0
+    read = lambda name: (tmp_path / name / "open-field" / "classic" / "field.svg").read_text()  # noqa: E731
+    assert read("t0") == read("td") and read("t0") != read("t2")
+    assert runner.invoke(app, [*common, "--target", "3", "--out", str(tmp_path / "x")]).exit_code == 2
+
+
+def test_compare_takes_junit_db_resume_and_set(tmp_path: Path) -> None:
+    files = [str(p) for p in copy_scenarios(tmp_path / "in", ["open-field", "u-cup"])]
+    out, report, db = tmp_path / "out", tmp_path / "report.xml", tmp_path / "runs.sqlite"
+    args = ["compare", *files, "--planners", "classic", "--out", str(out), "-j", "1"]
+    args += ["--junit", str(report), "--db", str(db), "--set", "sim.max_time=12"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 1, result.output  # 12 s are too short for both files' expectations
+    rows = read_csv(out / "open-field" / "compare.csv")
+    assert [r["status"] for r in rows] == ["timeout"]  # --set applies to every scenario
+    assert float(read_csv(out / "u-cup" / "compare.csv")[0]["time"]) <= 12.0
+    suite = ET.parse(report).getroot().find("testsuite")
+    assert suite is not None and (suite.get("tests"), suite.get("failures")) == ("2", "2")
+    with sqlite3.connect(db) as connection:
+        assert connection.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2
+    svg = (out / "open-field" / "compare.svg").read_text()
+    stamps = {p: p.stat().st_mtime_ns for p in out.glob("*/classic/metrics.json")}
+    result = runner.invoke(app, [*args, "--resume"])
+    assert result.exit_code == 1, result.output
+    assert "2 run(s) already done, 0 to run" in result.stderr
+    assert all(p.stat().st_mtime_ns == stamp for p, stamp in stamps.items())  # not redone
+    assert read_csv(out / "open-field" / "compare.csv") == rows  # the same table from the files
+    assert (out / "open-field" / "compare.svg").read_text().count("<path") == svg.count("<path")
+    with sqlite3.connect(db) as connection:  # resumed runs are not added again
+        assert connection.execute("SELECT COUNT(*) FROM runs").fetchone()[0] == 2
+
+
+def test_batch_takes_set_animate_and_straighten(tmp_path: Path) -> None:
+    data = yaml.safe_load((ROOT / "scenarios" / "crossing-disc.yaml").read_text())
+    folder = tmp_path / "suite"
+    folder.mkdir()
+    (folder / "short.yaml").write_text(yaml.safe_dump(dict(data, expect={})))
+    out = tmp_path / "out"
+    args = ["batch", str(folder), "--out", str(out), "-j", "1", "--set", "sim.max_time=2", "--animate"]
+    result = runner.invoke(app, [*args, "--straighten", "--json"])
+    assert result.exit_code == 0, result.output
+    [row] = json.loads(result.stdout)["runs"]
+    assert row["status"] == "timeout" and abs(row["time"] - 2.0) < 1e-9  # sim.max_time=2 applied
+    assert row["path_length_straightened"] > 0
+    run_folder = out / "crossing-disc" / "classic"
+    assert (run_folder / "run.gif").read_bytes()[:6] == b"GIF89a"
+    assert (run_folder / "trajectory_straightened.csv").is_file()
+    result = runner.invoke(app, [*args, "--no-straighten", "--plots", "--json"])
+    assert json.loads(result.stdout)["runs"][0]["path_length_straightened"] is None
+    assert (run_folder / "path.png").is_file() and not (run_folder / "trajectory_straightened.csv").exists()
 
 
 def test_straightening_is_on_for_boot_point_and_on_request_for_others(tmp_path: Path) -> None:
     scenario, out = str(ROOT / "scenarios" / "u-cup.yaml"), tmp_path / "out"
     result = runner.invoke(
-        app, ["run", scenario, "--planner", "boot-point", "--no-plot", "--json", "--out", str(out)]
+        app, ["run", scenario, "--planner", "boot-point", "--no-plots", "--json", "--out", str(out)]
     )
     assert result.exit_code == 0, result.output
     metrics = json.loads(result.stdout)
@@ -430,7 +507,7 @@ def test_straightening_is_on_for_boot_point_and_on_request_for_others(tmp_path: 
         scenario,
         "--planner",
         "boot-point",
-        "--no-plot",
+        "--no-plots",
         "--json",
         "--no-straighten",
         "--out",
@@ -438,7 +515,17 @@ def test_straightening_is_on_for_boot_point_and_on_request_for_others(tmp_path: 
     ]
     assert "path_length_straightened" not in json.loads(runner.invoke(app, args).stdout)
     assert not (folder / "trajectory_straightened.csv").exists()
-    args = ["run", scenario, "--planner", "classic", "--no-plot", "--json", "--straighten", "--out", str(out)]
+    args = [
+        "run",
+        scenario,
+        "--planner",
+        "classic",
+        "--no-plots",
+        "--json",
+        "--straighten",
+        "--out",
+        str(out),
+    ]
     assert json.loads(runner.invoke(app, args).stdout)["path_length_straightened"] > 0
 
 

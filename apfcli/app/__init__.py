@@ -1,0 +1,65 @@
+"""The workflows under the `apf` commands, as a library: each takes typed options, runs, writes the same
+files as the command, and returns a typed result that the CLI only renders (and tests call directly)::
+
+    from pathlib import Path
+    from apfcli.app import batch
+
+    result = batch(["scenarios/benchmark"], Path("results"))
+    print(sum(r.status == "reached" for r in result.records), "of", len(result.records))
+
+Names are imported lazily, so that importing ``apfcli.app.errors`` (as the CLI does at start-up) is cheap.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+_LAZY = {
+    "AppError": "apfcli.app.errors",
+    "ExecutionOptions": "apfcli.app.common",
+    "PlanOutcome": "apfcli.app.common",
+    "PlanStart": "apfcli.app.common",
+    "RunOptions": "apfcli.app.common",
+    "RunRecord": "apfcli.app.common",
+    "run_scenario": "apfcli.app.run",
+    "load": "apfcli.app.run",
+    "compare": "apfcli.app.compare",
+    "CompareResult": "apfcli.app.compare",
+    "ScenarioComparison": "apfcli.app.compare",
+    "AGGREGATE_FOLDER": "apfcli.app.compare",
+    "batch": "apfcli.app.batch",
+    "BatchResult": "apfcli.app.batch",
+}
+
+if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.app.batch import BatchResult, batch
+    from apfcli.app.common import ExecutionOptions, PlanOutcome, PlanStart, RunOptions, RunRecord
+    from apfcli.app.compare import AGGREGATE_FOLDER, CompareResult, ScenarioComparison, compare
+    from apfcli.app.errors import AppError
+    from apfcli.app.run import load, run_scenario
+
+__all__ = [  # noqa: F822 - resolved lazily by __getattr__
+    "AGGREGATE_FOLDER",
+    "AppError",
+    "BatchResult",
+    "CompareResult",
+    "ExecutionOptions",
+    "PlanOutcome",
+    "PlanStart",
+    "RunOptions",
+    "RunRecord",
+    "ScenarioComparison",
+    "batch",
+    "compare",
+    "load",
+    "run_scenario",
+]
+
+
+def __getattr__(name: str) -> Any:
+    module_name = _LAZY.get(name)
+    if module_name is None:
+        raise AttributeError(f"module 'apfcli.app' has no attribute {name!r}")
+    import importlib
+
+    return getattr(importlib.import_module(module_name), name)

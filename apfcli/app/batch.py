@@ -1,0 +1,115 @@
+"""`apf batch`: every scenario file under some paths, each with its planner (or a selection), for CI.
+
+OUT/<scenario>/<planner>/ per run; OUT/NAME/summary.csv, summary.json and timing.csv (one row per run);
+optionally a JUnit report and rows appended to an SQLite database. Invalid files do not stop the valid
+ones: they are reported with the results.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from apfcli.app.common import (
+    AppError,
+    ExecutionOptions,
+    PlanOutcome,
+    PlanStart,
+    RunOptions,
+    RunRecord,
+    check_execution,
+    check_writable_folder,
+    execute_plan,
+    records_dataframe,
+)
+from apfcli.app.compare import check_junit_path
+from apfcli.batch import InvalidFile
+
+
+@dataclass
+class BatchResult:
+    summary_folder: Path
+    invalid: list[InvalidFile] = field(default_factory=list)
+    outcome: PlanOutcome = field(default_factory=PlanOutcome)
+
+    @property
+    def records(self) -> list[RunRecord]:
+        return self.outcome.records
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome.failed
+
+    def to_dataframe(self):
+        """One row per run (pandas, optional)."""
+        return records_dataframe(self.records)
+
+
+def batch(
+    paths: Sequence[str | Path],
+    out: Path = Path("outputs"),
+    *,
+    planners: str = "scenario",
+    overrides: Iterable[str] = (),
+    options: RunOptions = RunOptions(plots=False),
+    execution: ExecutionOptions = ExecutionOptions(),
+    name: str = "batch",
+    junit: Path | None = None,
+    on_start: Callable[[PlanStart], None] | None = None,
+    on_finished: Callable[[RunRecord], None] | None = None,
+) -> BatchResult:
+    """Run every *.yaml/*.yml under ``paths``. Usage errors raise AppError before anything runs; invalid
+    scenario files are collected in ``invalid`` (with ``execution.fail_fast`` nothing runs then)."""
+    from apfcli.batch import discover, plan_jobs
+    from apfcli.outputs import run_folder
+    from apfcli.reports import write_junit, write_summary
+
+    check_execution(execution)
+    try:
+        run_folder(out, name, "summary")  # refuses unsafe --name values before anything runs
+    except ValueError as error:
+        raise AppError(f"--name: {error}") from None
+    paths = [Path(p) for p in paths]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing:
+        raise AppError(f"no such file or folder: {', '.join(missing)}")
+    files = discover(paths)
+    if not files:
+        raise AppError(f"no *.yaml or *.yml files under {', '.join(str(p) for p in paths)}")
+    check_writable_folder(out)
+    if junit is not None:
+        check_junit_path(junit)
+    plan = plan_jobs(
+        files,
+        planners,
+        plot=options.plots,
+        straighten=options.straighten,
+        require=options.require,
+        summary_folder=name,
+        overrides=tuple(overrides),
+        animate=options.animate,
+    )
+    result = BatchResult(summary_folder=out / name, invalid=plan.invalid)
+    if execution.fail_fast and plan.invalid:
+        if on_start is not None:
+            on_start(PlanStart(to_run=0, resumed=0, invalid=plan.invalid))
+        result.outcome = PlanOutcome(planned=len(plan.jobs), stopped_early=True)
+        return result
+    result.outcome = execute_plan(
+        plan.jobs,
+        out,
+        execution,
+        animate_each=options.animate,
+        invalid=plan.invalid,
+        on_start=on_start,
+        on_finished=on_finished,
+    )
+    rows = [record.summary_row() for record in result.records]
+    write_summary(result.summary_folder, rows, plan.invalid, {"complete": result.outcome.complete})
+    if junit is not None:
+        write_junit(junit, rows, plan.invalid)
+    return result
+
+
+__all__ = ["AppError", "BatchResult", "batch"]

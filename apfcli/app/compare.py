@@ -1,0 +1,145 @@
+"""`apf compare`: several planners on the same scenario(s), side by side.
+
+Per scenario: OUT/<scenario>/<planner>/ per run, OUT/<scenario>/compare.csv and compare_timing.csv, the
+overlay of every path (compare.png/svg) and, when asked, compare.gif. With several scenarios also
+OUT/compare/aggregate.csv and box plots per planner (aggregate.png/svg).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from apfcli.app.common import (
+    AppError,
+    ExecutionOptions,
+    PlanOutcome,
+    PlanStart,
+    RunOptions,
+    RunRecord,
+    check_execution,
+    check_writable_folder,
+    execute_plan,
+    records_dataframe,
+)
+from apfcli.reports import PlannerAggregate
+from apfcli.scenario import Scenario
+
+# Where a comparison of several scenarios writes its aggregate: OUT/compare/.
+AGGREGATE_FOLDER = "compare"
+
+
+@dataclass
+class ScenarioComparison:
+    """The runs of one scenario, in the order of its planners."""
+
+    source: str
+    scenario: Scenario
+    folder: Path  # OUT/<scenario>
+    records: list[RunRecord]
+
+
+@dataclass
+class CompareResult:
+    comparisons: list[ScenarioComparison] = field(default_factory=list)
+    aggregate: list[PlannerAggregate] | None = None  # with several scenarios
+    aggregate_folder: Path | None = None
+    outcome: PlanOutcome = field(default_factory=PlanOutcome)
+
+    @property
+    def records(self) -> list[RunRecord]:
+        return self.outcome.records
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome.failed
+
+    def to_dataframe(self):
+        """One row per run (pandas, optional)."""
+        return records_dataframe(self.records)
+
+
+def compare(
+    scenarios: Sequence[str | Path | Scenario],
+    out: Path = Path("outputs"),
+    *,
+    planners: str | None = None,
+    overrides: Iterable[str] = (),
+    options: RunOptions = RunOptions(),
+    execution: ExecutionOptions = ExecutionOptions(),
+    junit: Path | None = None,
+    on_start: Callable[[PlanStart], None] | None = None,
+    on_finished: Callable[[RunRecord], None] | None = None,
+) -> CompareResult:
+    """Run every planner of ``planners`` (None: each file's `compare` list, else all; `all`; or a,b) on
+    each scenario. Bad input raises before anything runs or is written."""
+    from apfcli.app.run import load
+    from apfcli.batch import job_for, planner_specs_for
+    from apfcli.outputs import write_text
+    from apfcli.reports import TIMING_FILE_COLUMNS, aggregate, rows_csv, write_junit
+
+    check_execution(execution)
+    sources = [s.name if isinstance(s, Scenario) else str(s) for s in scenarios]
+    loaded = [s if isinstance(s, Scenario) else load(s, overrides) for s in scenarios]
+    check_writable_folder(out)
+    if junit is not None:
+        check_junit_path(junit)
+    names = [s.name for s in loaded]
+    if len(set(names)) != len(names):
+        raise AppError("two scenarios share a name; their output folders would collide")
+    if len(loaded) > 1 and AGGREGATE_FOLDER in names:
+        raise AppError(
+            f"{sources[names.index(AGGREGATE_FOLDER)]}: name: {AGGREGATE_FOLDER!r} is the name of the folder "
+            "of the aggregate over several scenarios; rename the scenario"
+        )
+    plan = []
+    for source, scenario in zip(sources, loaded, strict=True):
+        specs = scenario.compare_specs() if planners is None else planner_specs_for(scenario, planners)
+        plan.extend(
+            job_for(len(plan), source, scenario, spec, options.plots, options.straighten, options.require)
+            for spec in specs
+        )
+    outcome = execute_plan(plan, out, execution, keep_runs=True, on_start=on_start, on_finished=on_finished)
+    result = CompareResult(outcome=outcome)
+    if not outcome.complete:  # interrupted: the finished runs are kept, the tables wait for --resume
+        return result
+
+    for source, scenario in zip(sources, loaded, strict=True):
+        mine = [r for r in outcome.records if r.scenario_name == scenario.name]
+        folder = out / scenario.name
+        rows = [r.summary_row() for r in mine]
+        write_text(folder / "compare.csv", rows_csv(rows))
+        write_text(folder / "compare_timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
+        runs = [r.run for r in mine]
+        if options.plots:
+            from apfcli.metrics import reference_path
+            from apfcli.plotting import compare_figure, save_figure
+
+            figure = compare_figure(
+                scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
+            )
+            save_figure(figure, folder / "compare")
+        if options.animate:
+            from apfcli.plotting import animate
+
+            animate(scenario, runs, folder / "compare.gif")
+        result.comparisons.append(ScenarioComparison(source, scenario, folder, mine))
+    rows = [r.summary_row() for r in outcome.records]
+    if len(loaded) > 1:
+        result.aggregate_folder = out / AGGREGATE_FOLDER
+        result.aggregate = aggregate(rows)
+        write_text(result.aggregate_folder / "aggregate.csv", rows_csv(rows))
+        if options.plots:
+            from apfcli.plotting import aggregate_figure, save_figure
+
+            save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
+    if junit is not None:
+        write_junit(junit, rows, [])
+    return result
+
+
+def check_junit_path(junit: Path) -> None:
+    if junit.is_dir():
+        raise AppError(f"--junit {junit}: is a folder; give a file name such as report.xml")
+    check_writable_folder(junit.parent)
