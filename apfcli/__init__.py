@@ -8,6 +8,13 @@ The command-line tool is a thin shell over this library::
     run = simulate(scenario)
     print(compute_metrics(run)["status"])
 
+and the commands' workflows are functions with typed results (files written as the commands write them)::
+
+    from apfcli import batch, compare, run_scenario
+
+    result = batch(["scenarios/benchmark"], "results")
+    frame = result.to_dataframe()  # needs pandas
+
 Names are imported lazily so that ``apf --help`` stays fast.
 """
 
@@ -25,15 +32,37 @@ _LAZY = {
     "simulate": "apfcli.sim",
     "Run": "apfcli.sim",
     "compute_metrics": "apfcli.metrics",
+    "run_scenario": "apfcli.app.run",
+    "compare": "apfcli.app.comparison",
+    "batch": "apfcli.app.batch_run",
+    "RunOptions": "apfcli.app.common",
+    "ExecutionOptions": "apfcli.app.common",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.app.batch_run import batch
+    from apfcli.app.common import ExecutionOptions, RunOptions
+    from apfcli.app.comparison import compare
+    from apfcli.app.run import run_scenario
     from apfcli.metrics import compute_metrics
     from apfcli.scenario import Scenario, ScenarioError, load_scenario
     from apfcli.sim import Run, simulate
     from apfcli.world import World
 
-__all__ = ["Run", "Scenario", "ScenarioError", "World", "compute_metrics", "load_scenario", "simulate"]
+__all__ = [
+    "ExecutionOptions",
+    "Run",
+    "RunOptions",
+    "Scenario",
+    "ScenarioError",
+    "World",
+    "batch",
+    "compare",
+    "compute_metrics",
+    "load_scenario",
+    "run_scenario",
+    "simulate",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -696,7 +696,7 @@ def compare(
     Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
-    from apfcli.app.compare import compare as run_compare
+    from apfcli.app.comparison import compare as run_compare
 
     options = RunOptions(
         plots=_plots_choice(plots, no_plot, default=True),
@@ -769,7 +769,7 @@ def batch(
 
     Example: apf batch scenarios/ --junit report.xml --require collision_free -j 4
     """
-    from apfcli.app.batch import batch as run_batch
+    from apfcli.app.batch_run import batch as run_batch
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
 
     options = RunOptions(
@@ -800,7 +800,7 @@ def batch(
         _print_json({"runs": rows, "invalid_files": [b.source for b in result.invalid]})
     else:
         if rows:
-            from apfcli.reports import aggregate
+            from apfcli.app.reports import aggregate
 
             out_console.print(
                 _results_table(
@@ -921,7 +921,7 @@ def field(
         raise UserError("--resolution must be between 10 and 1000")
     if not math.isfinite(time) or time < 0:
         raise UserError("-t/--time must be a finite time >= 0")
-    from apfcli.batch import scenario_hash
+    from apfcli.app.jobs import scenario_hash
     from apfcli.outputs import run_folder
     from apfcli.plotting import field_figure, save_figure
     from apfcli.sim import make_planner

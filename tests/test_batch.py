@@ -8,10 +8,10 @@ from xml.etree import ElementTree as ET
 
 import pytest
 
-from apfcli.batch import discover, plan_jobs, run_jobs
+from apfcli.app.jobs import discover, plan_jobs, run_jobs
+from apfcli.app.reports import DB_SCHEMA, ResultsDatabase, aggregate, junit_xml, rows_csv, summary_row
 from apfcli.generate import KINDS, generate, to_yaml, write_scenarios
 from apfcli.metrics import reference_path
-from apfcli.reports import DB_SCHEMA, ResultsDatabase, aggregate, junit_xml, rows_csv, summary_row
 from apfcli.scenario import load_scenario, scenario_from_dict
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,5 +1,14 @@
 """The workflows under the `apf` commands, as a library: each takes typed options, runs, writes the same
-files as the command, and returns a typed result that the CLI only renders (and tests call directly)::
+files as the command, and returns a typed result that the CLI only renders (and tests call directly).
+
+    run.py          run_scenario: one scenario, one planner, in this process
+    comparison.py   compare: several planners on the same scenario(s), tables, overlays, aggregate
+    batch_run.py    batch: every scenario file under some paths, summaries, JUnit
+    common.py       options, RunRecord, executing a plan (resume, database, fail-fast)
+    jobs.py         the lower layer: plain-data jobs, workers, joblib backends (loky, dask), resume checks
+    reports.py      the lower layer: summary rows (CSV, JSON), aggregates, JUnit XML, SQLite
+
+::
 
     from pathlib import Path
     from apfcli.app import batch
@@ -23,18 +32,18 @@ _LAZY = {
     "RunRecord": "apfcli.app.common",
     "run_scenario": "apfcli.app.run",
     "load": "apfcli.app.run",
-    "compare": "apfcli.app.compare",
-    "CompareResult": "apfcli.app.compare",
-    "ScenarioComparison": "apfcli.app.compare",
-    "AGGREGATE_FOLDER": "apfcli.app.compare",
-    "batch": "apfcli.app.batch",
-    "BatchResult": "apfcli.app.batch",
+    "compare": "apfcli.app.comparison",
+    "CompareResult": "apfcli.app.comparison",
+    "ScenarioComparison": "apfcli.app.comparison",
+    "AGGREGATE_FOLDER": "apfcli.app.comparison",
+    "batch": "apfcli.app.batch_run",
+    "BatchResult": "apfcli.app.batch_run",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
-    from apfcli.app.batch import BatchResult, batch
+    from apfcli.app.batch_run import BatchResult, batch
     from apfcli.app.common import ExecutionOptions, PlanOutcome, PlanStart, RunOptions, RunRecord
-    from apfcli.app.compare import AGGREGATE_FOLDER, CompareResult, ScenarioComparison, compare
+    from apfcli.app.comparison import AGGREGATE_FOLDER, CompareResult, ScenarioComparison, compare
     from apfcli.app.errors import AppError
     from apfcli.app.run import load, run_scenario
 

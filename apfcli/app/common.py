@@ -1,9 +1,9 @@
 """What the workflows share: their options, one finished run as a typed record, and the execution of a
 plan of jobs (resume, database, fail-fast, each run's files written as it finishes).
 
-The lower layer is ``apfcli.batch`` (jobs, workers, joblib backends) and ``apfcli.reports`` (summary rows,
-JUnit, SQLite); this layer decides what to run and what to record, and returns results that the CLI only
-renders.
+The lower layer is ``apfcli.app.jobs`` (jobs, workers, joblib backends) and ``apfcli.app.reports``
+(summary rows, JUnit, SQLite); this layer decides what to run and what to record, and returns results that
+the CLI only renders.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from apfcli.app.errors import AppError
-from apfcli.batch import (
+from apfcli.app.jobs import (
     BACKENDS,
     InvalidFile,
     Job,
@@ -29,8 +29,8 @@ from apfcli.batch import (
     run_jobs,
     write_result,
 )
+from apfcli.app.reports import ResultsDatabase, expectations_verdict, failure_text, summary_row
 from apfcli.expectations import Failure
-from apfcli.reports import ResultsDatabase, expectations_verdict, failure_text, summary_row
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.sim import Run
@@ -43,7 +43,7 @@ class RunOptions:
     plots: bool = True  # path.png / path.svg per run
     straighten: bool | None = None  # None: the planner's default (on for boot-point)
     animate: bool = False  # run.gif per run (compare: compare.gif per scenario)
-    require: tuple[str, ...] = ()  # conditions demanded of every run (see batch.REQUIRABLE)
+    require: tuple[str, ...] = ()  # conditions demanded of every run (see jobs.REQUIRABLE)
 
 
 @dataclass(frozen=True)
@@ -252,7 +252,7 @@ def execute_plan(
         if execution.fail_fast and record.failures:
             raise _StopEarly
 
-    from apfcli.batch import Interrupted
+    from apfcli.app.jobs import Interrupted
 
     outcome = PlanOutcome(planned=len(jobs))
     try:
@@ -297,10 +297,10 @@ def planner_selection(text: str | None) -> str | None:
 
 
 def required_conditions(text: str | None) -> tuple[str, ...]:
-    """Check a --require value: conditions of batch.REQUIRABLE separated by commas."""
+    """Check a --require value: conditions of jobs.REQUIRABLE separated by commas."""
     if text is None:
         return ()
-    from apfcli.batch import REQUIRABLE
+    from apfcli.app.jobs import REQUIRABLE
 
     names = tuple(dict.fromkeys(n.strip() for n in text.split(",") if n.strip()))
     unknown = [n for n in names if n not in REQUIRABLE]

@@ -24,7 +24,7 @@ def load(source: str | Path | None, overrides: Iterable[str] = (), planner: str 
 
 def run_scenario(
     scenario: Scenario | str | Path | None = None,
-    out: Path = Path("outputs"),
+    out: str | Path = Path("outputs"),
     *,
     planner: str | None = None,
     overrides: Iterable[str] = (),
@@ -36,8 +36,9 @@ def run_scenario(
 
     ``progress(t, max_time)`` is called as simulated time advances.
     """
-    from apfcli.batch import execute, job_for, run_from_plain, write_result
+    from apfcli.app.jobs import execute, job_for, run_from_plain, write_result
 
+    out = Path(out)
     if not isinstance(scenario, Scenario):
         scenario = load(scenario, overrides, planner)
     check_writable_folder(out)

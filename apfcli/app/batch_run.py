@@ -23,8 +23,8 @@ from apfcli.app.common import (
     execute_plan,
     records_dataframe,
 )
-from apfcli.app.compare import check_junit_path
-from apfcli.batch import InvalidFile
+from apfcli.app.comparison import check_junit_path
+from apfcli.app.jobs import InvalidFile
 
 
 @dataclass
@@ -48,7 +48,7 @@ class BatchResult:
 
 def batch(
     paths: Sequence[str | Path],
-    out: Path = Path("outputs"),
+    out: str | Path = Path("outputs"),
     *,
     planners: str = "scenario",
     overrides: Iterable[str] = (),
@@ -61,10 +61,11 @@ def batch(
 ) -> BatchResult:
     """Run every *.yaml/*.yml under ``paths``. Usage errors raise AppError before anything runs; invalid
     scenario files are collected in ``invalid`` (with ``execution.fail_fast`` nothing runs then)."""
-    from apfcli.batch import discover, plan_jobs
+    from apfcli.app.jobs import discover, plan_jobs
+    from apfcli.app.reports import write_junit, write_summary
     from apfcli.outputs import run_folder
-    from apfcli.reports import write_junit, write_summary
 
+    out = Path(out)
     check_execution(execution)
     try:
         run_folder(out, name, "summary")  # refuses unsafe --name values before anything runs

@@ -23,7 +23,7 @@ from apfcli.app.common import (
     execute_plan,
     records_dataframe,
 )
-from apfcli.reports import PlannerAggregate
+from apfcli.app.reports import PlannerAggregate
 from apfcli.scenario import Scenario
 
 # Where a comparison of several scenarios writes its aggregate: OUT/compare/.
@@ -62,7 +62,7 @@ class CompareResult:
 
 def compare(
     scenarios: Sequence[str | Path | Scenario],
-    out: Path = Path("outputs"),
+    out: str | Path = Path("outputs"),
     *,
     planners: str | None = None,
     overrides: Iterable[str] = (),
@@ -74,11 +74,12 @@ def compare(
 ) -> CompareResult:
     """Run every planner of ``planners`` (None: each file's `compare` list, else all; `all`; or a,b) on
     each scenario. Bad input raises before anything runs or is written."""
+    from apfcli.app.jobs import job_for, planner_specs_for
+    from apfcli.app.reports import TIMING_FILE_COLUMNS, aggregate, rows_csv, write_junit
     from apfcli.app.run import load
-    from apfcli.batch import job_for, planner_specs_for
     from apfcli.outputs import write_text
-    from apfcli.reports import TIMING_FILE_COLUMNS, aggregate, rows_csv, write_junit
 
+    out = Path(out)
     check_execution(execution)
     sources = [s.name if isinstance(s, Scenario) else str(s) for s in scenarios]
     loaded = [s if isinstance(s, Scenario) else load(s, overrides) for s in scenarios]
