@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import secrets
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import IO, Any
@@ -29,10 +29,15 @@ STALE_IF_NOT_REWRITTEN = (
 
 
 def atomic_write(path: Path, write: Callable[[IO[Any]], None], binary: bool = False) -> None:
-    """Write ``path`` through ``write(file)`` into a temporary sibling, then rename it into place."""
+    """Write ``path`` through ``write(file)`` into a temporary sibling, then rename it into place.
+
+    The temporary name is chosen before the file is created, and created inside the ``try``: an interrupt
+    (Ctrl-C) at any point, even right after the creation, removes it.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    temporary = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(6)}.tmp"
     try:
+        handle = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
         with os.fdopen(
             handle, "wb" if binary else "w", **({} if binary else {"encoding": "utf-8", "newline": ""})
         ) as f:
@@ -133,20 +138,42 @@ def run_folder(root: Path, scenario_name: str, planner_name: str) -> Path:
     return root / scenario_name / planner_name
 
 
+METRICS_FILE = "metrics.json"
+
+
 def write_run(
-    folder: Path, run: Run, metrics: dict, timing: dict, plots: dict[str, bytes] | None = None
+    folder: Path,
+    run: Run,
+    metrics: dict,
+    timing: dict,
+    plots: dict[str, bytes] | None = None,
+    extra: dict[str, Callable[[Path], None]] | None = None,
+    before_commit: Callable[[], None] | None = None,
 ) -> list[Path]:
-    """Write a run's outputs into ``folder``: trajectory.csv, metrics.json, timing.json, and path.png/svg
-    when ``plots`` (from ``apfcli.plotting.render_path``) are given."""
-    written = [folder / "trajectory.csv", folder / "metrics.json", folder / "timing.json"]
+    """Write a run's outputs into ``folder``: trajectory.csv, timing.json, path.png/svg when ``plots``
+    (from ``apfcli.plotting.render_path``) are given, each ``extra`` file through its writer, and
+    metrics.json last.
+
+    metrics.json is the run's commit record: it is removed first and written last, so a folder with a
+    metrics.json holds every file of its run, and an interrupted write leaves a folder that ``--resume``
+    runs again. ``before_commit`` is called just before it (to record the run elsewhere, e.g. a database).
+    """
+    (folder / METRICS_FILE).unlink(missing_ok=True)
     # Outputs of an earlier run into this folder that this run does not rewrite would be stale.
     for name in STALE_IF_NOT_REWRITTEN:
         (folder / name).unlink(missing_ok=True)
+    written = [folder / "trajectory.csv", folder / "timing.json"]
     write_trajectory(written[0], run)
-    write_json(written[1], metrics)
-    write_json(written[2], timing)
+    write_json(written[1], timing)
     for fmt, data in (plots or {}).items():
         path = folder / f"path.{fmt}"
         atomic_write(path, lambda f, data=data: f.write(data), binary=True)
         written.append(path)
+    for name, write in (extra or {}).items():
+        write(folder / name)
+        written.append(folder / name)
+    if before_commit is not None:
+        before_commit()
+    write_json(folder / METRICS_FILE, metrics)
+    written.append(folder / METRICS_FILE)
     return written

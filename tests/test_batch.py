@@ -118,3 +118,105 @@ def test_generated_scenarios_are_valid_solvable_and_reproducible(kind: str, tmp_
         assert reference_path(scenario).length is not None
     assert len({d["name"] for d in first}) == 3
     assert scenario_from_dict(first[0]).name == first[0]["name"]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Recording a finished run: interrupts at every write
+
+
+def interrupting_at(call: int):
+    """An atomic_write that raises KeyboardInterrupt (as Ctrl-C would) at its ``call``-th use, after
+    creating its temporary file: the worst moment."""
+    from apfcli import outputs
+
+    real = outputs.atomic_write
+    calls = []
+
+    def atomic_write(path, write, binary=False):
+        calls.append(path.name)
+        if len(calls) - 1 == call:
+
+            def write_then_interrupt(f) -> None:
+                write(f)
+                raise KeyboardInterrupt
+
+            return real(path, write_then_interrupt, binary)
+        return real(path, write, binary)
+
+    return atomic_write, calls
+
+
+def test_an_interrupt_at_any_write_leaves_a_run_that_resume_redoes(tmp_path: Path, monkeypatch) -> None:
+    from apfcli import outputs
+    from apfcli.app.jobs import execute, expected_files, previous_result, write_result
+
+    [job] = plan_jobs([SMALL[0]], "classic", plot=True, straighten=True).jobs
+    result = execute(job)
+    names = expected_files(job)
+    assert sorted(names) == sorted(
+        [
+            "trajectory.csv",
+            "timing.json",
+            "metrics.json",
+            "path.png",
+            "path.svg",
+            "trajectory_straightened.csv",
+        ]
+    )
+    for call in range(len(names) + 1):
+        out = tmp_path / f"interrupted-at-{call}"
+        # An earlier complete run of the same job is in the folder: the rewrite must not pass for it.
+        write_result(out, job, result)
+        assert previous_result(out, job) is not None
+        patched, calls = interrupting_at(call)
+        monkeypatch.setattr(outputs, "atomic_write", patched)
+        try:
+            write_result(out, job, result)
+            interrupted = False
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            monkeypatch.undo()
+        assert interrupted == (call < len(names))
+        assert calls[-1] == "metrics.json" or interrupted  # metrics.json is written last
+        folder = out / job.scenario_name / job.planner_name
+        assert not [p.name for p in folder.iterdir() if p.name.endswith(".tmp")]  # nothing half-written
+        if interrupted:
+            assert not (folder / "metrics.json").exists()
+            assert previous_result(out, job) is None  # --resume runs it again
+        else:
+            assert previous_result(out, job)["metrics"] == result["metrics"]
+
+
+def test_resume_requires_every_file_the_run_writes(tmp_path: Path) -> None:
+    from apfcli.app.jobs import execute, expected_files, previous_result, write_result
+
+    [job] = plan_jobs([SMALL[0]], "classic", plot=True, straighten=True).jobs
+    result = execute(job)
+    write_result(tmp_path, job, result)
+    folder = tmp_path / job.scenario_name / job.planner_name
+    for name in expected_files(job):
+        data = (folder / name).read_bytes()
+        (folder / name).unlink()
+        assert previous_result(tmp_path, job) is None, name
+        (folder / name).write_bytes(data)
+    assert previous_result(tmp_path, job) is not None
+    [animated] = plan_jobs([SMALL[0]], "classic", plot=True, straighten=True, animate=True).jobs
+    assert previous_result(tmp_path, animated) is None  # no run.gif yet
+
+
+def test_a_signal_while_a_run_is_recorded_waits_for_the_record_and_a_second_is_ignored() -> None:
+    import signal
+
+    from apfcli.app.jobs import _StopSignals
+
+    signals = _StopSignals()
+    recorded = []
+    with pytest.raises(KeyboardInterrupt), signals.recording_section():
+        signals.handler(signal.SIGTERM, None)  # deferred
+        recorded.append("files")
+        signals.handler(signal.SIGINT, None)  # already stopping: ignored
+        recorded.append("database row")
+    assert recorded == ["files", "database row"]
+    assert signals.received == [signal.SIGTERM, signal.SIGINT]
+    signals.handler(signal.SIGINT, None)  # while stopping, outside a record: still nothing raised

@@ -571,3 +571,28 @@ def test_unusable_output_paths_exit_2_before_any_work(tmp_path: Path) -> None:
         assert result.exit_code == 2, (args, result.output)
         assert "Traceback" not in result.output and "internal error" not in result.stderr
     assert not (tmp_path / "ok" / "open-field").exists()  # nothing ran
+
+
+def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path) -> None:
+    """Ctrl-C twice at a terminal: SIGINT to the whole process group (parent and workers), twice."""
+    folder, out = tmp_path / "slow", tmp_path / "out"
+    slow_suite(folder, 6)
+    command = [sys.executable, "-m", "apfcli", "batch", str(folder), "--out", str(out), "-j", "2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(out.glob("slow-*/classic/metrics.json")):
+        time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGINT)
+    time.sleep(0.05)
+    os.killpg(process.pid, signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    text = stderr.decode()
+    assert process.returncode == 128 + signal.SIGINT, text
+    assert "Traceback" not in text and "Exception ignored" not in text, text
+    assert "interrupted" in text and "rerun with --resume" in text
+    for metrics_file in out.glob("slow-*/classic/metrics.json"):  # every recorded run is complete
+        assert {"trajectory.csv", "timing.json"} <= {p.name for p in metrics_file.parent.iterdir()}
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]

@@ -94,3 +94,21 @@ def test_a_rerun_without_plots_removes_the_stale_figures(tmp_path: Path) -> None
     run = simulate(scenario, "classic")
     write_run(tmp_path, run, compute_metrics(run), timing_metrics(run), None)
     assert not (tmp_path / "path.png").exists() and not (tmp_path / "path.svg").exists()
+
+
+def test_an_interrupt_right_after_the_temporary_file_is_created_leaves_nothing(tmp_path, monkeypatch) -> None:
+    import os
+
+    target = tmp_path / "metrics.json"
+    created = []
+
+    def interrupted_fdopen(handle, *args, **kwargs):
+        created.append([p.name for p in tmp_path.iterdir()])  # the temporary file exists now
+        os.close(handle)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fdopen", interrupted_fdopen)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(target, lambda f: f.write("{}"))
+    assert len(created) == 1 and created[0][0].endswith(".tmp")
+    assert list(tmp_path.iterdir()) == []

@@ -237,16 +237,19 @@ def execute_plan(
     # Resumed runs are not added again: the database records runs when they are executed.
 
     def on_result(job: Job, result: dict[str, Any]) -> None:
-        folder = write_result(out, job, result)
+        # One step per finished run (run_jobs defers Ctrl-C until it is done): its files, its database
+        # row just before metrics.json (the folder's commit record), then the record in memory.
+        folder = run_folder(out, job.scenario_name, job.planner_name)
         run = run_from_plain(_scenario_of(job), result["run"]) if keep_runs or animate_each else None
+        record = RunRecord.from_result(job, result, folder, run if keep_runs else None)
+        extra = None
         if animate_each:
             from apfcli.plotting import animate
 
-            animate(_scenario_of(job), [run], folder / "run.gif")
-        record = RunRecord.from_result(job, result, folder, run if keep_runs else None)
+            extra = {"run.gif": lambda path: animate(_scenario_of(job), [run], path)}
+        add_row = None if database is None else lambda: database.add(record.summary_row())
+        write_result(out, job, result, extra, before_commit=add_row)
         records[job.index] = record
-        if database is not None:
-            database.add(record.summary_row())
         if on_finished is not None:
             on_finished(record)
         if execution.fail_fast and record.failures:

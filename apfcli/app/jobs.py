@@ -202,19 +202,42 @@ def plan_jobs(
     return plan
 
 
-def write_result(out: Path, job: Job, result: dict[str, Any]) -> Path:
-    """Write one finished job's files into OUT/<scenario>/<planner>/ (in the parent process)."""
-    from apfcli.outputs import run_folder, write_run
+def write_result(
+    out: Path,
+    job: Job,
+    result: dict[str, Any],
+    extra: dict[str, Callable[[Path], None]] | None = None,
+    before_commit: Callable[[], None] | None = None,
+) -> Path:
+    """Write one finished job's files into OUT/<scenario>/<planner>/ (in the parent process), metrics.json
+    last (see outputs.write_run); ``extra`` files (e.g. run.gif) are written before it."""
+    from apfcli.outputs import run_folder, write_polyline_csv, write_run
+    from apfcli.straighten import STRAIGHTENED_FILE
 
     folder = run_folder(out, job.scenario_name, job.planner_name)
     run = run_from_plain(Scenario.model_validate(job.scenario), result["run"])
-    write_run(folder, run, result["metrics"], result["timing"], result["plots"])
+    files = dict(extra or {})
     if result.get("straightened") is not None:
-        from apfcli.outputs import write_polyline_csv
-        from apfcli.straighten import STRAIGHTENED_FILE
-
-        write_polyline_csv(folder / STRAIGHTENED_FILE, result["straightened"])
+        points = result["straightened"]
+        files = {STRAIGHTENED_FILE: lambda path: write_polyline_csv(path, points), **files}
+    write_run(folder, run, result["metrics"], result["timing"], result["plots"], files, before_commit)
     return folder
+
+
+def expected_files(job: Job) -> list[str]:
+    """Every file a finished run of ``job`` leaves in its folder (metrics.json, written last, included)."""
+    from apfcli.planners import load_planner_class
+    from apfcli.straighten import STRAIGHTENED_FILE
+
+    names = ["trajectory.csv", "timing.json", "metrics.json"]
+    if job.plot:
+        names += ["path.png", "path.svg"]
+    default = load_planner_class(job.planner_type).straighten_by_default
+    if job.straighten if job.straighten is not None else default:
+        names.append(STRAIGHTENED_FILE)
+    if job.animate:
+        names.append("run.gif")
+    return names
 
 
 def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
@@ -228,13 +251,15 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     from apfcli.planners import load_planner_class
 
     folder = run_folder(out, job.scenario_name, job.planner_name)
-    files = [folder / name for name in ("trajectory.csv", "metrics.json", "timing.json")]
-    if not all(f.is_file() for f in files):
+    # Every file this job writes must be there (an interrupted write leaves some out, metrics.json first).
+    if not all((folder / name).is_file() for name in expected_files(job)):
         return None
     try:
-        metrics = json.loads(files[1].read_text())
-        timing = json.loads(files[2].read_text())
+        metrics = json.loads((folder / "metrics.json").read_text())
+        timing = json.loads((folder / "timing.json").read_text())
     except (OSError, ValueError):
+        return None
+    if not isinstance(metrics, dict) or not isinstance(timing, dict):
         return None
     planner_class = load_planner_class(job.planner_type)
     params = planner_class.Params.model_validate(job.planner["params"])
@@ -242,11 +267,8 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     same_version = metrics.get("apf_version") == __version__
     if metrics.get("scenario_hash") != job.scenario_hash or not same_params or not same_version:
         return None
-    # The same outputs must be there too: straightened path and plots when this batch asks for them.
     straighten = job.straighten if job.straighten is not None else planner_class.straighten_by_default
-    if straighten != ("path_length_straightened" in metrics) or (
-        job.plot and not (folder / "path.png").is_file()
-    ):
+    if straighten != ("path_length_straightened" in metrics):
         return None
     failures, checked = check_job_expectations(Scenario.model_validate(job.scenario), job, metrics)
     return {
@@ -301,6 +323,17 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
 
         result["plots"] = render_path(run, metrics, reference.points, straightened)
     return result
+
+
+def execute_in_worker(job: Job) -> dict[str, Any]:
+    """``execute`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT to the
+    whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt would only
+    print a traceback)."""
+    import threading
+
+    if threading.current_thread() is threading.main_thread():  # dask runs tasks in threads
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    return execute(job)
 
 
 def run_to_plain(run) -> dict[str, Any]:
@@ -396,22 +429,53 @@ class Interrupted(Exception):
         self.signal_number = signal_number
 
 
-@contextmanager
-def _terminate_as_interrupt() -> Iterator[None]:
-    """Make SIGTERM behave like Ctrl-C in the parent, so both stop the workers the same way."""
-    received: list[int] = []
+class _StopSignals:
+    """Ctrl-C and SIGTERM in the parent while jobs run.
 
-    def handler(signum: int, frame: Any) -> None:
-        received.append(signum)
+    The first signal stops the batch: KeyboardInterrupt is raised, but never inside the recording of a
+    finished run (files, database row), which completes first. Later signals are ignored while the workers
+    are stopped: a second Ctrl-C must not break joblib's clean-up (and print its traceback).
+    """
+
+    def __init__(self) -> None:
+        self.received: list[int] = []
+        self.recording = False
+        self.pending = False
+
+    def handler(self, signum: int, frame: Any) -> None:
+        self.received.append(signum)
+        if len(self.received) > 1:
+            return  # already stopping
+        if self.recording:
+            self.pending = True
+            return
         raise KeyboardInterrupt
 
-    previous = signal.signal(signal.SIGTERM, handler)
+    @contextmanager
+    def recording_section(self) -> Iterator[None]:
+        self.recording = True
+        try:
+            yield
+        finally:
+            self.recording = False
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+@contextmanager
+def _stop_signals() -> Iterator[_StopSignals]:
+    """SIGINT and SIGTERM handled by one _StopSignals (so both stop the workers the same way); Interrupted
+    is raised, naming the first signal, once the block has cleaned up."""
+    signals = _StopSignals()
+    previous = {number: signal.signal(number, signals.handler) for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield signals
     except KeyboardInterrupt:
-        raise Interrupted(received[0] if received else signal.SIGINT) from None
+        raise Interrupted(signals.received[0] if signals.received else signal.SIGINT) from None
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def default_workers() -> int:
@@ -436,11 +500,20 @@ def run_jobs(
         raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
     by_index = {job.index: job for job in jobs}
     results: dict[int, dict[str, Any]] = {}
-    with _terminate_as_interrupt():
-        for result in _results(jobs, n_jobs, backend, scheduler):
-            results[result["index"]] = result
-            if on_result is not None:
-                on_result(by_index[result["index"]], result)
+    with _stop_signals() as signals:
+        finished = iter(_results(jobs, n_jobs, backend, scheduler))
+        try:
+            for result in finished:
+                results[result["index"]] = result
+                if on_result is not None:
+                    with signals.recording_section():
+                        on_result(by_index[result["index"]], result)
+        finally:
+            # Stop the workers now, while further signals are still ignored (not when the generator is
+            # garbage-collected, outside this handler, where a second Ctrl-C would print a traceback).
+            close = getattr(finished, "close", None)
+            if close is not None:
+                close()
     return [results[job.index] for job in jobs]
 
 
@@ -459,12 +532,12 @@ def _results(jobs: Sequence[Job], n_jobs: int | None, backend: str, scheduler: s
 
     if backend == "loky":
         parallel = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered", batch_size=1)
-        yield from parallel(delayed(execute)(job) for job in jobs)
+        yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
         return
     with _dask_client(scheduler, workers) as client:
         with parallel_config(backend="dask", wait_for_workers_timeout=60):
             parallel = Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)
-            yield from parallel(delayed(execute)(job) for job in jobs)
+            yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
         del client
 
 

@@ -43,13 +43,21 @@ def run_scenario(
         scenario = load(scenario, overrides, planner)
     check_writable_folder(out)
     job = job_for(
-        0, scenario.name, scenario, scenario.planner_spec, options.plots, options.straighten, options.require
+        0,
+        scenario.name,
+        scenario,
+        scenario.planner_spec,
+        options.plots,
+        options.straighten,
+        options.require,
+        options.animate,
     )
     result = execute(job, progress=progress)
-    folder = write_result(out, job, result)
     run = run_from_plain(scenario, result["run"])
+    extra = None
     if options.animate:
         from apfcli.plotting import animate
 
-        animate(scenario, [run], folder / "run.gif")
+        extra = {"run.gif": lambda path: animate(scenario, [run], path)}
+    folder = write_result(out, job, result, extra)
     return RunRecord.from_result(job, result, folder, run)
