@@ -428,10 +428,29 @@ def _print_run_summary(record) -> None:
 # apf validate, planners, schema
 
 
+STDIN = Path("-")
+STDIN_MAX_BYTES = 5_000_000  # as the loader's limit for files
+
+
+def _read_stdin() -> str:
+    """Standard input as text, read with a byte bound (a pipe has no size to check beforehand)."""
+    data = sys.stdin.buffer.read(STDIN_MAX_BYTES + 1)
+    if len(data) > STDIN_MAX_BYTES:
+        raise UserError(f"<stdin>: input is larger than {STDIN_MAX_BYTES} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise UserError(f"<stdin>: not UTF-8 text ({error.reason} at byte {error.start})") from None
+
+
 @app.command()
 @handle_errors
 def validate(
-    files: list[Path] = typer.Argument(..., help="Scenario files to check.", show_default=False),
+    files: list[Path] = typer.Argument(
+        ...,
+        help="Scenario files, folders (searched recursively for *.yaml/*.yml), or - for standard input.",
+        show_default=False,
+    ),
     as_json: bool = typer.Option(
         False, "--json", help="Print every file with its problems as JSON on stdout."
     ),
@@ -439,13 +458,29 @@ def validate(
     """Check scenario files against the format; list every problem (exit 2 if any).
 
     `ok FILE` lines go to stdout, problems (`file:line:col: field: message`) to stderr.
+
+    Example: apf validate scenarios/ my-scene.yaml
     """
     from apfcli.scenario import ScenarioError, load_scenario
 
-    checked = []
+    sources: list[Path] = []
     for path in files:
+        if path.is_dir():
+            from apfcli.app.jobs import discover
+
+            found = discover([path])
+            if not found:
+                raise UserError(f"{path}: no *.yaml or *.yml files in this folder")
+            sources.extend(found)
+        else:
+            sources.append(path)
+    checked = []
+    for path in sources:
         try:
-            load_scenario(path)
+            if path == STDIN:
+                load_scenario("<stdin>", text=_read_stdin())
+            else:
+                load_scenario(path)
         except ScenarioError as error:
             problems = [str(problem) for problem in error.problems]
             for problem in problems:
@@ -459,14 +494,17 @@ def validate(
     if as_json:
         _print_json({"files": checked})
     if bad:
-        err_console.print(f"{bad} of {len(files)} file(s) invalid")
+        err_console.print(f"{bad} of {len(checked)} file(s) invalid")
         raise typer.Exit(EXIT_USAGE)
 
 
 @app.command()
 @handle_errors
 def planners(as_json: bool = typer.Option(False, "--json", help="Print as JSON on stdout.")) -> None:
-    """List the planners, their parameters, defaults and meaning."""
+    """List the planners, their parameters, defaults and meaning.
+
+    Example: apf planners | less
+    """
     from apfcli.planners import load_planner_class, planner_names
 
     described = []

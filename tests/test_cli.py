@@ -684,6 +684,28 @@ def test_validate_ok_and_mixed(tmp_path):
     assert files[0]["problems"] == []
 
 
+def test_validate_takes_folders_and_standard_input(tmp_path):
+    folder = tmp_path / "suite"
+    (folder / "sub").mkdir(parents=True)
+    write(folder, BASE, "a.yaml")
+    write(folder / "sub", BASE + "nme: x\n", "b.yml")
+    write(folder, "not a scenario", "notes.txt")
+    result = invoke("validate", folder)
+    assert result.exit_code == 2
+    assert result.stdout == f"ok {folder / 'a.yaml'}\n"
+    assert "b.yml" in result.stderr and "1 of 2 file(s) invalid" in result.stderr
+
+    result = runner.invoke(app, ["validate", "-"], input=BASE)
+    assert result.exit_code == 0 and result.stdout == "ok -\n"
+    result = runner.invoke(app, ["validate", "-", "--json"], input=BASE + "nme: x\n")
+    assert result.exit_code == 2
+    [entry] = json.loads(result.stdout)["files"]
+    assert entry["file"] == "-" and not entry["valid"] and entry["problems"][0].startswith("<stdin>:")
+    result = runner.invoke(app, ["validate", "-"], input=b"\xff\xfe")
+    assert result.exit_code == 2 and "<stdin>: not UTF-8" in result.stderr
+    assert invoke("validate", tmp_path / "missing.yaml").exit_code == 2
+
+
 def test_run_json_writes_every_output(tmp_path):
     out = tmp_path / "out"
     result = invoke("run", write(tmp_path, OPEN_FIELD), "--json", "--out", out)

@@ -571,6 +571,11 @@ def test_unusable_output_paths_exit_2_before_any_work(tmp_path: Path) -> None:
         assert result.exit_code == 2, (args, result.output)
         assert "Traceback" not in result.output and "internal error" not in result.stderr
     assert not (tmp_path / "ok" / "open-field").exists()  # nothing ran
+    dangling = tmp_path / "dangling"
+    dangling.symlink_to(tmp_path / "nowhere")
+    result = runner.invoke(app, ["run", scenario, "--out", str(dangling)])
+    assert result.exit_code == 2 and "is a symbolic link to nothing" in result.stderr
+    assert not (tmp_path / "nowhere").exists()
 
 
 def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path) -> None:

@@ -23,3 +23,30 @@ def test_ci_runs_exactly_the_readme_test_command() -> None:
 
 def test_readme_main_command_installs_and_runs_the_bundled_scenario() -> None:
     assert "pip install . && apf run" in readme_commands()
+
+
+def readme_command_table() -> list[str]:
+    """The commands of the README's table, in order (`| `apf NAME ...` | ... |` rows)."""
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Commands", 1)[1].split("\n\n", 2)[1]
+    return re.findall(r"^\| `apf ([a-z-]+)", section, flags=re.M)
+
+
+def test_the_readme_lists_exactly_the_commands_of_apf_help() -> None:
+    from apfcli.cli import app
+
+    commands = [c.name or c.callback.__name__ for c in app.registered_commands]
+    assert sorted(readme_command_table()) == sorted(commands)
+    assert len(commands) == 8
+
+
+def test_every_command_has_help_text_and_an_example() -> None:
+    from typer.testing import CliRunner
+
+    from apfcli.cli import app
+
+    runner = CliRunner()
+    for command in readme_command_table():
+        result = runner.invoke(app, [command, "--help"], env={"COLUMNS": "200"})
+        assert result.exit_code == 0, command
+        assert f"Example: apf {command}" in result.stdout, command

@@ -187,6 +187,8 @@ def check_writable_folder(folder: Path) -> None:
     work rather than after it: the folder, or its nearest existing ancestor, must be a writable folder."""
     existing = folder
     while not existing.exists() and existing != existing.parent:
+        if existing.is_symlink():  # would fail only when the first file is written, after the work
+            raise AppError(f"{folder}: {existing} is a symbolic link to nothing ({os.readlink(existing)})")
         existing = existing.parent
     if not existing.is_dir():
         raise AppError(f"{folder}: {existing} is not a folder")
