@@ -26,7 +26,7 @@ from rich.console import Console
 from rich.table import Table
 
 from apfcli import __version__
-from apfcli.app.errors import AppError
+from apfcli.app.errors import AppError, Interrupted
 
 EXIT_OK, EXIT_EXPECTATION, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -104,6 +104,9 @@ def handle_errors(command: F) -> F:
         except KeyboardInterrupt:
             err_console.print("[yellow]interrupted[/yellow]")
             raise typer.Exit(130) from None
+        except Interrupted as error:  # stopped while the results of finished runs were being written
+            err_console.print("[yellow]interrupted[/yellow]; rerun with --resume to finish")
+            raise typer.Exit(128 + error.signal_number) from None
         except OSError as error:  # an output (or input) path that cannot be used: the user's to fix
             where = f"{error.filename}: " if error.filename else ""
             _print_problem(f"{where}{error.strerror or error}")
@@ -734,7 +737,7 @@ def compare(
     Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
-    from apfcli.app.comparison import compare as run_compare
+    from apfcli.app.jobs import stop_signals
 
     options = RunOptions(
         plots=_plots_choice(plots, no_plot, default=True),
@@ -744,6 +747,13 @@ def compare(
     )
     selection = planner_selection(planners)
     execution = _execution(jobs, backend, scheduler, resume, db)
+    with stop_signals(ignore_once_stopped=True):
+        _compare(scenarios, out, selection, overrides, options, execution, junit, as_json)
+
+
+def _compare(scenarios, out, selection, overrides, options, execution, junit, as_json) -> None:
+    from apfcli.app.comparison import compare as run_compare
+
     with _JobsBar(quiet=as_json) as bar:
         result = run_compare(
             scenarios,
@@ -807,8 +817,8 @@ def batch(
 
     Example: apf batch scenarios/ --junit report.xml --require collision_free -j 4
     """
-    from apfcli.app.batch_run import batch as run_batch
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
+    from apfcli.app.jobs import stop_signals
 
     options = RunOptions(
         plots=_plots_choice(plots, False, default=False),
@@ -818,6 +828,13 @@ def batch(
     )
     selection = planner_selection(planners) or "scenario"
     execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
+    with stop_signals(ignore_once_stopped=True):
+        _batch(paths, out, selection, overrides, options, execution, name, junit, as_json)
+
+
+def _batch(paths, out, selection, overrides, options, execution, name, junit, as_json) -> None:
+    from apfcli.app.batch_run import batch as run_batch
+
     with _JobsBar(quiet=as_json) as bar:
         result = run_batch(
             paths,

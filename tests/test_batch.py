@@ -220,3 +220,20 @@ def test_a_signal_while_a_run_is_recorded_waits_for_the_record_and_a_second_is_i
     assert recorded == ["files", "database row"]
     assert signals.received == [signal.SIGTERM, signal.SIGINT]
     signals.handler(signal.SIGINT, None)  # while stopping, outside a record: still nothing raised
+
+
+def test_failure_texts_speak_yaml() -> None:
+    from apfcli.app.reports import failure_text
+
+    def text(condition, expected, measured, note=""):
+        return failure_text(
+            {"condition": condition, "expected": expected, "measured": measured, "note": note}
+        )
+
+    assert text("reached", True, False) == "reached: expected true, measured false"
+    assert text("max_path_length_ratio", 1.2, None, "goal not reached") == (
+        "max_path_length_ratio: expected <= 1.2, measured null (goal not reached)"
+    )
+    assert text("min_clearance", 0.0, -0.0123) == "min_clearance: expected >= 0.0, measured -0.0123"
+    assert text("status", "stuck", "timeout") == "status: expected stuck, measured timeout"
+    assert text("max_time", 5, float("inf")) == "max_time: expected <= 5, measured .inf"

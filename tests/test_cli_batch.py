@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+import pytest
 import yaml
 from typer.testing import CliRunner
 
@@ -578,8 +579,13 @@ def test_unusable_output_paths_exit_2_before_any_work(tmp_path: Path) -> None:
     assert not (tmp_path / "nowhere").exists()
 
 
-def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path) -> None:
-    """Ctrl-C twice at a terminal: SIGINT to the whole process group (parent and workers), twice."""
+@pytest.mark.parametrize(
+    ("number", "gap"),
+    [(signal.SIGINT, 0.05), (signal.SIGINT, 0.4), (signal.SIGTERM, 0.05), (signal.SIGTERM, 0.4)],
+)
+def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path, number: int, gap: float) -> None:
+    """Ctrl-C twice at a terminal: SIGINT to the whole process group (parent and workers), twice; or
+    SIGTERM twice to the parent, as a job scheduler may send it."""
     folder, out = tmp_path / "slow", tmp_path / "out"
     slow_suite(folder, 6)
     command = [sys.executable, "-m", "apfcli", "batch", str(folder), "--out", str(out), "-j", "2"]
@@ -590,12 +596,19 @@ def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path) -> No
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(out.glob("slow-*/classic/metrics.json")):
         time.sleep(0.05)
-    os.killpg(process.pid, signal.SIGINT)
-    time.sleep(0.05)
-    os.killpg(process.pid, signal.SIGINT)
+
+    def send() -> None:
+        if number == signal.SIGINT:
+            os.killpg(process.pid, signal.SIGINT)
+        else:
+            process.send_signal(signal.SIGTERM)
+
+    send()
+    time.sleep(gap)
+    send()
     _, stderr = process.communicate(timeout=60)
     text = stderr.decode()
-    assert process.returncode == 128 + signal.SIGINT, text
+    assert process.returncode == 128 + number, text
     assert "Traceback" not in text and "Exception ignored" not in text, text
     assert "interrupted" in text and "rerun with --resume" in text
     for metrics_file in out.glob("slow-*/classic/metrics.json"):  # every recorded run is complete

@@ -61,7 +61,7 @@ def batch(
 ) -> BatchResult:
     """Run every *.yaml/*.yml under ``paths``. Usage errors raise AppError before anything runs; invalid
     scenario files are collected in ``invalid`` (with ``execution.fail_fast`` nothing runs then)."""
-    from apfcli.app.jobs import discover, plan_jobs
+    from apfcli.app.jobs import discover, plan_jobs, stop_signals
     from apfcli.app.reports import write_junit, write_summary
     from apfcli.outputs import run_folder
 
@@ -97,19 +97,23 @@ def batch(
             on_start(PlanStart(to_run=0, resumed=0, invalid=plan.invalid))
         result.outcome = PlanOutcome(planned=len(plan.jobs), stopped_early=True)
         return result
-    result.outcome = execute_plan(
-        plan.jobs,
-        out,
-        execution,
-        animate_each=options.animate,
-        invalid=plan.invalid,
-        on_start=on_start,
-        on_finished=on_finished,
-    )
-    rows = [record.summary_row() for record in result.records]
-    write_summary(result.summary_folder, rows, plan.invalid, {"complete": result.outcome.complete})
-    if junit is not None:
-        write_junit(junit, rows, plan.invalid)
+    # One signal scope for the runs and the summaries: after a first Ctrl-C the summaries of the finished
+    # runs are still written, whatever else arrives; a Ctrl-C while they are written waits for them.
+    with stop_signals() as signals:
+        result.outcome = execute_plan(
+            plan.jobs,
+            out,
+            execution,
+            animate_each=options.animate,
+            invalid=plan.invalid,
+            on_start=on_start,
+            on_finished=on_finished,
+        )
+        with signals.recording_section():
+            rows = [record.summary_row() for record in result.records]
+            write_summary(result.summary_folder, rows, plan.invalid, {"complete": result.outcome.complete})
+            if junit is not None:
+                write_junit(junit, rows, plan.invalid)
     return result
 
 

@@ -74,7 +74,7 @@ def compare(
 ) -> CompareResult:
     """Run every planner of ``planners`` (None: each file's `compare` list, else all; `all`; or a,b) on
     each scenario. Bad input raises before anything runs or is written."""
-    from apfcli.app.jobs import job_for, planner_specs_for
+    from apfcli.app.jobs import job_for, planner_specs_for, stop_signals
     from apfcli.app.reports import TIMING_FILE_COLUMNS, aggregate, rows_csv, write_junit
     from apfcli.app.run import load
     from apfcli.outputs import write_text
@@ -101,43 +101,47 @@ def compare(
             job_for(len(plan), source, scenario, spec, options.plots, options.straighten, options.require)
             for spec in specs
         )
-    outcome = execute_plan(plan, out, execution, keep_runs=True, on_start=on_start, on_finished=on_finished)
-    result = CompareResult(outcome=outcome)
-    if not outcome.complete:  # interrupted: the finished runs are kept, the tables wait for --resume
+    # One signal scope for the runs and the tables: a second Ctrl-C is ignored while they are written.
+    with stop_signals():
+        outcome = execute_plan(
+            plan, out, execution, keep_runs=True, on_start=on_start, on_finished=on_finished
+        )
+        result = CompareResult(outcome=outcome)
+        if not outcome.complete:  # interrupted: the finished runs are kept, the tables wait for --resume
+            return result
+
+        for source, scenario in zip(sources, loaded, strict=True):
+            mine = [r for r in outcome.records if r.scenario_name == scenario.name]
+            folder = out / scenario.name
+            rows = [r.summary_row() for r in mine]
+            write_text(folder / "compare.csv", rows_csv(rows))
+            write_text(folder / "compare_timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
+            runs = [r.run for r in mine]
+            if options.plots:
+                from apfcli.metrics import reference_path
+                from apfcli.plotting import compare_figure, save_figure
+
+                figure = compare_figure(
+                    scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
+                )
+                save_figure(figure, folder / "compare")
+            if options.animate:
+                from apfcli.plotting import animate
+
+                animate(scenario, runs, folder / "compare.gif")
+            result.comparisons.append(ScenarioComparison(source, scenario, folder, mine))
+        rows = [r.summary_row() for r in outcome.records]
+        if len(loaded) > 1:
+            result.aggregate_folder = out / AGGREGATE_FOLDER
+            result.aggregate = aggregate(rows)
+            write_text(result.aggregate_folder / "aggregate.csv", rows_csv(rows))
+            if options.plots:
+                from apfcli.plotting import aggregate_figure, save_figure
+
+                save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
+        if junit is not None:
+            write_junit(junit, rows, [])
         return result
-
-    for source, scenario in zip(sources, loaded, strict=True):
-        mine = [r for r in outcome.records if r.scenario_name == scenario.name]
-        folder = out / scenario.name
-        rows = [r.summary_row() for r in mine]
-        write_text(folder / "compare.csv", rows_csv(rows))
-        write_text(folder / "compare_timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
-        runs = [r.run for r in mine]
-        if options.plots:
-            from apfcli.metrics import reference_path
-            from apfcli.plotting import compare_figure, save_figure
-
-            figure = compare_figure(
-                scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
-            )
-            save_figure(figure, folder / "compare")
-        if options.animate:
-            from apfcli.plotting import animate
-
-            animate(scenario, runs, folder / "compare.gif")
-        result.comparisons.append(ScenarioComparison(source, scenario, folder, mine))
-    rows = [r.summary_row() for r in outcome.records]
-    if len(loaded) > 1:
-        result.aggregate_folder = out / AGGREGATE_FOLDER
-        result.aggregate = aggregate(rows)
-        write_text(result.aggregate_folder / "aggregate.csv", rows_csv(rows))
-        if options.plots:
-            from apfcli.plotting import aggregate_figure, save_figure
-
-            save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
-    if junit is not None:
-        write_junit(junit, rows, [])
-    return result
 
 
 def check_junit_path(junit: Path) -> None:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import hashlib
 import os
 import signal
+import threading
+import warnings
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
@@ -19,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from apfcli import __version__
+from apfcli.app.errors import Interrupted
 from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
 
 BACKENDS = ("loky", "dask", "sequential")
@@ -329,8 +332,6 @@ def execute_in_worker(job: Job) -> dict[str, Any]:
     """``execute`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT to the
     whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt would only
     print a traceback)."""
-    import threading
-
     if threading.current_thread() is threading.main_thread():  # dask runs tasks in threads
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     return execute(job)
@@ -421,14 +422,6 @@ def run_from_plain(scenario: Scenario, data: dict[str, Any]):
 # Execution
 
 
-class Interrupted(Exception):
-    """A batch stopped by Ctrl-C or SIGTERM; ``signal_number`` says which."""
-
-    def __init__(self, signal_number: int):
-        super().__init__(f"interrupted by signal {signal_number}")
-        self.signal_number = signal_number
-
-
 class _StopSignals:
     """Ctrl-C and SIGTERM in the parent while jobs run.
 
@@ -463,19 +456,43 @@ class _StopSignals:
             raise KeyboardInterrupt
 
 
+_active_signals: _StopSignals | None = None
+
+
 @contextmanager
-def _stop_signals() -> Iterator[_StopSignals]:
-    """SIGINT and SIGTERM handled by one _StopSignals (so both stop the workers the same way); Interrupted
-    is raised, naming the first signal, once the block has cleaned up."""
+def stop_signals(ignore_once_stopped: bool = False) -> Iterator[_StopSignals]:
+    """SIGINT and SIGTERM handled by one _StopSignals (so both stop the workers the same way) for the whole
+    block; KeyboardInterrupt leaves it as Interrupted, naming the first signal.
+
+    Nested blocks share the outermost handler: a workflow wraps its runs and its summaries in one block, so
+    that a second Ctrl-C while the summaries of an interrupted batch are written is ignored too. Outside the
+    main thread (where Python cannot install handlers) the block only converts KeyboardInterrupt.
+
+    ``ignore_once_stopped`` (for a command that exits right after): when a signal stopped the block, keep
+    ignoring SIGINT and SIGTERM after it instead of restoring the previous handlers, so that a second
+    Ctrl-C cannot kill the process while it reports and exits.
+    """
+    global _active_signals
+    outer = _active_signals
+    if outer is not None or threading.current_thread() is not threading.main_thread():
+        signals = outer or _StopSignals()
+        try:
+            yield signals
+        except KeyboardInterrupt:
+            raise Interrupted(signals.received[0] if signals.received else signal.SIGINT) from None
+        return
     signals = _StopSignals()
     previous = {number: signal.signal(number, signals.handler) for number in (signal.SIGINT, signal.SIGTERM)}
+    _active_signals = signals
     try:
         yield signals
     except KeyboardInterrupt:
         raise Interrupted(signals.received[0] if signals.received else signal.SIGINT) from None
     finally:
+        _active_signals = None
         for number, handler in previous.items():
-            signal.signal(number, handler)
+            stopping = ignore_once_stopped and signals.received
+            signal.signal(number, signal.SIG_IGN if stopping else handler)
 
 
 def default_workers() -> int:
@@ -500,7 +517,11 @@ def run_jobs(
         raise ValueError(f"unknown backend {backend!r}; use one of {', '.join(BACKENDS)}")
     by_index = {job.index: job for job in jobs}
     results: dict[int, dict[str, Any]] = {}
-    with _stop_signals() as signals:
+    with stop_signals() as signals, warnings.catch_warnings():
+        # joblib warns, when stopped early, that the tasks in flight were abandoned: that is the point.
+        warnings.filterwarnings(
+            "ignore", message=".*tasks which were still being processed", category=UserWarning
+        )
         finished = iter(_results(jobs, n_jobs, backend, scheduler))
         try:
             for result in finished:
