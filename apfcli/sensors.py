@@ -41,6 +41,8 @@ NO_ECHO = -1.0
 DEFAULT_BEARINGS_DEG: tuple[float, ...] = tuple(-90.0 + 20.0 * i for i in range(10))
 DEFAULT_HALF_WIDTH_DEG = 10.0
 _EPS = 1e-12
+# scan_many works on blocks of robots whose (apexes x obstacle pieces) tables stay below this many elements.
+_BLOCK_ELEMENTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,24 @@ class SonarScan:
     def echo(self) -> np.ndarray:
         """(K,) whether each sonar has an echo."""
         return self.readings >= 0
+
+
+@dataclass(frozen=True)
+class SonarScans:
+    """:class:`SonarScan` for R robots at once: row ``i`` is robot ``i``'s scan."""
+
+    readings: np.ndarray  # (R, K)
+    hits: np.ndarray  # (R, K, 2)
+    origins: np.ndarray  # (R, K, 2)
+    directions: np.ndarray  # (R, K)
+
+    @property
+    def echo(self) -> np.ndarray:
+        """(R, K) whether each sonar of each robot has an echo."""
+        return self.readings >= 0
+
+    def row(self, i: int) -> SonarScan:
+        return SonarScan(self.readings[i], self.hits[i], self.origins[i], self.directions[i])
 
 
 def _cross(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
@@ -216,6 +236,57 @@ class SonarRing:
         readings = np.where(echo, distance, NO_ECHO)
         hits = np.where(echo[:, None], hits, np.nan)
         return SonarScan(readings, hits, origins, directions)
+
+    def scan_many(self, positions: np.ndarray, headings: np.ndarray, t: float) -> SonarScans:
+        """:meth:`scan` for R robots at ``positions`` (R, 2) with ``headings`` (R,) at time ``t``, row by row
+        the same numbers, computed for blocks of robots at once (R*K apexes in one :func:`cone_distances`).
+
+        A block keeps the segments and discs within reach of any of its robots. The extra pieces a robot
+        sees that way lie beyond its reach, so further than ``max_range`` from each of its sensors: they
+        never beat an echo, and a reading beyond range is no echo either way.
+        """
+        positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        headings = np.asarray(headings, dtype=float).reshape(-1)
+        count, sonars = len(positions), len(self.bearings)
+        directions = headings[:, None] + self.bearings[None]  # (R, K)
+        origins = positions[:, None, :] + self.robot_radius * np.stack(
+            [np.cos(directions), np.sin(directions)], axis=2
+        )
+        static, moving = self.world.static, self.world.moving
+        if moving.count:
+            centres = np.concatenate([static.circle_centers, moving.positions(t)])
+            radii = np.concatenate([static.circle_radii, moving.radii])
+        else:
+            centres, radii = static.circle_centers, static.circle_radii
+        distance = np.empty((count, sonars))
+        hits = np.empty((count, sonars, 2))
+        pieces = max(1, len(self.edge_start) + len(radii))
+        block = max(1, _BLOCK_ELEMENTS // (sonars * pieces))
+        for first in range(0, count, block):
+            rows = slice(first, min(first + block, count))
+            x, y = positions[rows, 0:1], positions[rows, 1:2]
+            near_edges = (
+                (self.edge_low[:, 0] <= x + self.reach)
+                & (self.edge_high[:, 0] >= x - self.reach)
+                & (self.edge_low[:, 1] <= y + self.reach)
+                & (self.edge_high[:, 1] >= y - self.reach)
+            ).any(axis=0)
+            near_discs = (np.hypot(centres[:, 0] - x, centres[:, 1] - y) - radii <= self.reach).any(axis=0)
+            block_distance, block_hits = cone_distances(
+                origins[rows].reshape(-1, 2),
+                directions[rows].reshape(-1),
+                self.half_width,
+                centres[near_discs],
+                radii[near_discs],
+                self.edge_start[near_edges],
+                self.edge_end[near_edges],
+            )
+            distance[rows] = block_distance.reshape(-1, sonars)
+            hits[rows] = block_hits.reshape(-1, sonars, 2)
+        echo = distance <= self.max_range
+        readings = np.where(echo, distance, NO_ECHO)
+        hits = np.where(echo[..., None], hits, np.nan)
+        return SonarScans(readings, hits, origins, directions)
 
 
 def _keep_nearest(

@@ -190,3 +190,40 @@ def test_the_default_ring_is_the_papers() -> None:
             np.empty((0, 2)),
             np.empty((0, 2)),
         )
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 100_000),
+    disc_velocity=st.sampled_from([(0.0, 0.0), (0.7, -0.4)]),
+    t=st.floats(0, 8),
+    block=st.sampled_from([None, 50, 700]),
+)
+def test_scan_many_is_scan_row_by_row(seed: int, disc_velocity, t: float, block) -> None:
+    """Many robots at once read exactly what each reads alone, static and moving discs, in any block size
+    (a small block splits the robots into several blocks, each with its own pieces within reach)."""
+    from unittest import mock
+
+    import apfcli.sensors as sensors
+
+    rng = np.random.default_rng(seed)
+    circles = [
+        ((float(rng.uniform(3, 37)), float(rng.uniform(3, 27))), float(rng.uniform(0.3, 2.0)))
+        for _ in range(6)
+    ]
+    polygon = [[12.0, 10.0], [16.0, 9.0], [15.0, 14.0], [13.5, 11.5]]
+    data = scene(circles, polygon, (20.0, 15.0), disc_velocity)
+    ring = SonarRing(World(scenario_from_dict(data)), ROBOT_RADIUS, max_range=float(rng.uniform(2.0, 15.0)))
+    count = 40
+    positions = np.column_stack([rng.uniform(0.5, 39.5, count), rng.uniform(0.5, 29.5, count)])
+    headings = rng.uniform(-math.pi, math.pi, count)
+    with mock.patch.object(sensors, "_BLOCK_ELEMENTS", block or sensors._BLOCK_ELEMENTS):
+        many = ring.scan_many(positions, headings, t)
+    assert many.readings.shape == (count, len(ring)) and many.hits.shape == (count, len(ring), 2)
+    for i in range(count):
+        alone = ring.scan(positions[i], float(headings[i]), t)
+        np.testing.assert_array_equal(many.readings[i], alone.readings)
+        np.testing.assert_array_equal(many.hits[i], alone.hits)
+        np.testing.assert_array_equal(many.origins[i], alone.origins)
+        np.testing.assert_array_equal(many.directions[i], alone.directions)
+    assert many.echo.any() and (~many.echo).any()  # the scene has echoes and silent sonars both
