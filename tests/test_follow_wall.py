@@ -154,27 +154,57 @@ def test_parameters_are_validated() -> None:
 SHOWCASE = Path(__file__).resolve().parent.parent / "apfcli" / "data" / "showcase.yaml"
 
 
-def test_the_hit_memory_holds_no_echo_of_a_moving_disc(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("path", ["batch", "per-robot"])
+def test_the_hit_memory_holds_no_echo_of_a_moving_disc(path: str, monkeypatch: pytest.MonkeyPatch) -> None:
     """No point a scan adds to the memory lies within a moving disc's radius of where the disc is then;
-    the echoes it leaves out are those of the discs."""
+    the echoes it leaves out are those of the discs. Both the batch planner (what `apf run` uses) and the
+    scalar planner (the per-robot adapter) are checked."""
+    from apfcli.planners.base import PerRobotPlanners
     from apfcli.planners.follow_wall import FollowWallPlanner
+    from apfcli.planners.follow_wall_batch import FollowWallBatch
 
     scenario = load_scenario(SHOWCASE)
     radii = np.array([o.radius for o in scenario.obstacles if o.type == "moving_disc"])
     stored_gaps: list[np.ndarray] = []  # per stored point, its least (distance - radius) to a disc
     left_out_gaps: list[np.ndarray] = []
-    original = FollowWallPlanner._remember
 
-    def checked(self, scan, moving_positions):
-        before = self.memory_next
-        original(self, scan, moving_positions)
-        added = (self.memory_next - before) % len(self.memory)
-        stored = self.memory[(before + np.arange(added)) % len(self.memory)]
-        for points, out in ((stored, stored_gaps), (self._moving_hits, left_out_gaps)):
+    def record(stored: np.ndarray, left_out: np.ndarray, moving_positions: np.ndarray) -> None:
+        for points, out in ((stored, stored_gaps), (left_out, left_out_gaps)):
             gaps = np.hypot(points[:, 0:1] - moving_positions[:, 0], points[:, 1:2] - moving_positions[:, 1])
             out.append((gaps - radii).min(axis=1))
 
-    monkeypatch.setattr(FollowWallPlanner, "_remember", checked)
+    if path == "per-robot":
+        original = FollowWallPlanner._remember
+
+        def checked(self, scan, moving_positions):
+            before = self.memory_next
+            original(self, scan, moving_positions)
+            added = (self.memory_next - before) % len(self.memory)
+            stored = self.memory[(before + np.arange(added)) % len(self.memory)]
+            record(stored, self._moving_hits, moving_positions)
+
+        monkeypatch.setattr(FollowWallPlanner, "_remember", checked)
+        monkeypatch.setattr(
+            FollowWallPlanner, "for_batch", classmethod(lambda cls, *args: PerRobotPlanners(cls, *args))
+        )
+    else:
+        original_command, original_remember = FollowWallBatch.command_many, FollowWallBatch._remember
+        moving_now: list[np.ndarray] = []
+
+        def command_many(self, obs):
+            moving_now[:] = [obs.moving_positions]
+            return original_command(self, obs)
+
+        def remember(self, robots, hits, static_echo):
+            before = self.memory_next[robots].copy()
+            original_remember(self, robots, hits, static_echo)
+            added = (self.memory_next[robots] - before) % self.capacity
+            stored = self.memory[robots[0], (before[0] + np.arange(added[0])) % self.capacity]
+            echo = ~np.isnan(hits[0, :, 0])
+            record(stored, hits[0][echo & ~static_echo[0]], moving_now[0])
+
+        monkeypatch.setattr(FollowWallBatch, "command_many", command_many)
+        monkeypatch.setattr(FollowWallBatch, "_remember", remember)
     run = simulate(scenario, "follow-wall")
     assert run.status == "reached"
     stored, left_out = np.concatenate(stored_gaps), np.concatenate(left_out_gaps)

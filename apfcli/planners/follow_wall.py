@@ -50,7 +50,7 @@ from typing import Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from apfcli.planners.base import Command, Observation, wrap_angle
+from apfcli.planners.base import BatchPlanner, Command, Observation, PerRobotPlanners, wrap_angle
 from apfcli.planners.classic import ClassicParams, ClassicPlanner
 from apfcli.sensors import DEFAULT_BEARINGS_DEG, DEFAULT_HALF_WIDTH_DEG, SonarRing, SonarScan
 
@@ -186,6 +186,17 @@ class FollowWallPlanner(ClassicPlanner):
         self._heading: float | None = None
         self._gaps = np.empty(0)
         self._moving_hits = np.empty((0, 2))
+
+    @classmethod
+    def for_batch(cls, world, scenario, params, starts, headings) -> BatchPlanner:
+        """Every robot through :class:`apfcli.planners.follow_wall_batch.FollowWallBatch` (the rules of
+        :meth:`command`, per-robot state in arrays); a subclass with its own ``command`` gets the per-robot
+        adapter."""
+        if cls.command is not FollowWallPlanner.command:
+            return PerRobotPlanners(cls, world, scenario, params, starts, headings)
+        from apfcli.planners.follow_wall_batch import FollowWallBatch
+
+        return FollowWallBatch(cls(world, scenario, params), len(starts))
 
     # -- state --------------------------------------------------------------------------------------------
 
