@@ -97,25 +97,60 @@ def cone_distances(
     discs ``circle_centers`` (C, 2) / ``circle_radii`` (C,); segments ``edge_start`` / ``edge_end`` (E, 2).
     Returns distances (K,) (+inf where the cone meets nothing) and points (K, 2) (NaN there).
     """
-    if not 0.0 < half_width < 0.5 * math.pi:
-        raise ValueError("the beam half-width must lie strictly between 0 and 90 degrees")
+    _check_half_width(half_width)
     origins = np.asarray(origins, dtype=float).reshape(-1, 2)
     directions = np.asarray(directions, dtype=float).reshape(-1)
-    k = len(origins)
-    # Unit vectors of the cone's right (clockwise) and left edge rays, (K, 1) columns for broadcasting.
-    right_x, right_y = np.cos(directions - half_width)[:, None], np.sin(directions - half_width)[:, None]
-    left_x, left_y = np.cos(directions + half_width)[:, None], np.sin(directions + half_width)[:, None]
-    sx, sy = origins[:, 0:1], origins[:, 1:2]
-
-    best = np.full(k, np.inf)
-    best_point = np.full((k, 2), np.nan)
-
+    segments = discs = None
     if len(edge_start):
+        segments = (
+            edge_start[:, 0][None],
+            edge_start[:, 1][None],
+            edge_end[:, 0][None],
+            edge_end[:, 1][None],
+        )
+    if len(circle_radii):
+        discs = (circle_centers[:, 0][None], circle_centers[:, 1][None], circle_radii[None])
+    # (K, 1) columns for broadcasting against (1, pieces) rows.
+    return _nearest_in_cones(
+        origins[:, 0:1], origins[:, 1:2], directions[:, None], half_width, segments, discs
+    )
+
+
+def _check_half_width(half_width: float) -> None:
+    if not 0.0 < half_width < 0.5 * math.pi:
+        raise ValueError("the beam half-width must lie strictly between 0 and 90 degrees")
+
+
+def _nearest_in_cones(
+    sx: np.ndarray,
+    sy: np.ndarray,
+    directions: np.ndarray,
+    half_width: float,
+    segments: tuple[np.ndarray, ...] | None,
+    discs: tuple[np.ndarray, ...] | None,
+    segment_valid: np.ndarray | None = None,
+    disc_valid: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel of :func:`cone_distances` on broadcastable arrays: apexes ``sx``, ``sy`` and axis angles
+    ``directions`` of shape (..., 1), pieces (segment ends ax, ay, bx, by; disc centres cx, cy and radii)
+    of shape (..., P) along the last axis; ``*_valid`` masks out padding pieces. Returns distances (...)
+    and points (..., 2). Every operation is element-wise, so an apex gets the same numbers whichever other
+    apexes and pieces share the arrays."""
+    shape = sx.shape[:-1]
+    # Unit vectors of the cone's right (clockwise) and left edge rays.
+    right_x, right_y = np.cos(directions - half_width), np.sin(directions - half_width)
+    left_x, left_y = np.cos(directions + half_width), np.sin(directions + half_width)
+
+    best = np.full(shape, np.inf)
+    best_point = np.full((*shape, 2), np.nan)
+
+    if segments is not None:
+        ax, ay, bx, by = segments
         # Segment points a + u v, relative to the apex: w + u v. Inside the cone: cross(e_r, w + u v) >= 0
         # and cross(w + u v, e_l) >= 0, each of the form alpha + u beta >= 0.
-        wx, wy = edge_start[:, 0][None] - sx, edge_start[:, 1][None] - sy  # (K, E)
-        vx = np.broadcast_to((edge_end[:, 0] - edge_start[:, 0])[None], wx.shape)
-        vy = np.broadcast_to((edge_end[:, 1] - edge_start[:, 1])[None], wx.shape)
+        wx, wy = ax - sx, ay - sy  # (..., E)
+        vx = np.broadcast_to(bx - ax, wx.shape)
+        vy = np.broadcast_to(by - ay, wx.shape)
         u_low = np.zeros(wx.shape)
         u_high = np.ones(wx.shape)
         empty = np.zeros(wx.shape, dtype=bool)
@@ -129,16 +164,19 @@ def cone_distances(
             u_high = np.where(beta < -_EPS, np.minimum(u_high, root), u_high)
             empty |= (np.abs(beta) <= _EPS) & (alpha < 0)  # parallel to the edge ray and outside it
         empty |= u_low > u_high
+        if segment_valid is not None:
+            empty |= ~segment_valid
         length2 = np.maximum(vx * vx + vy * vy, _EPS)
         u = np.minimum(np.maximum(-(wx * vx + wy * vy) / length2, u_low), u_high)
         px, py = wx + u * vx, wy + u * vy
         distance = np.where(empty, np.inf, np.hypot(px, py))
         best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
-    if len(circle_radii):
-        wx, wy = circle_centers[:, 0][None] - sx, circle_centers[:, 1][None] - sy  # (K, C) apex -> centre
+    if discs is not None:
+        cx, cy, circle_radii = discs
+        wx, wy = cx - sx, cy - sy  # (..., C) apex -> centre
         centre_distance = np.hypot(wx, wy)
-        radii = np.broadcast_to(circle_radii[None], wx.shape)
+        radii = np.broadcast_to(circle_radii, wx.shape)
         inside = centre_distance <= radii  # only when the robot overlaps a disc: the reading is 0
         axis_in_cone = (_cross(right_x, right_y, wx, wy) >= 0) & (_cross(wx, wy, left_x, left_y) >= 0)
         direct = np.where(axis_in_cone, centre_distance - radii, np.inf)
@@ -159,6 +197,8 @@ def cone_distances(
         scale = np.where(centre_distance > _EPS, reach / np.maximum(centre_distance, _EPS), 0.0)
         px = np.where(along_axis | inside, wx * scale, np.where(along_right, right_x, left_x) * reach)
         py = np.where(along_axis | inside, wy * scale, np.where(along_right, right_y, left_y) * reach)
+        if disc_valid is not None:
+            distance = np.where(disc_valid, distance, np.inf)
         best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
     return best, best_point
@@ -238,12 +278,12 @@ class SonarRing:
         return SonarScan(readings, hits, origins, directions)
 
     def scan_many(self, positions: np.ndarray, headings: np.ndarray, t: float) -> SonarScans:
-        """:meth:`scan` for R robots at ``positions`` (R, 2) with ``headings`` (R,) at time ``t``, row by row
-        the same numbers, computed for blocks of robots at once (R*K apexes in one :func:`cone_distances`).
+        """:meth:`scan` for R robots at ``positions`` (R, 2) with ``headings`` (R,) at time ``t``: row by row
+        the same numbers, computed for blocks of robots at once.
 
-        A block keeps the segments and discs within reach of any of its robots. The extra pieces a robot
-        sees that way lie beyond its reach, so further than ``max_range`` from each of its sensors: they
-        never beat an echo, and a reading beyond range is no echo either way.
+        Each robot keeps the pieces within its reach, exactly the ones :meth:`scan` keeps, gathered in the
+        same order into a padded (robots, pieces) table, so that a robot pays for what is near it, not for
+        what is near any robot of the block.
         """
         positions = np.asarray(positions, dtype=float).reshape(-1, 2)
         headings = np.asarray(headings, dtype=float).reshape(-1)
@@ -258,28 +298,34 @@ class SonarRing:
             radii = np.concatenate([static.circle_radii, moving.radii])
         else:
             centres, radii = static.circle_centers, static.circle_radii
-        distance = np.empty((count, sonars))
-        hits = np.empty((count, sonars, 2))
-        pieces = max(1, len(self.edge_start) + len(radii))
-        block = max(1, _BLOCK_ELEMENTS // (sonars * pieces))
-        for first in range(0, count, block):
-            rows = slice(first, min(first + block, count))
-            x, y = positions[rows, 0:1], positions[rows, 1:2]
-            near_edges = (
-                (self.edge_low[:, 0] <= x + self.reach)
-                & (self.edge_high[:, 0] >= x - self.reach)
-                & (self.edge_low[:, 1] <= y + self.reach)
-                & (self.edge_high[:, 1] >= y - self.reach)
-            ).any(axis=0)
-            near_discs = (np.hypot(centres[:, 0] - x, centres[:, 1] - y) - radii <= self.reach).any(axis=0)
-            block_distance, block_hits = cone_distances(
-                origins[rows].reshape(-1, 2),
-                directions[rows].reshape(-1),
+        near_edges, near_discs = self._near_many(positions, centres, radii)
+        edge_counts, disc_counts = near_edges.sum(axis=1), near_discs.sum(axis=1)
+        distance = np.full((count, sonars), np.inf)
+        hits = np.full((count, sonars, 2), np.nan)
+        seen = np.flatnonzero((edge_counts > 0) | (disc_counts > 0))  # the others meet nothing
+        pieces = int(edge_counts.max(initial=0) + disc_counts.max(initial=0))
+        block = max(1, _BLOCK_ELEMENTS // (sonars * max(pieces, 1)))
+        for first in range(0, len(seen), block):
+            rows = seen[first : first + block]
+            segments = discs = segment_valid = disc_valid = None
+            # One row per apex (robot-major, as in origins): flat 2-D tables keep numpy's loops long.
+            if edge_counts[rows].any():
+                index, segment_valid = _gather_index(near_edges[rows], edge_counts[rows], sonars)
+                start, end = self.edge_start[index], self.edge_end[index]  # (B*K, E', 2)
+                segments = (start[..., 0], start[..., 1], end[..., 0], end[..., 1])
+            if disc_counts[rows].any():
+                index, disc_valid = _gather_index(near_discs[rows], disc_counts[rows], sonars)
+                discs = (centres[index, 0], centres[index, 1], radii[index])
+            apexes = origins[rows].reshape(-1, 2)
+            block_distance, block_hits = _nearest_in_cones(
+                apexes[:, 0:1],
+                apexes[:, 1:2],
+                directions[rows].reshape(-1, 1),
                 self.half_width,
-                centres[near_discs],
-                radii[near_discs],
-                self.edge_start[near_edges],
-                self.edge_end[near_edges],
+                segments,
+                discs,
+                segment_valid,
+                disc_valid,
             )
             distance[rows] = block_distance.reshape(-1, sonars)
             hits[rows] = block_hits.reshape(-1, sonars, 2)
@@ -287,6 +333,39 @@ class SonarRing:
         readings = np.where(echo, distance, NO_ECHO)
         hits = np.where(echo[..., None], hits, np.nan)
         return SonarScans(readings, hits, origins, directions)
+
+    def _near_many(
+        self, positions: np.ndarray, centres: np.ndarray, radii: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`scan`'s within-reach masks for R robots: segments (R, E) and discs (R, C)."""
+        count = len(positions)
+        near_edges = np.empty((count, len(self.edge_start)), dtype=bool)
+        near_discs = np.empty((count, len(radii)), dtype=bool)
+        block = max(1, _BLOCK_ELEMENTS // max(1, len(self.edge_start) + len(radii)))
+        for first in range(0, count, block):
+            rows = slice(first, first + block)
+            x, y = positions[rows, 0:1], positions[rows, 1:2]
+            near_edges[rows] = (
+                (self.edge_low[:, 0] <= x + self.reach)
+                & (self.edge_high[:, 0] >= x - self.reach)
+                & (self.edge_low[:, 1] <= y + self.reach)
+                & (self.edge_high[:, 1] >= y - self.reach)
+            )
+            near_discs[rows] = np.hypot(centres[:, 0] - x, centres[:, 1] - y) - radii <= self.reach
+        return near_edges, near_discs
+
+
+def _gather_index(near: np.ndarray, counts: np.ndarray, repeat: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's selected columns in order, padded to the longest row, each row repeated ``repeat``
+    times (once per sonar): indices (B*repeat, P) (padding 0) and whether each entry is a real one."""
+    width = int(counts.max())
+    row, column = np.nonzero(near)  # row-major: each row's columns in increasing order
+    slot = np.arange(len(row)) - (np.cumsum(counts) - counts)[row]
+    index = np.zeros((len(near), width), dtype=int)
+    valid = np.zeros((len(near), width), dtype=bool)
+    index[row, slot] = column
+    valid[row, slot] = True
+    return np.repeat(index, repeat, axis=0), np.repeat(valid, repeat, axis=0)
 
 
 def _keep_nearest(
@@ -298,9 +377,16 @@ def _keep_nearest(
     best: np.ndarray,
     best_point: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per sensor (row), the nearest of these candidates if it beats the best so far, with its echo point."""
-    rows = np.arange(len(distance))
-    nearest = distance.argmin(axis=1)
-    found = distance[rows, nearest] < best
-    hit = np.stack([sx[:, 0] + px[rows, nearest], sy[:, 0] + py[rows, nearest]], axis=1)
-    return np.where(found, distance[rows, nearest], best), np.where(found[:, None], hit, best_point)
+    """Per apex (all axes but the last), the nearest of these candidates (the first on ties) if it beats
+    the best so far, with its echo point."""
+    nearest = distance.argmin(axis=-1)[..., None]
+    least = np.take_along_axis(distance, nearest, axis=-1)[..., 0]
+    found = least < best
+    hit = np.stack(
+        [
+            sx[..., 0] + np.take_along_axis(px, nearest, axis=-1)[..., 0],
+            sy[..., 0] + np.take_along_axis(py, nearest, axis=-1)[..., 0],
+        ],
+        axis=-1,
+    )
+    return np.where(found, least, best), np.where(found[..., None], hit, best_point)
