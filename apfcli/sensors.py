@@ -66,13 +66,20 @@ class SonarScans:
 
     readings: np.ndarray  # (R, K)
     hits: np.ndarray  # (R, K, 2)
-    origins: np.ndarray  # (R, K, 2)
     directions: np.ndarray  # (R, K)
+    positions: np.ndarray  # (R, 2) the robot centres
+    robot_radius: float
 
     @property
     def echo(self) -> np.ndarray:
         """(R, K) whether each sonar of each robot has an echo."""
         return self.readings >= 0
+
+    @property
+    def origins(self) -> np.ndarray:
+        """(R, K, 2) sensor positions, computed on demand (a planner rarely needs them, and their cosines
+        cost as much as the rest of a scan of robots that see nothing)."""
+        return _sensor_origins(self.positions, self.directions, self.robot_radius)
 
     def row(self, i: int) -> SonarScan:
         return SonarScan(self.readings[i], self.hits[i], self.origins[i], self.directions[i])
@@ -289,9 +296,6 @@ class SonarRing:
         headings = np.asarray(headings, dtype=float).reshape(-1)
         count, sonars = len(positions), len(self.bearings)
         directions = headings[:, None] + self.bearings[None]  # (R, K)
-        origins = positions[:, None, :] + self.robot_radius * np.stack(
-            [np.cos(directions), np.sin(directions)], axis=2
-        )
         static, moving = self.world.static, self.world.moving
         if moving.count:
             centres = np.concatenate([static.circle_centers, moving.positions(t)])
@@ -316,7 +320,7 @@ class SonarRing:
             if disc_counts[rows].any():
                 index, disc_valid = _gather_index(near_discs[rows], disc_counts[rows], sonars)
                 discs = (centres[index, 0], centres[index, 1], radii[index])
-            apexes = origins[rows].reshape(-1, 2)
+            apexes = _sensor_origins(positions[rows], directions[rows], self.robot_radius).reshape(-1, 2)
             block_distance, block_hits = _nearest_in_cones(
                 apexes[:, 0:1],
                 apexes[:, 1:2],
@@ -327,12 +331,11 @@ class SonarRing:
                 segment_valid,
                 disc_valid,
             )
+            block_hits[~(block_distance <= self.max_range)] = np.nan
             distance[rows] = block_distance.reshape(-1, sonars)
             hits[rows] = block_hits.reshape(-1, sonars, 2)
-        echo = distance <= self.max_range
-        readings = np.where(echo, distance, NO_ECHO)
-        hits = np.where(echo[..., None], hits, np.nan)
-        return SonarScans(readings, hits, origins, directions)
+        readings = np.where(distance <= self.max_range, distance, NO_ECHO)
+        return SonarScans(readings, hits, directions, positions, self.robot_radius)
 
     def _near_many(
         self, positions: np.ndarray, centres: np.ndarray, radii: np.ndarray
@@ -353,6 +356,11 @@ class SonarRing:
             )
             near_discs[rows] = np.hypot(centres[:, 0] - x, centres[:, 1] - y) - radii <= self.reach
         return near_edges, near_discs
+
+
+def _sensor_origins(positions: np.ndarray, directions: np.ndarray, robot_radius: float) -> np.ndarray:
+    """Sensor positions (R, K, 2) on the perimeter, :meth:`SonarRing.scan`'s arithmetic."""
+    return positions[:, None, :] + robot_radius * np.stack([np.cos(directions), np.sin(directions)], axis=2)
 
 
 def _gather_index(near: np.ndarray, counts: np.ndarray, repeat: int) -> tuple[np.ndarray, np.ndarray]:

@@ -81,7 +81,7 @@ def test_every_robot_of_the_batch_moves_as_its_own_scalar_planner(name: str, par
 
 
 def test_the_showcase_with_moving_discs_and_three_targets() -> None:
-    scenario = capped(load_scenario(SHOWCASE), 30.0)
+    scenario = capped(load_scenario(SHOWCASE), 40.0)
     starts = np.concatenate([[scenario.robot.start], free_starts(scenario, 3, seed=3)])
     batch, _ = assert_batch_equals_adapter(scenario, starts, scenario.planner_spec_for("follow-wall"))
     assert batch[0].status == "reached"  # the file's own start reaches all three targets

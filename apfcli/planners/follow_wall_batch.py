@@ -46,9 +46,27 @@ def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.fromiter(map(math.atan2, y.tolist(), x.tolist()), dtype=float, count=len(y))
 
 
-def _hypot(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """``math.hypot`` element-wise (the scalar planner's function, to the last bit)."""
-    return np.fromiter(map(math.hypot, x.tolist(), y.tolist()), dtype=float, count=len(x))
+def _hypot_above(x: np.ndarray, y: np.ndarray, threshold: float) -> np.ndarray:
+    """``math.hypot(x, y) > threshold`` element-wise, to the last bit: ``np.hypot`` and ``math.hypot``
+    differ by an ulp at most, so only values within a relative 1e-12 of the threshold need ``math``."""
+    norm = np.hypot(x, y)
+    above = norm > threshold
+    close = np.flatnonzero(np.abs(norm - threshold) <= 1e-12 * threshold)
+    for i in close:
+        above[i] = math.hypot(float(x[i]), float(y[i])) > threshold
+    return above
+
+
+def _goal_bearings(dy: np.ndarray, dx: np.ndarray, heading: np.ndarray) -> np.ndarray:
+    """``wrap_angle(math.atan2(dy, dx) - heading)`` element-wise, as the rules compare it: with numpy's
+    arctan2 (an ulp from math's at most), recomputed with math where that ulp could matter, within 1e-9 of
+    a threshold of rules (6')-(8) (±3π/4) or of the wrap at ±π (which flips the sign)."""
+    delta = wrap_angles(np.arctan2(dy, dx) - heading)
+    size = np.abs(delta)
+    close = np.flatnonzero((np.abs(size - 0.75 * math.pi) < 1e-9) | (size > math.pi - 1e-9))
+    for i in close:
+        delta[i] = wrap_angle(math.atan2(float(dy[i]), float(dx[i])) - float(heading[i]))
+    return delta
 
 
 class FollowWallBatch(BatchPlanner):
@@ -154,7 +172,7 @@ class FollowWallBatch(BatchPlanner):
             self._reset_mode(robots[new_leg])
         # The motion direction: the velocity, or while standing still the last one (or the start heading).
         velocities = obs.velocities
-        moving = _hypot(velocities[:, 0], velocities[:, 1]) > _TINY
+        moving = _hypot_above(velocities[:, 0], velocities[:, 1], _TINY)
         heading = np.where(self.has_heading[robots], self.heading[robots], obs.headings)
         if moving.any():
             heading[moving] = _atan2(velocities[moving, 1], velocities[moving, 0])
@@ -189,7 +207,7 @@ class FollowWallBatch(BatchPlanner):
 
         goal_distance = np.hypot(goals[:, 0] - positions[:, 0], goals[:, 1] - positions[:, 1])
         self._append_history(robots, positions, goal_distance)
-        delta = wrap_angles(_atan2(goals[:, 1] - positions[:, 1], goals[:, 0] - positions[:, 0]) - heading)
+        delta = _goal_bearings(goals[:, 1] - positions[:, 1], goals[:, 0] - positions[:, 0], heading)
 
         mode = self.mode[robots]
         attract = np.flatnonzero(mode == ATTRACT)
@@ -394,7 +412,7 @@ class FollowWallBatch(BatchPlanner):
             distance, gradient = self.world.with_moving(positions, distance, gradient, obs.moving_positions)
         force = -p.params.k * (positions - obs.targets[rows]) + p._repulsion(distance, gradient)
         direction = np.full(len(rows), np.nan)
-        pulled = np.flatnonzero(_hypot(force[:, 0], force[:, 1]) > _TINY)
+        pulled = np.flatnonzero(_hypot_above(force[:, 0], force[:, 1], _TINY))
         if not len(pulled):
             return direction
         angle = _atan2(force[pulled, 1], force[pulled, 0])
