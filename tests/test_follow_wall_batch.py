@@ -89,11 +89,15 @@ def test_the_showcase_with_moving_discs_and_three_targets() -> None:
 
 
 def test_a_small_hit_memory_wraps_round_its_ring_buffer_alike() -> None:
-    """Two scans of memory (20 points): the ring buffer overwrites its oldest points within seconds."""
+    """Two scans of memory (20 points): the ring buffer overwrites its oldest points within seconds. The
+    (robots x hit points) tables are cut into blocks of a robot or two."""
+    import apfcli.planners.follow_wall_batch as batch_module
+
     scenario = capped(load_scenario(SCENARIOS / "u-cup.yaml"), 40.0)
     spec = PlannerSpec(name="follow-wall", params={"memory_scans": 2})
     starts = np.concatenate([[scenario.robot.start], free_starts(scenario, 3, seed=5)])
-    batch, _ = assert_batch_equals_adapter(scenario, starts, spec)
+    with mock.patch.object(batch_module, "_BLOCK_ELEMENTS", 40):
+        batch, _ = assert_batch_equals_adapter(scenario, starts, spec)
     world = World(scenario)
     params = FollowWallParams(memory_scans=2)
     planner = FollowWallPlanner.for_batch(world, scenario, params, starts, np.zeros(len(starts)))

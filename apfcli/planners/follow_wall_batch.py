@@ -39,6 +39,8 @@ if TYPE_CHECKING:  # pragma: no cover
 ATTRACT, FOLLOW_WALL, FAILED = 0, 1, 2
 MODE_NAMES = ("attract", "follow_wall", "failed")
 _TINY = 1e-9
+# Tables over (robots x remembered hit points) are built for blocks of robots of at most this many entries.
+_BLOCK_ELEMENTS = 1_000_000
 
 
 def _atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -67,6 +69,12 @@ def _goal_bearings(dy: np.ndarray, dx: np.ndarray, heading: np.ndarray) -> np.nd
     for i in close:
         delta[i] = wrap_angle(math.atan2(float(dy[i]), float(dx[i])) - float(heading[i]))
     return delta
+
+
+def _blocks(count: int, per_row: int) -> list[slice]:
+    """Row slices of ``count`` rows with at most about ``_BLOCK_ELEMENTS`` table entries each."""
+    size = max(1, _BLOCK_ELEMENTS // max(per_row, 1))
+    return [slice(first, first + size) for first in range(0, count, size)]
 
 
 class FollowWallBatch(BatchPlanner):
@@ -193,9 +201,11 @@ class FollowWallBatch(BatchPlanner):
         # Distances from each robot to its remembered hit points (+inf in unused slots) and disc echoes.
         used = self.memory_used[robots]
         width = int(used.max()) if count else 0
-        memory = self.memory[robots, :width]
         x, y = positions[:, 0:1], positions[:, 1:2]
-        static_gaps = np.hypot(memory[..., 0] - x, memory[..., 1] - y)
+        static_gaps = np.empty((count, width))
+        for rows in _blocks(count, width):  # bounded temporaries: the memory may hold 4000 points a robot
+            memory = self.memory[robots[rows], :width]
+            static_gaps[rows] = np.hypot(memory[..., 0] - x[rows], memory[..., 1] - y[rows])
         moving_gaps = np.hypot(moving_hits[..., 0] - x, moving_hits[..., 1] - y)
         nearest = moving_gaps.min(axis=1)
         if width:
@@ -236,7 +246,10 @@ class FollowWallBatch(BatchPlanner):
         for i in np.flatnonzero(mode == FOLLOW_WALL):
             robot = int(robots[i])
             relevant = np.concatenate(
-                [memory[i, : used[i]][relevant_static[i, : used[i]]], moving_hits[i][relevant_moving[i]]]
+                [
+                    self.memory[robot, : used[i]][relevant_static[i, : used[i]]],
+                    moving_hits[i][relevant_moving[i]],
+                ]
             )
             step = self._follow_step(
                 robot, positions[i], float(heading[i]), relevant, static_gaps[i, : used[i]]
@@ -246,7 +259,7 @@ class FollowWallBatch(BatchPlanner):
         attract = np.flatnonzero(mode == ATTRACT)
         if len(attract):
             direction[attract] = self._attract_steps(
-                obs, attract, memory, moving_hits, relevant_static, relevant_moving
+                obs, attract, width, moving_hits, relevant_static, relevant_moving
             )
 
         mode = self.mode[robots]
@@ -397,7 +410,7 @@ class FollowWallBatch(BatchPlanner):
         self,
         obs: BatchObservation,
         rows: np.ndarray,
-        memory: np.ndarray,
+        width: int,
         moving_hits: np.ndarray,
         relevant_static: np.ndarray,
         relevant_moving: np.ndarray,
@@ -425,7 +438,12 @@ class FollowWallBatch(BatchPlanner):
         point = origin + p.step * np.stack([np.cos(angle), np.sin(angle)], axis=1)
         blocked = ~(
             self._clearances(
-                point[:, None], memory[sub], moving_hits[sub], relevant_static[sub], relevant_moving[sub]
+                point[:, None],
+                obs.robots[sub],
+                width,
+                moving_hits[sub],
+                relevant_static[sub],
+                relevant_moving[sub],
             )[:, 0]
             > p.l
         )
@@ -435,7 +453,12 @@ class FollowWallBatch(BatchPlanner):
         angles = angle[b, None] + p.fan  # (B, F)
         points = origin[b, None] + p.step * np.stack([np.cos(angles), np.sin(angles)], axis=2)
         clearance = self._clearances(
-            points, memory[sub[b]], moving_hits[sub[b]], relevant_static[sub[b]], relevant_moving[sub[b]]
+            points,
+            obs.robots[sub[b]],
+            width,
+            moving_hits[sub[b]],
+            relevant_static[sub[b]],
+            relevant_moving[sub[b]],
         )
         feasible = (clearance > p.l)[:, p.fan_order]
         first = feasible.argmax(axis=1)
@@ -447,20 +470,25 @@ class FollowWallBatch(BatchPlanner):
     def _clearances(
         self,
         points: np.ndarray,
-        memory: np.ndarray,
+        robots: np.ndarray,
+        width: int,
         moving_hits: np.ndarray,
         relevant_static: np.ndarray,
         relevant_moving: np.ndarray,
     ) -> np.ndarray:
-        """:meth:`FollowWallPlanner._clearances` of points (B, F, 2) from each row's relevant hit points:
-        (B, F), +inf with none."""
+        """:meth:`FollowWallPlanner._clearances` of points (B, F, 2) from the relevant hit points of
+        ``robots`` (B,) (their first ``width`` remembered ones and this call's disc echoes): (B, F), +inf
+        with none."""
         p = self.planner
         least = np.full(points.shape[:2], np.inf)
-        for hits, relevant in ((memory, relevant_static), (moving_hits, relevant_moving)):
-            if hits.shape[1] == 0:
-                continue
-            dx = points[:, :, 0:1] - hits[:, None, :, 0]
-            dy = points[:, :, 1:2] - hits[:, None, :, 1]
-            squared = np.where(relevant[:, None, :], dx * dx + dy * dy, np.inf)
-            least = np.minimum(least, squared.min(axis=2))
+        fan = points.shape[1]
+        for rows in _blocks(len(points), fan * max(width, moving_hits.shape[1])):
+            block = [(moving_hits[rows], relevant_moving[rows])]
+            if width:
+                block.append((self.memory[robots[rows], :width], relevant_static[rows]))
+            for hits, relevant in block:
+                dx = points[rows, :, 0:1] - hits[:, None, :, 0]
+                dy = points[rows, :, 1:2] - hits[:, None, :, 1]
+                squared = np.where(relevant[:, None, :], dx * dx + dy * dy, np.inf)
+                least[rows] = np.minimum(least[rows], squared.min(axis=2))
         return np.sqrt(least) - p.inflation
