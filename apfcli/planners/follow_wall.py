@@ -39,6 +39,10 @@ but the hit memory keeps only static echoes: an echo whose point lies on a movin
 its radius of its present centre) would stay behind as a phantom wall once the disc has moved on, and the
 robot would follow it or stop in front of it. A disc's echoes count in the clearance ``L`` of the call in
 which they are seen; the followed wall, the hit point and the leave corridor come from static echoes only.
+
+**Many robots.** The simulator drives every robot, a single one included, through
+:class:`apfcli.planners.follow_wall_batch.FollowWallBatch` (:meth:`FollowWallPlanner.for_batch`): the
+rules of :meth:`FollowWallPlanner.command`, per-robot state in arrays, the same numbers to the last bit.
 """
 
 from __future__ import annotations

@@ -18,9 +18,15 @@ over the sonars of one side): both are short and branchy, and a masked version w
 numpy's summation order to stay equal to the last bit.
 
 **The same numbers as one robot alone.** Every element-wise operation is the scalar one (numpy's
-``cos``/``sin``/``hypot`` give the same bits for one element as for many). ``math.atan2`` and
-``math.hypot`` are applied element by element (``np.arctan2`` differs from ``math.atan2`` in the last bit
-for a few per cent of inputs, enough to make a chaotic run diverge).
+``cos``/``sin``/``hypot`` give the same bits for one element as for many, and as ``math.cos``/``math.sin``).
+``np.arctan2`` differs from ``math.atan2`` in the last bit for a few per cent of inputs, enough to make a
+chaotic run diverge: the motion direction and the APF direction, which the robot steers by, use
+``math.atan2`` element by element; the goal bearing, which rules (6')-(8) only compare with ±3π/4, uses
+numpy and falls back to ``math`` within 1e-9 of a threshold or of the wrap at ±π. Likewise the
+``|v| > 1e-9`` tests use ``np.hypot`` with ``math.hypot`` near the threshold. Means and sums over a
+variable subset of sonars or candidates (numpy's summation order depends on the count) are taken row by
+row, as in the scalar planner. Tables over (robots x remembered hit points) are built for blocks of
+robots, so that a full memory (4000 points a robot by default) keeps the temporaries bounded.
 """
 
 from __future__ import annotations
