@@ -82,7 +82,9 @@ class SonarScans:
         return _sensor_origins(self.positions, self.directions, self.robot_radius)
 
     def row(self, i: int) -> SonarScan:
-        return SonarScan(self.readings[i], self.hits[i], self.origins[i], self.directions[i])
+        """Robot ``i``'s scan, as :meth:`SonarRing.scan` returns it."""
+        origins = _sensor_origins(self.positions[i : i + 1], self.directions[i : i + 1], self.robot_radius)
+        return SonarScan(self.readings[i], self.hits[i], origins[0], self.directions[i])
 
 
 def _cross(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:

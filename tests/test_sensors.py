@@ -226,4 +226,5 @@ def test_scan_many_is_scan_row_by_row(seed: int, disc_velocity, t: float, block)
         np.testing.assert_array_equal(many.hits[i], alone.hits)
         np.testing.assert_array_equal(many.origins[i], alone.origins)
         np.testing.assert_array_equal(many.directions[i], alone.directions)
+        np.testing.assert_array_equal(many.row(i).origins, alone.origins)
     assert many.echo.any() and (~many.echo).any()  # the scene has echoes and silent sonars both
