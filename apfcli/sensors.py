@@ -41,6 +41,8 @@ NO_ECHO = -1.0
 DEFAULT_BEARINGS_DEG: tuple[float, ...] = tuple(-90.0 + 20.0 * i for i in range(10))
 DEFAULT_HALF_WIDTH_DEG = 10.0
 _EPS = 1e-12
+# scan_many works on blocks of robots whose (apexes x obstacle pieces) tables stay below this many elements.
+_BLOCK_ELEMENTS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,33 @@ class SonarScan:
     def echo(self) -> np.ndarray:
         """(K,) whether each sonar has an echo."""
         return self.readings >= 0
+
+
+@dataclass(frozen=True)
+class SonarScans:
+    """:class:`SonarScan` for R robots at once: row ``i`` is robot ``i``'s scan."""
+
+    readings: np.ndarray  # (R, K)
+    hits: np.ndarray  # (R, K, 2)
+    directions: np.ndarray  # (R, K)
+    positions: np.ndarray  # (R, 2) the robot centres
+    robot_radius: float
+
+    @property
+    def echo(self) -> np.ndarray:
+        """(R, K) whether each sonar of each robot has an echo."""
+        return self.readings >= 0
+
+    @property
+    def origins(self) -> np.ndarray:
+        """(R, K, 2) sensor positions, computed on demand (a planner rarely needs them, and their cosines
+        cost as much as the rest of a scan of robots that see nothing)."""
+        return _sensor_origins(self.positions, self.directions, self.robot_radius)
+
+    def row(self, i: int) -> SonarScan:
+        """Robot ``i``'s scan, as :meth:`SonarRing.scan` returns it."""
+        origins = _sensor_origins(self.positions[i : i + 1], self.directions[i : i + 1], self.robot_radius)
+        return SonarScan(self.readings[i], self.hits[i], origins[0], self.directions[i])
 
 
 def _cross(ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray) -> np.ndarray:
@@ -77,25 +106,60 @@ def cone_distances(
     discs ``circle_centers`` (C, 2) / ``circle_radii`` (C,); segments ``edge_start`` / ``edge_end`` (E, 2).
     Returns distances (K,) (+inf where the cone meets nothing) and points (K, 2) (NaN there).
     """
-    if not 0.0 < half_width < 0.5 * math.pi:
-        raise ValueError("the beam half-width must lie strictly between 0 and 90 degrees")
+    _check_half_width(half_width)
     origins = np.asarray(origins, dtype=float).reshape(-1, 2)
     directions = np.asarray(directions, dtype=float).reshape(-1)
-    k = len(origins)
-    # Unit vectors of the cone's right (clockwise) and left edge rays, (K, 1) columns for broadcasting.
-    right_x, right_y = np.cos(directions - half_width)[:, None], np.sin(directions - half_width)[:, None]
-    left_x, left_y = np.cos(directions + half_width)[:, None], np.sin(directions + half_width)[:, None]
-    sx, sy = origins[:, 0:1], origins[:, 1:2]
-
-    best = np.full(k, np.inf)
-    best_point = np.full((k, 2), np.nan)
-
+    segments = discs = None
     if len(edge_start):
+        segments = (
+            edge_start[:, 0][None],
+            edge_start[:, 1][None],
+            edge_end[:, 0][None],
+            edge_end[:, 1][None],
+        )
+    if len(circle_radii):
+        discs = (circle_centers[:, 0][None], circle_centers[:, 1][None], circle_radii[None])
+    # (K, 1) columns for broadcasting against (1, pieces) rows.
+    return _nearest_in_cones(
+        origins[:, 0:1], origins[:, 1:2], directions[:, None], half_width, segments, discs
+    )
+
+
+def _check_half_width(half_width: float) -> None:
+    if not 0.0 < half_width < 0.5 * math.pi:
+        raise ValueError("the beam half-width must lie strictly between 0 and 90 degrees")
+
+
+def _nearest_in_cones(
+    sx: np.ndarray,
+    sy: np.ndarray,
+    directions: np.ndarray,
+    half_width: float,
+    segments: tuple[np.ndarray, ...] | None,
+    discs: tuple[np.ndarray, ...] | None,
+    segment_valid: np.ndarray | None = None,
+    disc_valid: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel of :func:`cone_distances` on broadcastable arrays: apexes ``sx``, ``sy`` and axis angles
+    ``directions`` of shape (..., 1), pieces (segment ends ax, ay, bx, by; disc centres cx, cy and radii)
+    of shape (..., P) along the last axis; ``*_valid`` masks out padding pieces. Returns distances (...)
+    and points (..., 2). Every operation is element-wise, so an apex gets the same numbers whichever other
+    apexes and pieces share the arrays."""
+    shape = sx.shape[:-1]
+    # Unit vectors of the cone's right (clockwise) and left edge rays.
+    right_x, right_y = np.cos(directions - half_width), np.sin(directions - half_width)
+    left_x, left_y = np.cos(directions + half_width), np.sin(directions + half_width)
+
+    best = np.full(shape, np.inf)
+    best_point = np.full((*shape, 2), np.nan)
+
+    if segments is not None:
+        ax, ay, bx, by = segments
         # Segment points a + u v, relative to the apex: w + u v. Inside the cone: cross(e_r, w + u v) >= 0
         # and cross(w + u v, e_l) >= 0, each of the form alpha + u beta >= 0.
-        wx, wy = edge_start[:, 0][None] - sx, edge_start[:, 1][None] - sy  # (K, E)
-        vx = np.broadcast_to((edge_end[:, 0] - edge_start[:, 0])[None], wx.shape)
-        vy = np.broadcast_to((edge_end[:, 1] - edge_start[:, 1])[None], wx.shape)
+        wx, wy = ax - sx, ay - sy  # (..., E)
+        vx = np.broadcast_to(bx - ax, wx.shape)
+        vy = np.broadcast_to(by - ay, wx.shape)
         u_low = np.zeros(wx.shape)
         u_high = np.ones(wx.shape)
         empty = np.zeros(wx.shape, dtype=bool)
@@ -109,16 +173,19 @@ def cone_distances(
             u_high = np.where(beta < -_EPS, np.minimum(u_high, root), u_high)
             empty |= (np.abs(beta) <= _EPS) & (alpha < 0)  # parallel to the edge ray and outside it
         empty |= u_low > u_high
+        if segment_valid is not None:
+            empty |= ~segment_valid
         length2 = np.maximum(vx * vx + vy * vy, _EPS)
         u = np.minimum(np.maximum(-(wx * vx + wy * vy) / length2, u_low), u_high)
         px, py = wx + u * vx, wy + u * vy
         distance = np.where(empty, np.inf, np.hypot(px, py))
         best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
-    if len(circle_radii):
-        wx, wy = circle_centers[:, 0][None] - sx, circle_centers[:, 1][None] - sy  # (K, C) apex -> centre
+    if discs is not None:
+        cx, cy, circle_radii = discs
+        wx, wy = cx - sx, cy - sy  # (..., C) apex -> centre
         centre_distance = np.hypot(wx, wy)
-        radii = np.broadcast_to(circle_radii[None], wx.shape)
+        radii = np.broadcast_to(circle_radii, wx.shape)
         inside = centre_distance <= radii  # only when the robot overlaps a disc: the reading is 0
         axis_in_cone = (_cross(right_x, right_y, wx, wy) >= 0) & (_cross(wx, wy, left_x, left_y) >= 0)
         direct = np.where(axis_in_cone, centre_distance - radii, np.inf)
@@ -139,6 +206,8 @@ def cone_distances(
         scale = np.where(centre_distance > _EPS, reach / np.maximum(centre_distance, _EPS), 0.0)
         px = np.where(along_axis | inside, wx * scale, np.where(along_right, right_x, left_x) * reach)
         py = np.where(along_axis | inside, wy * scale, np.where(along_right, right_y, left_y) * reach)
+        if disc_valid is not None:
+            distance = np.where(disc_valid, distance, np.inf)
         best, best_point = _keep_nearest(distance, px, py, sx, sy, best, best_point)
 
     return best, best_point
@@ -217,6 +286,97 @@ class SonarRing:
         hits = np.where(echo[:, None], hits, np.nan)
         return SonarScan(readings, hits, origins, directions)
 
+    def scan_many(self, positions: np.ndarray, headings: np.ndarray, t: float) -> SonarScans:
+        """:meth:`scan` for R robots at ``positions`` (R, 2) with ``headings`` (R,) at time ``t``: row by row
+        the same numbers, computed for blocks of robots at once.
+
+        Each robot keeps the pieces within its reach, exactly the ones :meth:`scan` keeps, gathered in the
+        same order into a padded (robots, pieces) table, so that a robot pays for what is near it, not for
+        what is near any robot of the block.
+        """
+        positions = np.asarray(positions, dtype=float).reshape(-1, 2)
+        headings = np.asarray(headings, dtype=float).reshape(-1)
+        count, sonars = len(positions), len(self.bearings)
+        directions = headings[:, None] + self.bearings[None]  # (R, K)
+        static, moving = self.world.static, self.world.moving
+        if moving.count:
+            centres = np.concatenate([static.circle_centers, moving.positions(t)])
+            radii = np.concatenate([static.circle_radii, moving.radii])
+        else:
+            centres, radii = static.circle_centers, static.circle_radii
+        near_edges, near_discs = self._near_many(positions, centres, radii)
+        edge_counts, disc_counts = near_edges.sum(axis=1), near_discs.sum(axis=1)
+        distance = np.full((count, sonars), np.inf)
+        hits = np.full((count, sonars, 2), np.nan)
+        seen = np.flatnonzero((edge_counts > 0) | (disc_counts > 0))  # the others meet nothing
+        pieces = int(edge_counts.max(initial=0) + disc_counts.max(initial=0))
+        block = max(1, _BLOCK_ELEMENTS // (sonars * max(pieces, 1)))
+        for first in range(0, len(seen), block):
+            rows = seen[first : first + block]
+            segments = discs = segment_valid = disc_valid = None
+            # One row per apex (robot-major, as in origins): flat 2-D tables keep numpy's loops long.
+            if edge_counts[rows].any():
+                index, segment_valid = _gather_index(near_edges[rows], edge_counts[rows], sonars)
+                start, end = self.edge_start[index], self.edge_end[index]  # (B*K, E', 2)
+                segments = (start[..., 0], start[..., 1], end[..., 0], end[..., 1])
+            if disc_counts[rows].any():
+                index, disc_valid = _gather_index(near_discs[rows], disc_counts[rows], sonars)
+                discs = (centres[index, 0], centres[index, 1], radii[index])
+            apexes = _sensor_origins(positions[rows], directions[rows], self.robot_radius).reshape(-1, 2)
+            block_distance, block_hits = _nearest_in_cones(
+                apexes[:, 0:1],
+                apexes[:, 1:2],
+                directions[rows].reshape(-1, 1),
+                self.half_width,
+                segments,
+                discs,
+                segment_valid,
+                disc_valid,
+            )
+            block_hits[~(block_distance <= self.max_range)] = np.nan
+            distance[rows] = block_distance.reshape(-1, sonars)
+            hits[rows] = block_hits.reshape(-1, sonars, 2)
+        readings = np.where(distance <= self.max_range, distance, NO_ECHO)
+        return SonarScans(readings, hits, directions, positions, self.robot_radius)
+
+    def _near_many(
+        self, positions: np.ndarray, centres: np.ndarray, radii: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`scan`'s within-reach masks for R robots: segments (R, E) and discs (R, C)."""
+        count = len(positions)
+        near_edges = np.empty((count, len(self.edge_start)), dtype=bool)
+        near_discs = np.empty((count, len(radii)), dtype=bool)
+        block = max(1, _BLOCK_ELEMENTS // max(1, len(self.edge_start) + len(radii)))
+        for first in range(0, count, block):
+            rows = slice(first, first + block)
+            x, y = positions[rows, 0:1], positions[rows, 1:2]
+            near_edges[rows] = (
+                (self.edge_low[:, 0] <= x + self.reach)
+                & (self.edge_high[:, 0] >= x - self.reach)
+                & (self.edge_low[:, 1] <= y + self.reach)
+                & (self.edge_high[:, 1] >= y - self.reach)
+            )
+            near_discs[rows] = np.hypot(centres[:, 0] - x, centres[:, 1] - y) - radii <= self.reach
+        return near_edges, near_discs
+
+
+def _sensor_origins(positions: np.ndarray, directions: np.ndarray, robot_radius: float) -> np.ndarray:
+    """Sensor positions (R, K, 2) on the perimeter, :meth:`SonarRing.scan`'s arithmetic."""
+    return positions[:, None, :] + robot_radius * np.stack([np.cos(directions), np.sin(directions)], axis=2)
+
+
+def _gather_index(near: np.ndarray, counts: np.ndarray, repeat: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each row's selected columns in order, padded to the longest row, each row repeated ``repeat``
+    times (once per sonar): indices (B*repeat, P) (padding 0) and whether each entry is a real one."""
+    width = int(counts.max())
+    row, column = np.nonzero(near)  # row-major: each row's columns in increasing order
+    slot = np.arange(len(row)) - (np.cumsum(counts) - counts)[row]
+    index = np.zeros((len(near), width), dtype=int)
+    valid = np.zeros((len(near), width), dtype=bool)
+    index[row, slot] = column
+    valid[row, slot] = True
+    return np.repeat(index, repeat, axis=0), np.repeat(valid, repeat, axis=0)
+
 
 def _keep_nearest(
     distance: np.ndarray,
@@ -227,9 +387,16 @@ def _keep_nearest(
     best: np.ndarray,
     best_point: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per sensor (row), the nearest of these candidates if it beats the best so far, with its echo point."""
-    rows = np.arange(len(distance))
-    nearest = distance.argmin(axis=1)
-    found = distance[rows, nearest] < best
-    hit = np.stack([sx[:, 0] + px[rows, nearest], sy[:, 0] + py[rows, nearest]], axis=1)
-    return np.where(found, distance[rows, nearest], best), np.where(found[:, None], hit, best_point)
+    """Per apex (all axes but the last), the nearest of these candidates (the first on ties) if it beats
+    the best so far, with its echo point."""
+    nearest = distance.argmin(axis=-1)[..., None]
+    least = np.take_along_axis(distance, nearest, axis=-1)[..., 0]
+    found = least < best
+    hit = np.stack(
+        [
+            sx[..., 0] + np.take_along_axis(px, nearest, axis=-1)[..., 0],
+            sy[..., 0] + np.take_along_axis(py, nearest, axis=-1)[..., 0],
+        ],
+        axis=-1,
+    )
+    return np.where(found, least, best), np.where(found[..., None], hit, best_point)
