@@ -22,7 +22,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+# 0.2.0: the lockstep engine computes the same runs in a different order of floating-point operations, so
+# results can differ from 0.1's in the last bits; `apf batch --resume` never mixes the two.
+__version__ = "0.2.0"
 
 _LAZY = {
     "load_scenario": "apfcli.scenario",
@@ -37,31 +39,43 @@ _LAZY = {
     "batch": "apfcli.app.batch_run",
     "RunOptions": "apfcli.app.common",
     "ExecutionOptions": "apfcli.app.common",
+    "simulate_many": "apfcli.sim",
+    "Outcomes": "apfcli.sim",
+    "basin": "apfcli.app.basin",
+    "repeat": "apfcli.app.repetitions",
+    "Noise": "apfcli.app.repetitions",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
+    from apfcli.app.basin import basin
     from apfcli.app.batch_run import batch
     from apfcli.app.common import ExecutionOptions, RunOptions
     from apfcli.app.comparison import compare
+    from apfcli.app.repetitions import Noise, repeat
     from apfcli.app.run import run_scenario
     from apfcli.metrics import compute_metrics
     from apfcli.scenario import Scenario, ScenarioError, load_scenario
-    from apfcli.sim import Run, simulate
+    from apfcli.sim import Outcomes, Run, simulate, simulate_many
     from apfcli.world import World
 
 __all__ = [
     "ExecutionOptions",
+    "Noise",
+    "Outcomes",
     "Run",
     "RunOptions",
     "Scenario",
     "ScenarioError",
     "World",
+    "basin",
     "batch",
     "compare",
     "compute_metrics",
     "load_scenario",
+    "repeat",
     "run_scenario",
     "simulate",
+    "simulate_many",
 ]
 
 

@@ -47,18 +47,20 @@ def basin(
         raise cli.UserError("give --grid or --starts, not both")
     if not 2 <= grid <= 500:
         raise cli.UserError(f"--grid: between 2 and 500 cells per side, not {grid}")
+    from apfcli.app.common import check_writable_folder, planner_selection
+
     cli._check_planner_name(planner)
-    selection = cli._planner_selection(planners)
+    selection = planner_selection(planners)
     loaded = cli.load(scenario, overrides, planner)
     if target is not None and not 0 <= target < len(loaded.targets):
         raise cli.UserError(
             f"--target: the scenario has targets 0 to {len(loaded.targets) - 1}, not {target}"
         )
-    cli._writable_folder(out)
+    check_writable_folder(out)
 
-    from apfcli.basin import StartsFileError, grid_starts, read_starts, towards_target
-    from apfcli.basin import basin as run_basin
-    from apfcli.batch import planner_specs_for
+    from apfcli.app.basin import StartsFileError, grid_starts, read_starts, towards_target
+    from apfcli.app.basin import basin as run_basin
+    from apfcli.app.jobs import planner_specs_for
     from apfcli.outputs import dumps_json, run_folder, write_text
 
     if target is not None:
@@ -93,7 +95,6 @@ def basin(
 
         typer.echo(json.dumps(json_ready({"basins": summaries}), indent=2))
         return
-    from rich.console import Console
     from rich.table import Table
 
     table = Table(title=f"{loaded.name}: outcome by start ({len(points)} starts)", title_justify="left")
@@ -119,8 +120,8 @@ def basin(
             "—" if median is None else f"{median:.1f}",
             f"{cost:.1f}",
         )
-    Console(highlight=False).print(table)
-    typer.echo(f"outputs in {run_folder(out, loaded.name, 'basin')}")
+    cli.out_console.print(table)
+    cli.out_console.print(f"outputs in {run_folder(out, loaded.name, 'basin')}", soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:

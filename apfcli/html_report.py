@@ -339,7 +339,7 @@ def _candidates(source: str, results_root: Path | None) -> list[Path]:
 def scenario_info(source: str, expected_hash: str | None, results_root: Path | None = None) -> ScenarioInfo:
     """What the scenario file says, from the first candidate file whose content is the run's (by hash);
     from another candidate with a note when none is."""
-    from apfcli.batch import scenario_hash
+    from apfcli.app.jobs import scenario_hash
     from apfcli.scenario import ScenarioError, load_scenario
 
     if not source:

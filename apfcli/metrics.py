@@ -1,4 +1,4 @@
-"""Metrics of a run (DESIGN.md's table) and the shortest reference path they are measured against.
+"""Metrics of a run (docs/metrics.md) and the shortest reference path they are measured against.
 
 Everything here is deterministic: the same run gives the same numbers. Costs measured in wall-clock time
 (`wall_time`, `step_time_us`, ...) are kept apart in ``timing_metrics`` so that metrics.json is
@@ -591,7 +591,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def compute_metrics(run: Run, reference: ReferencePath | None = None) -> dict[str, Any]:
-    """Every deterministic metric of DESIGN.md for one run (JSON-ready: floats, ints, str, None)."""
+    """Every deterministic metric of docs/metrics.md for one run (JSON-ready: floats, ints, str, None)."""
     if reference is None:
         reference = reference_path(run.scenario)
     positions = run.positions

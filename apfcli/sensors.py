@@ -1,4 +1,4 @@
-"""Simulated range sensors: a ring of sonars on the robot's perimeter, read against the world (DESIGN.md).
+"""Simulated range sensors: a ring of sonars on the robot's perimeter, read against the world (docs/algorithms.md §3).
 
 A sonar at bearing φ (relative to the heading) sits on the robot's perimeter, at ``P + R e^{i(θ+φ)}``, and
 looks along ``θ+φ`` with a beam of half-width ``w``: its *cone* is the set of points whose direction from
@@ -37,7 +37,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.world import World
 
 NO_ECHO = -1.0
-# The paper's ring (ALGORITHMS.md §3): ten sonars from -90° (right) to +90° (left) in 20° steps.
+# The paper's ring (docs/algorithms.md §3): ten sonars from -90° (right) to +90° (left) in 20° steps.
 DEFAULT_BEARINGS_DEG: tuple[float, ...] = tuple(-90.0 + 20.0 * i for i in range(10))
 DEFAULT_HALF_WIDTH_DEG = 10.0
 _EPS = 1e-12

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from apfcli.basin import basin, grid_starts
+from apfcli.app.basin import basin, grid_starts
 from apfcli.cli import app
 from apfcli.scenario import load_scenario
 

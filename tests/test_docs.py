@@ -20,11 +20,7 @@ DESIGN_CITATION = re.compile(r"ALGORITHMS(\.md)?\b|DESIGN\.md|SCENARIO_FORMAT(\.
 
 # Files that still cite the design documents, to be rewritten to docs/ citations by their owners; remove a
 # file from this list when it is fixed (the test below fails while a listed file is already clean).
-PENDING = {
-    "apfcli/flow/panels.py",
-    "apfcli/metrics.py",
-    "apfcli/sensors.py",
-}
+PENDING: set[str] = set()
 # schema.py names the design documents in order to rewrite their citations in the schema's descriptions.
 REWRITERS = {"apfcli/scenario/schema.py"}
 

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from apfcli import __version__
 from apfcli.cli import app
 from apfcli.html_report import ResultsError, read_results, write_report
 
@@ -254,8 +255,9 @@ def test_report_reads_every_run_of_the_batch_with_its_metrics(batch_results):
 
 
 def test_the_per_planner_aggregate_agrees_with_the_batch_summary_aggregate(batch_results):
+    from apfcli.app.reports import aggregate
+
     from apfcli.html_report import planner_summaries
-    from apfcli.reports import aggregate
 
     rows = json.loads((batch_results / "batch" / "summary.json").read_text())["runs"]
     expected = {a.planner: a for a in aggregate(rows)}
@@ -292,7 +294,7 @@ def test_report_page_is_self_contained_and_puts_failures_first(batch_results, tm
     assert first_row is not None and first_row.groups() == ("single-cylinder", "classic")
     # Runs are numbered in batch order (files sorted: open-field, single-cylinder, u-cup; classic first).
     assert re.search(r'<details class="card" id="(run-\d+)"', text).group(1) == "run-2"
-    assert "apf 0.1.0" in text and "apf report results" in text
+    assert f"apf {__version__}" in text and "apf report results" in text
 
 
 def test_large_batches_keep_full_pictures_inline_for_failed_runs_only(batch_results, tmp_path, monkeypatch):

@@ -16,6 +16,7 @@ import pytest
 import yaml
 from typer.testing import CliRunner
 
+from apfcli import __version__
 from apfcli.cli import app
 from apfcli.html_report import ResultsError
 from apfcli.ompl_log import RUN_PROPERTIES, log_paths, write_ompl_log
@@ -102,7 +103,7 @@ def test_one_log_per_scenario_named_after_it(results, tmp_path):
     assert log_paths(tmp_path / "one.log", ["u-cup"]) == [tmp_path / "one.log"]
     assert log_paths(tmp_path, ["u-cup", "head-on"]) == [tmp_path / "u-cup.log", tmp_path / "head-on.log"]
     text = logs[3].read_text()
-    assert text.startswith("apf version 0.1.0\nExperiment u-cup\n")
+    assert text.startswith(f"apf version {__version__}\nExperiment u-cup\n")
     assert "\n1 enum type\nstatus|reached|collision|stuck|timeout\n2 planners\nclassic\n" in text
     assert text.endswith("\n.\n")
 
@@ -118,7 +119,7 @@ def test_ompl_reads_the_logs_into_exactly_apfs_numbers(results, tmp_path):
     }
     assert sorted(experiments) == ["head-on", "open-field", "open-field-short", "u-cup"]
     assert experiments["open-field-short"][3] == 3.0  # the scenario's sim.max_time is the time limit
-    assert experiments["u-cup"][2] == "apf 0.1.0"
+    assert experiments["u-cup"][2] == f"apf {__version__}"
     assert "A fast disc drives straight at the robot" in experiments["head-on"][5]
     enums = connection.execute("SELECT value, description FROM enums WHERE name = 'status' ORDER BY value")
     assert [d for _, d in enums] == ["reached", "collision", "stuck", "timeout"]

@@ -7,8 +7,8 @@ import pytest
 from conftest import make_scenario
 from pydantic import ValidationError
 
+from apfcli.app.repetitions import Noise, perturbed_discs, repeat
 from apfcli.engine.world import World
-from apfcli.repetitions import Noise, perturbed_discs, repeat
 
 DISCS = [
     {"type": "moving_disc", "radius": 0.4, "start": [6, 2], "velocity": [0.7, 0.9], "bounce": True},

@@ -124,12 +124,10 @@ class RunRecord:
 
 
 def records_dataframe(records: Sequence[RunRecord]):
-    """The summary rows as a pandas DataFrame (pandas is optional: imported here only)."""
-    try:
-        import pandas as pd
-    except ImportError:
-        raise ImportError("to_dataframe() needs pandas: pip install pandas") from None
-    return pd.DataFrame([record.summary_row() for record in records])
+    """The summary rows as a pandas DataFrame (pandas is optional: imported only here)."""
+    from apfcli.frames import dataframe
+
+    return dataframe([record.summary_row() for record in records])
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The `panels` obstacle model of the `potential-flow` planner (ALGORITHMS §6.3 and §6.9; beyond the paper).
+"""The `panels` obstacle model of the `potential-flow` planner (docs/algorithms.md §6.3 and §6.9; beyond the paper).
 
 Free space is a polygon: an outer boundary (the workspace box shrunk by the inflation, with obstacles that
 touch a wall fused into it) minus holes (the free bodies).  The field is
@@ -8,7 +8,7 @@ touch a wall fused into it) minus holes (the free bodies).  The field is
 with constant-strength **source** panels on every boundary, **one point vortex inside each free body** (the
 body's circulation, §2.7), and a **compensating source** of the sink's strength at ``z_s`` (the robot's
 position at the start of a leg), so that the sink's flux has somewhere to come from in the closed box and
-every streamline leaving the robot ends at the sink or at a saddle.  Conventions are those of ALGORITHMS §0
+every streamline leaving the robot ends at the sink or at a saddle.  Conventions are those of docs/algorithms.md §0
 and :mod:`apfcli.flow.elements`: conjugate velocities ``c = u - iv``, ``Gamma > 0`` clockwise, 2*pi absorbed
 (the vortex is ``i Gamma/(z - a)``, i.e. ``L = 1``), so a panel of strength ``sigma`` per unit length is the
 integral of point sources ``sigma ds / (z - ζ)``.
@@ -238,7 +238,7 @@ def chord_sag(panel_length: float, radius: float) -> float:
 
 
 class PanelModel:
-    """Source panels + one vortex per free body + sink + compensating source (ALGORITHMS §6.3, §6.9).
+    """Source panels + one vortex per free body + sink + compensating source (docs/algorithms.md §6.3, §6.9).
 
     Parameters
     ----------
@@ -914,7 +914,7 @@ def suggest_circulations(
     streamline forms (§6.3 "no stronger than keeps the flow free of closed streamlines").
 
     The sign sends the robot round the more open side: ``Gamma > 0`` (clockwise) passes the body on the left
-    of the travel direction (ALGORITHMS §2.7, checked).  The openness of a side is the gap between the body
+    of the travel direction (docs/algorithms.md §2.7, checked).  The openness of a side is the gap between the body
     and the nearest other boundary inside the strip beside the body on that side; equal gaps (within
     ``tie_tolerance`` relative) choose the left, ``Gamma > 0``, so symmetric scenes are deterministic.
     """

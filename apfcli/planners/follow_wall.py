@@ -1,4 +1,4 @@
-"""`follow-wall`: Khatib's APF plus the follow_wall behaviour of seed 001 (docs/algorithms.md §3, §6.6).
+"""`follow-wall`: Khatib's APF plus the follow_wall behaviour of the follow-wall paper (docs/algorithms.md §3, §6.6).
 
 Attract mode is the paper's discrete APF, ``X_{k+1} = X_k + s F/|F|`` with the classic force of §1 (the
 robot moves at a constant step, which is what makes it oscillate at a local minimum). Wall-following reads
@@ -65,7 +65,7 @@ class FollowWallParams(ClassicParams):
     variant: Literal["robust", "paper"] = Field(
         "robust",
         description="`robust`: stagnation trigger, latched side, Bug2 leave condition, failure when back at "
-        "the hit point, long hit memory. `paper`: seed 001's rules (6)-(8) as reconstructed, flaws included.",
+        "the hit point, long hit memory. `paper`: the follow-wall paper's rules (6)-(8) as reconstructed, flaws included.",
     )
     min_distance: float = Field(
         0.1,
@@ -140,13 +140,21 @@ class FollowWallParams(ClassicParams):
 
 
 class FollowWallPlanner(ClassicPlanner):
-    """Seed 001: an APF that switches to following the nearest wall when it is trapped."""
+    """The follow-wall paper: an APF that switches to following the nearest wall when it is trapped."""
 
     name = "follow-wall"
-    summary = "Khatib's APF plus sonar-based wall following (seed 001), `robust` or `paper` variant."
+    summary = (
+        "Khatib's APF plus sonar-based wall following (the follow-wall paper), `robust` or `paper` variant."
+    )
     Params = FollowWallParams
     params: FollowWallParams
     escape_modes = frozenset({"follow_wall"})
+
+    @property
+    def default_safety_filter(self) -> bool:
+        """apf's robust variant filters its commands (a robot that cannot stop at once does not run into
+        the wall it follows); the paper's variant is the paper's method alone."""
+        return self.params.variant == "robust"
 
     def __init__(self, world, scenario, params: FollowWallParams):
         super().__init__(world, scenario, params)
