@@ -891,6 +891,7 @@ class Kind(str, Enum):
     polygons = "polygons"
     traffic = "traffic"
     maze = "maze"
+    stress = "stress"  # a large world: 1 000 circles on a 100 m square
 
 
 @app.command()

@@ -11,41 +11,19 @@ import sys
 from pathlib import Path
 
 import typer
-from rich.console import Console
-
-EXIT_USAGE = 2
-console = Console(stderr=True, highlight=False, width=None if sys.stderr.isatty() else 150)
 
 
 def _fail(message: str) -> None:
-    from rich.markup import escape
+    """Bad input: one located line on stderr, exit 2 (the CLI's own error handling)."""
+    from apfcli.cli import UserError
 
-    console.print(f"[red]error[/red] {escape(message)}", soft_wrap=True)
-    raise typer.Exit(EXIT_USAGE)
+    raise UserError(message)
 
 
-def _internal_errors_exit_3(command):
-    """Unexpected errors: one line and exit 3, as every apf command does (`apf --debug` re-raises)."""
-    import functools
+def _results_console():
+    from apfcli.cli import out_console
 
-    @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        try:
-            return command(*args, **kwargs)
-        except (typer.Exit, typer.Abort):
-            raise
-        except Exception as error:
-            if "--debug" in sys.argv[1:]:
-                raise
-            from rich.markup import escape
-
-            console.print(
-                f"[red]internal error[/red] {type(error).__name__}: {escape(str(error))}", soft_wrap=True
-            )
-            console.print("This is a bug in apf; rerun with --debug for the traceback.")
-            raise typer.Exit(3) from None
-
-    return wrapper
+    return out_console
 
 
 def _command_line() -> str:
@@ -76,6 +54,8 @@ def report(
     The run table (click a header to sort; filter by planner, status, scenario), the per-planner
     aggregate, failures first with the unmet expectation and its measured value, and a card per run
     (path, time series, metrics, scenario description, planner parameters).
+
+    Example: apf report results -o report.html
     """
     from apfcli.html_report import ResultsError, write_report
 
@@ -86,7 +66,7 @@ def report(
         _fail(str(error))
     except OSError as error:
         _fail(f"{error.filename or out}: {error.strerror or error}")
-    console.print(f"report written to [bold]{written}[/bold]", soft_wrap=True)
+    _results_console().print(f"report written to [bold]{written}[/bold]", soft_wrap=True)
 
 
 def export_ompl(
@@ -102,7 +82,10 @@ def export_ompl(
     ),
 ) -> None:
     """Write OMPL benchmark logs (one experiment per scenario) for ompl_benchmark_statistics and
-    Planner Arena: `ompl_benchmark_statistics FILE... -d benchmark.db`."""
+    Planner Arena: `ompl_benchmark_statistics FILE... -d benchmark.db`.
+
+    Example: apf export ompl results -o results.log
+    """
     from apfcli.html_report import ResultsError
     from apfcli.ompl_log import write_ompl_log
 
@@ -114,12 +97,14 @@ def export_ompl(
     except OSError as error:
         _fail(f"{error.filename or out}: {error.strerror or error}")
     for path in written:
-        console.print(f"OMPL log written to [bold]{path}[/bold]", soft_wrap=True)
+        _results_console().print(f"OMPL log written to [bold]{path}[/bold]", soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
     """Add `apf report` and `apf export ompl` to the main app."""
-    app.command("report")(_internal_errors_exit_3(report))
+    from apfcli.cli import handle_errors
+
+    app.command("report")(handle_errors(report))
     export = typer.Typer(
         name="export",
         help="Export finished results to other tools' formats.",
@@ -127,5 +112,5 @@ def register(app: typer.Typer) -> None:
         add_completion=False,
         pretty_exceptions_enable=False,
     )
-    export.command("ompl")(_internal_errors_exit_3(export_ompl))
+    export.command("ompl")(handle_errors(export_ompl))
     app.add_typer(export, name="export")

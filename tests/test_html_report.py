@@ -256,7 +256,6 @@ def test_report_reads_every_run_of_the_batch_with_its_metrics(batch_results):
 
 def test_the_per_planner_aggregate_agrees_with_the_batch_summary_aggregate(batch_results):
     from apfcli.app.reports import aggregate
-
     from apfcli.html_report import planner_summaries
 
     rows = json.loads((batch_results / "batch" / "summary.json").read_text())["runs"]

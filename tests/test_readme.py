@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -36,8 +38,9 @@ def test_the_readme_lists_exactly_the_commands_of_apf_help() -> None:
     from apfcli.cli import app
 
     commands = [c.name or c.callback.__name__ for c in app.registered_commands]
+    commands += [group.name for group in app.registered_groups]  # `apf export ompl`
     assert sorted(readme_command_table()) == sorted(commands)
-    assert len(commands) == 8
+    assert len(commands) == 11
 
 
 def test_every_command_has_help_text_and_an_example() -> None:
@@ -47,6 +50,31 @@ def test_every_command_has_help_text_and_an_example() -> None:
 
     runner = CliRunner()
     for command in readme_command_table():
-        result = runner.invoke(app, [command, "--help"], env={"COLUMNS": "200"})
+        words = ["export", "ompl"] if command == "export" else [command]
+        result = runner.invoke(app, [*words, "--help"], env={"COLUMNS": "200"})
         assert result.exit_code == 0, command
-        assert f"Example: apf {command}" in result.stdout, command
+        assert f"Example: apf {' '.join(words)}" in result.stdout, command
+
+
+def test_the_library_example_of_the_readme_runs() -> None:
+    pytest.importorskip("pandas", reason="pandas is in the test extra: pip install -e '.[test]'")
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("## Library use") :]
+    code = section[
+        section.index("```python\n") + len("```python\n") : section.index("\n```", section.index("```python"))
+    ]
+    import contextlib
+    import io
+    import os
+
+    output = io.StringIO()
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        with contextlib.redirect_stdout(output):
+            exec(compile(code, "README.md", "exec"), {})
+    finally:
+        os.chdir(cwd)
+    printed = output.getvalue()
+    assert printed.splitlines()[0] == "stuck"
+    assert "['stuck' 'reached']" in printed
