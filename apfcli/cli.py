@@ -706,6 +706,64 @@ def _report_interruption(outcome) -> None:
     raise typer.Exit(128 + outcome.interrupted_by)
 
 
+def _html_option():
+    return typer.Option(
+        None,
+        "--html",
+        help="Also write apf report's HTML page of these results to this file.",
+        dir_okay=False,
+    )
+
+
+def _ompl_log_option():
+    return typer.Option(
+        None, "--ompl-log", help="Also write OMPL benchmark logs of these results (as apf export ompl -o)."
+    )
+
+
+def _check_result_files(html: Path | None, ompl_log: Path | None) -> None:
+    """--html and --ompl-log are checked before any run: not a folder (the page), a writable place."""
+    from apfcli.app.common import check_writable_folder
+
+    if html is not None:
+        if html.is_dir():
+            raise UserError(f"--html {html}: is a folder; give a file name such as report.html")
+        check_writable_folder(html.parent if str(html.parent) else Path("."))
+    if ompl_log is not None:
+        check_writable_folder(
+            ompl_log if ompl_log.is_dir() else (ompl_log.parent if str(ompl_log.parent) else Path("."))
+        )
+
+
+def _write_result_files(results: list[Path], html: Path | None, ompl_log: Path | None, quiet: bool) -> None:
+    """The HTML report and the OMPL logs of finished results (the summaries just written)."""
+    if not results or (html is None and ompl_log is None):
+        return
+    import shlex
+
+    from apfcli.html_report import ResultsError
+
+    try:
+        if html is not None:
+            from apfcli.html_report import write_report
+
+            written = write_report(results, html, shlex.join(["apf", *sys.argv[1:]]))
+            if not quiet:
+                out_console.print(f"report written to [bold]{_escape(str(written))}[/bold]", soft_wrap=True)
+        if ompl_log is not None:
+            import socket
+
+            from apfcli.ompl_log import write_ompl_log
+
+            for path in write_ompl_log(results, ompl_log, host=socket.gethostname()):
+                if not quiet:
+                    out_console.print(
+                        f"OMPL log written to [bold]{_escape(str(path))}[/bold]", soft_wrap=True
+                    )
+    except ResultsError as error:
+        raise UserError(str(error)) from None
+
+
 @app.command()
 @handle_errors
 def compare(
@@ -727,6 +785,8 @@ def compare(
     junit: Path | None = _junit_option(),
     db: Path | None = _db_option(),
     resume: bool = _resume_option(),
+    html: Path | None = _html_option(),
+    ompl_log: Path | None = _ompl_log_option(),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
@@ -747,11 +807,14 @@ def compare(
     )
     selection = planner_selection(planners)
     execution = _execution(jobs, backend, scheduler, resume, db)
+    _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _compare(scenarios, out, selection, overrides, options, execution, junit, as_json)
+        _compare(scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log)
 
 
-def _compare(scenarios, out, selection, overrides, options, execution, junit, as_json) -> None:
+def _compare(
+    scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log
+) -> None:
     from apfcli.app.comparison import compare as run_compare
 
     with _JobsBar(quiet=as_json) as bar:
@@ -780,6 +843,12 @@ def _compare(scenarios, out, selection, overrides, options, execution, junit, as
             )
         if result.aggregate is not None:
             out_console.print(_aggregate_table(result.aggregate))
+    _write_result_files(
+        [c.folder / "compare.csv" for c in result.comparisons if (c.folder / "compare.csv").is_file()],
+        html,
+        ompl_log,
+        quiet=as_json,
+    )
     raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
 
 
@@ -807,6 +876,8 @@ def batch(
     as_json: bool = typer.Option(
         False, "--json", help="Print the summary as JSON on stdout (no progress bar)."
     ),
+    html: Path | None = _html_option(),
+    ompl_log: Path | None = _ompl_log_option(),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
 
@@ -828,11 +899,14 @@ def batch(
     )
     selection = planner_selection(planners) or "scenario"
     execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
+    _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _batch(paths, out, selection, overrides, options, execution, name, junit, as_json)
+        _batch(paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log)
 
 
-def _batch(paths, out, selection, overrides, options, execution, name, junit, as_json) -> None:
+def _batch(
+    paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log
+) -> None:
     from apfcli.app.batch_run import batch as run_batch
 
     with _JobsBar(quiet=as_json) as bar:
@@ -872,6 +946,8 @@ def _batch(paths, out, selection, overrides, options, execution, name, junit, as
                 soft_wrap=True,
             )
         out_console.print(f"summary in [bold]{_escape(str(result.summary_folder))}[/bold]", soft_wrap=True)
+    summary = result.summary_folder / "summary.json"
+    _write_result_files([summary] if rows and summary.is_file() else [], html, ompl_log, quiet=as_json)
     _report_interruption(result.outcome)
     if result.outcome.stopped_early:
         err_console.print("[red]stopped at the first unmet expectation (--fail-fast)[/red]")

@@ -215,3 +215,38 @@ def test_two_contents_of_one_scenario_are_not_merged_into_one_experiment(results
     with pytest.raises(ResultsError, match="different contents"):
         write_ompl_log([results, other], tmp_path / "mixed.log")
     assert not list(tmp_path.glob("mixed*"))
+
+
+@pytest.mark.parametrize("command", ["batch", "compare"])
+def test_batch_and_compare_write_the_report_and_the_logs_on_request(tmp_path, command) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "u-cup.yaml"
+    html, log = tmp_path / "report.html", tmp_path / "results.log"
+    extra = ["--planners", "classic"] if command == "compare" else []
+    result = CliRunner().invoke(
+        app,
+        [
+            command,
+            str(scenario),
+            *extra,
+            "--out",
+            str(tmp_path / "out"),
+            "--no-plots",
+            "--html",
+            str(html),
+            "--ompl-log",
+            str(log),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "<table" in html.read_text(encoding="utf-8")
+    text = log.read_text(encoding="utf-8")
+    assert "Experiment u-cup" in text and "classic" in text
+
+
+def test_an_html_report_given_a_folder_is_refused_before_any_run(tmp_path) -> None:
+    scenario = Path(__file__).resolve().parents[1] / "scenarios" / "u-cup.yaml"
+    result = CliRunner().invoke(
+        app, ["batch", str(scenario), "--out", str(tmp_path / "out"), "--html", str(tmp_path)]
+    )
+    assert result.exit_code == 2
+    assert not (tmp_path / "out").exists()
