@@ -1026,12 +1026,16 @@ def field(
         show_default=False,
     ),
     arrows: bool = typer.Option(False, "--arrows", help="Overlay unit arrows of the flow direction."),
+    bodies: bool = typer.Option(
+        False, "--bodies", help="Draw the obstacle model as the planner sees it (panels, merged ellipses)."
+    ),
     resolution: int = typer.Option(160, "--resolution", help="Grid points across the workspace."),
     overrides: list[str] | None = _set_option(),
     out: Path = _out_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
 ) -> None:
-    """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1).
+    """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1), coloured by
+    the flow's own speed, with its stagnation points and saddles marked.
 
     Writes OUT/<scenario>/<planner>/field.png and field.svg; the path of an earlier run into the same
     folder (its trajectory.csv) is drawn on top when it is of the same scenario and planner parameters.
@@ -1067,7 +1071,9 @@ def field(
     if planner is not None:
         hashes.add(scenario_hash(load(scenario, overrides)))
     path = _previous_path(folder, hashes, spec)
-    figure = field_figure(loaded, instance, time, target, resolution=resolution, arrows=arrows, path=path)
+    figure = field_figure(
+        loaded, instance, time, target, resolution=resolution, arrows=arrows, path=path, bodies=bodies
+    )
     written = save_figure(figure, folder / "field")
     if as_json:
         _print_json({"files": [str(p) for p in written], "path_drawn": path is not None})

@@ -26,7 +26,13 @@ MEASURED_BY = {
     "min_escapes": "escapes",
     "max_escapes": "escapes",
     "targets_reached": "targets_reached",
+    "passes_north_of": "path_max_y",
+    "passes_south_of": "path_min_y",
+    "passes_east_of": "path_max_x",
+    "passes_west_of": "path_min_x",
 }
+# The side conditions: the path's extreme point beyond a line (a paper's "goes round on the north side").
+_BEYOND = {"passes_north_of": 1, "passes_east_of": 1, "passes_south_of": -1, "passes_west_of": -1}
 # The max_* conditions that describe a successful run: a run that did not reach the goal breaks them,
 # however short it was (a robot stuck after 5 s is not "fast"). max_escapes counts, it needs no arrival.
 _NEED_ARRIVAL = frozenset({"max_time", "max_path_length", "max_path_length_ratio"})
@@ -52,8 +58,10 @@ class Failure:
 def _describe(condition: str, expected: Any) -> str:
     if condition.startswith("max_"):
         return f"<= {yaml_repr(expected)}"
-    if condition.startswith("min_"):
+    if condition.startswith("min_") or condition in ("passes_north_of", "passes_east_of"):
         return f">= {yaml_repr(expected)}"
+    if condition in ("passes_south_of", "passes_west_of"):
+        return f"<= {yaml_repr(expected)}"
     return yaml_repr(expected)
 
 
@@ -101,6 +109,8 @@ def check_expectations(
             ok = measured <= expected
         elif condition == "min_escapes":
             ok = measured >= expected
+        elif condition in _BEYOND:
+            ok = measured is not None and _BEYOND[condition] * (measured - expected) >= 0
         elif condition.startswith("min_clearance"):
             ok = _clearance_met(condition, expected, measured, hit)
             if not ok and hit is not None:

@@ -629,6 +629,11 @@ def compute_metrics(run: Run, reference: ReferencePath | None = None) -> dict[st
         "min_clearance_static": static_min,
         "min_clearance_moving": _finite_or_none(moving_min),
         "smoothness": smoothness(positions),
+        # the path's extent: which side of an obstacle it went round (the passes_*_of expectations)
+        "path_min_x": float(positions[:, 0].min()),
+        "path_max_x": float(positions[:, 0].max()),
+        "path_min_y": float(positions[:, 1].min()),
+        "path_max_y": float(positions[:, 1].max()),
         "oscillations": oscillations(positions),
         "escapes": escapes(run.mode, run.escape_modes),
         "steps": run.steps,

@@ -214,3 +214,26 @@ def test_added_conditions_stay_out_of_the_dump_until_given():
     new = scenario_expecting({"all": {"min_escapes": 1}})
     assert new.model_dump()["expect"]["all"]["min_escapes"] == 1
     assert scenario_from_dict(new.model_dump()) == new
+
+
+def test_the_side_conditions_check_the_paths_extent() -> None:
+    from conftest import make_scenario
+
+    from apfcli.expectations import check_expectations
+
+    scenario = make_scenario(
+        expect={"all": {"passes_north_of": 3.0, "passes_west_of": 1.0}, "classic": {"passes_south_of": -1.0}}
+    )
+    metrics = {
+        "path_max_y": 6.1,
+        "path_min_y": 0.0,
+        "path_min_x": 0.5,
+        "path_max_x": 20.0,
+        "status": "reached",
+    }
+    failures = check_expectations(scenario, "classic", metrics)
+    assert [f.condition for f in failures] == ["passes_south_of"]
+    assert str(failures[0]) == "passes_south_of: expected <= -1.0, measured 0.0"
+    assert check_expectations(scenario, "boot-point", metrics) == []
+    metrics["path_max_y"] = 2.9
+    assert [f.condition for f in check_expectations(scenario, "boot-point", metrics)] == ["passes_north_of"]

@@ -113,3 +113,17 @@ def test_the_field_is_coloured_by_the_flow_speed_over_decades_and_shows_the_mode
     figure = field_figure(scenario, planner, bodies=True, resolution=60)
     labels = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
     assert "the planner's obstacle model" in labels
+
+
+def test_apf_field_draws_the_planners_bodies_on_request(tmp_path) -> None:
+    from typer.testing import CliRunner
+
+    from apfcli.cli import app
+
+    scenario = SCENARIOS / "papers" / "potential-flow-fig3-vortices.yaml"
+    result = CliRunner().invoke(
+        app, ["field", str(scenario), "--bodies", "--resolution", "40", "--out", str(tmp_path)]
+    )
+    assert result.exit_code == 0, result.output
+    svg = (tmp_path / "potential-flow-fig3-vortices" / "potential-flow" / "field.svg").read_text()
+    assert "the planner" in svg or "#12b5cb" in svg

@@ -239,6 +239,14 @@ class Expectation(_Model):
     targets_reached: NonNegativeInt | None = Field(
         None, description="Exactly this many targets were reached, in order."
     )
+    passes_north_of: FiniteFloat | None = Field(
+        None, description="The path reached y >= this somewhere (m): it went round on the north side."
+    )
+    passes_south_of: FiniteFloat | None = Field(
+        None, description="The path reached y <= this somewhere (m): it went round on the south side."
+    )
+    passes_east_of: FiniteFloat | None = Field(None, description="The path reached x >= this somewhere (m).")
+    passes_west_of: FiniteFloat | None = Field(None, description="The path reached x <= this somewhere (m).")
 
     @model_serializer(mode="wrap")
     def _added_conditions_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
@@ -249,7 +257,17 @@ class Expectation(_Model):
 
 
 _ADDED_CONDITIONS = frozenset(
-    {"min_clearance_static", "min_clearance_moving", "min_escapes", "max_escapes", "targets_reached"}
+    {
+        "min_clearance_static",
+        "min_clearance_moving",
+        "min_escapes",
+        "max_escapes",
+        "targets_reached",
+        "passes_north_of",
+        "passes_south_of",
+        "passes_east_of",
+        "passes_west_of",
+    }
 )
 
 

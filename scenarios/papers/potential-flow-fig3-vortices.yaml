@@ -34,6 +34,6 @@ sim: {max_time: 120, stuck_time: 10}
 expect:
   all: {collision_free: true}
   classic: {reached: false, status: stuck}
-  potential-flow: {reached: true, min_clearance: 0.5}
+  potential-flow: {reached: true, min_clearance: 0.5, passes_north_of: 4.0}  # round the open (north) side
   # the detour round the north side is bounded: about 6 m up and 6 m down again beside the 20 m line
-  potential-flow-paper: {reached: true, min_clearance: 0.5, max_path_length: 32, max_escapes: 0}
+  potential-flow-paper: {reached: true, min_clearance: 0.5, max_path_length: 32, max_escapes: 0, passes_north_of: 4.0}

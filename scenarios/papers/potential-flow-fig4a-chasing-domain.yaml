@@ -34,5 +34,5 @@ expect:
   potential-flow: {reached: true}  # every entry below is a potential-flow: labels override it
   potential-flow-paper: {reached: true, max_time: 30, min_clearance: 1.5}
   # following the disc south until the time runs out (tests/test_potential_flow.py measures how far)
-  potential-flow-no-chasing: {reached: false, status: timeout, targets_reached: 0}
-  potential-flow-paper-no-chasing: {reached: false, status: timeout, targets_reached: 0}
+  potential-flow-no-chasing: {reached: false, status: timeout, targets_reached: 0, passes_south_of: -20}
+  potential-flow-paper-no-chasing: {reached: false, status: timeout, targets_reached: 0, passes_south_of: -20}
