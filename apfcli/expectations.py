@@ -30,6 +30,7 @@ MEASURED_BY = {
     "passes_south_of": "path_min_y",
     "passes_east_of": "path_max_x",
     "passes_west_of": "path_min_x",
+    "max_straightening_ratio": "straightening_ratio",
 }
 # The side conditions: the path's extreme point beyond a line (a paper's "goes round on the north side").
 _BEYOND = {"passes_north_of": 1, "passes_east_of": 1, "passes_south_of": -1, "passes_west_of": -1}
@@ -98,7 +99,7 @@ def check_expectations(
     hit = _collided_with(metrics)
     failures = []
     for condition, expected in expectation.model_dump(exclude_none=True).items():
-        measured = metrics[MEASURED_BY[condition]]
+        measured = metrics.get(MEASURED_BY[condition])  # straightening_ratio: only when straightened
         note = ""
         if condition in ("reached", "collision_free", "status", "targets_reached"):
             ok = measured == expected
@@ -111,6 +112,9 @@ def check_expectations(
             ok = measured >= expected
         elif condition in _BEYOND:
             ok = measured is not None and _BEYOND[condition] * (measured - expected) >= 0
+        elif condition == "max_straightening_ratio":
+            ok = measured is not None and measured <= expected
+            note = "" if measured is not None else "the path was not straightened"
         elif condition.startswith("min_clearance"):
             ok = _clearance_met(condition, expected, measured, hit)
             if not ok and hit is not None:

@@ -237,3 +237,16 @@ def test_the_side_conditions_check_the_paths_extent() -> None:
     assert check_expectations(scenario, "boot-point", metrics) == []
     metrics["path_max_y"] = 2.9
     assert [f.condition for f in check_expectations(scenario, "boot-point", metrics)] == ["passes_north_of"]
+
+
+def test_the_straightening_condition_needs_a_straightened_path() -> None:
+    from conftest import make_scenario
+
+    from apfcli.expectations import check_expectations
+
+    scenario = make_scenario(expect={"all": {"max_straightening_ratio": 0.97}})
+    assert check_expectations(scenario, "boot-point", {"straightening_ratio": 0.94}) == []
+    (failure,) = check_expectations(scenario, "boot-point", {"straightening_ratio": 0.99})
+    assert str(failure) == "max_straightening_ratio: expected <= 0.97, measured 0.99"
+    (failure,) = check_expectations(scenario, "classic", {})
+    assert failure.note == "the path was not straightened"

@@ -310,6 +310,10 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         straight = straighten_run(run)
         straightened = straight.points
         metrics["path_length_straightened"] = straight.length
+        # how much the straightening saved: its length over the path's (the paper's "shorter route")
+        metrics["straightening_ratio"] = (
+            straight.length / metrics["path_length"] if metrics["path_length"] > 0 else None
+        )
     failures, checked = check_job_expectations(scenario, job, metrics)
     result: dict[str, Any] = {
         "index": job.index,

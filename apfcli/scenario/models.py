@@ -247,6 +247,11 @@ class Expectation(_Model):
     )
     passes_east_of: FiniteFloat | None = Field(None, description="The path reached x >= this somewhere (m).")
     passes_west_of: FiniteFloat | None = Field(None, description="The path reached x <= this somewhere (m).")
+    max_straightening_ratio: PositiveFloat | None = Field(
+        None,
+        description="The straightened path (boot-point, or --straighten) is at most this fraction of the "
+        "path's length: the paper's shorter route.",
+    )
 
     @model_serializer(mode="wrap")
     def _added_conditions_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
@@ -267,6 +272,7 @@ _ADDED_CONDITIONS = frozenset(
         "passes_south_of",
         "passes_east_of",
         "passes_west_of",
+        "max_straightening_ratio",
     }
 )
 

@@ -33,3 +33,6 @@ expect:
   classic: {}
   follow-wall: {}
   potential-flow: {reached: true}
+  # line theory: the straightened route is shorter than the APF path (about 6 %), for the paper's
+  # method too (labels inherit boot-point's entry)
+  boot-point: {max_straightening_ratio: 0.97}
