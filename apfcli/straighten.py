@@ -172,3 +172,12 @@ def straighten_run(
     return straighten_path(
         run.positions, run.scenario, margin=margin, max_segment_length=max_segment_length, folds_at=folds_at
     )
+
+
+def straightening_metrics(straight: StraightenedPath, path_length: float) -> dict[str, float | None]:
+    """The metrics of a straightened run (docs/metrics.md): its length, and that length over the path's
+    (how much the paper's line theory saves)."""
+    return {
+        "path_length_straightened": straight.length,
+        "straightening_ratio": straight.length / path_length if path_length > 0 else None,
+    }

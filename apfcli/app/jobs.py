@@ -305,15 +305,11 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     metrics["apf_version"] = __version__
     straightened = None
     if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
-        from apfcli.straighten import straighten_run
+        from apfcli.straighten import straighten_run, straightening_metrics
 
         straight = straighten_run(run)
         straightened = straight.points
-        metrics["path_length_straightened"] = straight.length
-        # how much the straightening saved: its length over the path's (the paper's "shorter route")
-        metrics["straightening_ratio"] = (
-            straight.length / metrics["path_length"] if metrics["path_length"] > 0 else None
-        )
+        metrics.update(straightening_metrics(straight, metrics["path_length"]))
     failures, checked = check_job_expectations(scenario, job, metrics)
     result: dict[str, Any] = {
         "index": job.index,
