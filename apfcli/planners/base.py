@@ -174,16 +174,34 @@ class Planner(ABC):
         chosen = self.params.safety_filter
         return self.default_safety_filter if chosen is None else chosen
 
-    def filtered(self, obs: Observation, velocity: np.ndarray) -> np.ndarray:
-        """``velocity`` through the safety filter (:class:`apfcli.planners.flow_guard.SafetyFilter`)."""
+    def _safety(self):
         safety = self.__dict__.get("_safety_filter")
         if safety is None:
             from apfcli.planners.flow_guard import SafetyFilter
 
             safety = self._safety_filter = SafetyFilter(self.world, self.inflation)
-        return safety(
+        return safety
+
+    def filtered(self, obs: Observation, velocity: np.ndarray) -> np.ndarray:
+        """``velocity`` through the safety filter (:class:`apfcli.planners.flow_guard.SafetyFilter`)."""
+        return self._safety()(
             obs.position, velocity, obs.velocity, obs.heading, obs.moving_positions, obs.moving_velocities
         )
+
+    def filtered_many(self, obs: BatchObservation, velocities: np.ndarray) -> np.ndarray:
+        """Every row's velocity through the safety filter: the robots it provably leaves alone at once
+        (:meth:`~apfcli.planners.flow_guard.SafetyFilter.unchanged`), the others one by one."""
+        out = np.array(velocities, dtype=float)
+        finite = np.isfinite(out).all(axis=1)
+        rows = np.flatnonzero(finite)
+        if not len(rows):
+            return out
+        left = self._safety().unchanged(
+            obs.positions[rows], out[rows], obs.velocities[rows], obs.moving_positions, obs.moving_velocities
+        )
+        for k in rows[~left]:
+            out[k] = self.filtered(obs.row(int(k)), out[k])
+        return out
 
     @classmethod
     def from_spec(cls, world: World, scenario: Scenario, params: dict | None = None) -> Planner:

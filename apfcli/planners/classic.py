@@ -82,5 +82,5 @@ class ClassicPlanner(Planner, BatchPlanner):
             )
         force = -self.params.k * (obs.positions - obs.targets) + self._repulsion(distance, gradient)
         if self.uses_safety_filter:  # off by default for classic: the baseline as Khatib wrote it
-            force = np.array([self.filtered(obs.row(k), force[k]) for k in range(len(obs))]).reshape(-1, 2)
+            force = self.filtered_many(obs, force)
         return BatchCommand(force, ["attract"] * len(obs))

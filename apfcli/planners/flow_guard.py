@@ -254,6 +254,7 @@ class SafetyFilter:
     def __init__(self, world: World, inflation: float, moving_guard_time: float = 0.5):
         scenario = world.scenario
         robot = scenario.robot
+        self.world = world
         self.query = StaticQuery(world)
         self.guard = Guard(
             dt=scenario.sim.dt,
@@ -284,3 +285,48 @@ class SafetyFilter:
             moving_velocities,
             (np.asarray(velocity, dtype=float), float(heading)),
         )
+
+    def unchanged(
+        self,
+        positions: np.ndarray,
+        desired: np.ndarray,
+        velocities: np.ndarray,
+        moving_positions: np.ndarray,
+        moving_velocities: np.ndarray,
+    ) -> np.ndarray:
+        """(R,) whether the filter would return each robot's command exactly as it is, found for all robots
+        at once, so that only the others need :meth:`__call__` (the common case is a robot far from
+        everything it approaches).
+
+        Sufficient conditions, from the guard's constraints: a speed ``s`` no faster than every static
+        bound (``s <= gap_min / (2 dt)``, ``gap_min`` the least gap to an inflated boundary) and the cap
+        (``s <= clearance / (2 dt)``, and ``sqrt(a clearance)`` with an acceleration limit), where ``s`` is
+        the command's speed or, with turn-rate or acceleration limits, the larger of it and the present
+        speed (what the limits make of the command is never faster than both); and for every moving disc
+        ``|v| + |U_j| <= gap_j / horizon`` with ``|v| <= max_speed``. A 0.1 % margin keeps rounding on the
+        safe side.
+        """
+        g = self.guard
+        distance = self.world.static.min_distance(positions)
+        gap = distance - g.inflation
+        clearance = np.maximum(distance - g.robot_radius, 0.0)
+        speed = np.hypot(desired[:, 0], desired[:, 1])
+        limited = g.max_turn is not None or g.max_accel is not None
+        reach = np.maximum(speed, np.hypot(velocities[:, 0], velocities[:, 1])) if limited else speed
+        allowed = np.minimum(gap, clearance) / (2.0 * g.dt)
+        if g.max_accel is not None:
+            allowed = np.minimum(allowed, np.sqrt(g.max_accel * clearance))
+        ok = reach <= 0.999 * allowed
+        if len(moving_positions):
+            gaps = (
+                np.hypot(
+                    positions[:, 0:1] - moving_positions[:, 0], positions[:, 1:2] - moving_positions[:, 1]
+                )
+                - g.moving_radii
+                - g.inflation
+            )
+            horizon = max(g.moving_guard_time, 2.0 * g.dt)
+            disc_speed = np.hypot(moving_velocities[:, 0], moving_velocities[:, 1])
+            ok &= ((speed[:, None] + disc_speed) <= 0.999 * gaps / horizon).all(axis=1)
+            ok &= speed <= g.max_speed
+        return ok

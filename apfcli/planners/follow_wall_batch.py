@@ -275,8 +275,7 @@ class FollowWallBatch(BatchPlanner):
         velocity[steer, 0] = speed[steer] * np.cos(direction[steer])
         velocity[steer, 1] = speed[steer] * np.sin(direction[steer])
         if p.uses_safety_filter:
-            for i in np.flatnonzero(np.isfinite(velocity).all(axis=1)):
-                velocity[i] = p.filtered(obs.row(int(i)), velocity[i])
+            velocity = p.filtered_many(obs, velocity)
         names = [MODE_NAMES[m] for m in mode.tolist()]
         return BatchCommand(velocity, names, scan.readings)
 
