@@ -34,4 +34,4 @@ expect:
   potential-flow: {reached: true}
   classic: {reached: true}
   boot-point: {reached: true}
-  # follow-wall gets stuck here: its hit memory keeps the echoes of moving discs that have moved on.
+  follow-wall: {reached: true, targets_reached: 3}  # its hit memory keeps static echoes only
