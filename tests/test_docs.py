@@ -170,3 +170,10 @@ def test_algorithms_cites_the_papers_by_authors_and_title():
     assert "Research on path planning of mobile robot based on improved artificial potential field" in text
     assert "Gao, Li & Liu" in text and "A Path Planning Algorithm Based on Setting Boot-Point" in text
     assert not re.search(r"\b[Ss]eed 00\d", text)
+
+
+def test_the_flow_package_is_mathematics_only():
+    # flow/ takes complex numbers and arrays, never a planner: nothing in it imports the planners
+    for path in (ROOT / "apfcli" / "flow").glob("*.py"):
+        text = path.read_text(encoding="utf-8")
+        assert "from apfcli.planners" not in text and "import apfcli.planners" not in text, path.name

@@ -20,9 +20,9 @@ from pydantic import ValidationError
 
 from apfcli.flow import elements as fe
 from apfcli.flow.moving import moving_ellipses
-from apfcli.flow.panel_field import _moving_disturbance
 from apfcli.planners.base import Command, Observation
 from apfcli.planners.potential_flow import PotentialFlowParams, PotentialFlowPlanner
+from apfcli.planners.potential_flow.panel_field import _moving_disturbance
 from apfcli.scenario import PlannerSpec, Scenario, ScenarioError, load_scenario
 from apfcli.sim import Run, simulate
 from apfcli.world import World

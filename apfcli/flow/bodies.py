@@ -1,6 +1,6 @@
 """The static bodies of the `potential-flow` planner's obstacle models: the shapes that can carry a vortex.
 
-Both models (:mod:`apfcli.flow.panel_field`, :mod:`apfcli.flow.ellipse_model`) describe their static bodies
+Both models (:mod:`apfcli.planners.potential_flow.panel_field`, :mod:`apfcli.planners.potential_flow.ellipse_model`) describe their static bodies
 this way, so the planner's vortex logic (strength, freer side, rear shadow) works on either.
 """
 

@@ -4,8 +4,8 @@ Each disc becomes an ellipse with ``B = r_j + inflation`` and ``A = B + |u_j| T_
 rebuilt every step from the present state only.  Under the `apf` variant a point inside the look-ahead
 ellipse but outside the inflated disc sees the disc as a circle of radius ``B``; the `paper` variant
 evaluates the ellipse's own flow there.  Both obstacle models take them:
-:class:`apfcli.flow.ellipse_model.EllipseModel` as more bodies of its weighted superposition,
-:class:`apfcli.flow.panel_field.PanelField` as disturbances of the panel field.
+:class:`apfcli.planners.potential_flow.ellipse_model.EllipseModel` as more bodies of its weighted superposition,
+:class:`apfcli.planners.potential_flow.panel_field.PanelField` as disturbances of the panel field.
 
 The paper's ``du/dt`` term of the moving ellipse (§2.6 eq 8, ambiguity #9) is :func:`effective_velocity`:
 the doublet is that of the ellipse translating at the effective speed ``ũ = max(0, u + τ_a du/dt)`` along

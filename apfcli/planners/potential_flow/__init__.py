@@ -9,12 +9,12 @@ plus ``safety_margin`` (§6.1).  Under ``variant: apf`` (this paragraph to **Saf
 sink; the speed is ``max_speed * M_W``, ``M_W = 1 - exp(-k1 |z - z_e|^(1+eps))`` (§2.3, §2.9 mode B, §6.5),
 so the robot brakes into each target.  The simulator then applies ``max_accel`` and ``max_turn_rate``.
 
-**Obstacle models** (``obstacle_model``, §6.3).  ``panels`` (:mod:`apfcli.flow.panel_field`): source panels
+**Obstacle models** (``obstacle_model``, §6.3).  ``panels`` (:mod:`apfcli.planners.potential_flow.panel_field`): source panels
 on every inflated boundary, walls included, one vortex inside each body, a sink at the target and a
 compensating source at the robot at the start of each leg, one linear system factored once per scenario.
 Every boundary is then a streamline and the field has no interior minima, so every streamline from the
 robot ends at the sink or at a saddle, and the leg departs along the shortest one that reaches the target
-(*shooting*, §6.9).  ``ellipses`` (:mod:`apfcli.flow.ellipse_model`, the paper's own): circles and
+(*shooting*, §6.9).  ``ellipses`` (:mod:`apfcli.planners.potential_flow.ellipse_model`, the paper's own): circles and
 Zhukovsky ellipses round the convex pieces of polygons (bodies that touch merged), superposed with the
 weights λ of §2.8, and a short-range wall barrier (§6.2).  ``panels`` is **the default** because its
 boundaries are exact: cups, rooms and corridors are solved, whereas the weighted superposition leaks into
@@ -99,7 +99,6 @@ import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from apfcli.flow import elements as fe
-from apfcli.flow.ellipse_model import EllipseModel
 from apfcli.flow.moving import (
     MovingEllipses,
     SpeedHistory,
@@ -107,9 +106,10 @@ from apfcli.flow.moving import (
     moving_ellipses,
     with_velocity,
 )
-from apfcli.flow.panel_field import PanelField
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.planners.flow_guard import Guard, StaticQuery
+from apfcli.planners.potential_flow.ellipse_model import EllipseModel
+from apfcli.planners.potential_flow.panel_field import PanelField
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.scenario import Scenario
