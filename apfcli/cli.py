@@ -27,6 +27,7 @@ from rich.table import Table
 
 from apfcli import __version__
 from apfcli.app.errors import AppError, Interrupted
+from apfcli.planners import InvalidPlannerError  # light: the registry imports no planner until asked
 
 EXIT_OK, EXIT_EXPECTATION, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 
@@ -101,6 +102,9 @@ def handle_errors(command: F) -> F:
         except UserError as error:
             _print_problem(str(error))
             raise typer.Exit(EXIT_USAGE) from None
+        except InvalidPlannerError as error:  # a broken plug-in: the installation is the user's to fix
+            _print_problem(str(error))
+            raise typer.Exit(EXIT_USAGE) from None
         except KeyboardInterrupt:
             err_console.print("[yellow]interrupted[/yellow]")
             raise typer.Exit(130) from None
@@ -154,8 +158,17 @@ def _print_json(data: Any) -> None:
     typer.echo(json.dumps(json_ready(data), indent=2, default=str))
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    # Warnings meant for the user (a shadowed plug-in planner) as one line on stderr, not Python's
+    # "file:line: Category: message" with a source line.
+    err_console.print(f"[yellow]warning[/yellow] {_escape(str(message))}", soft_wrap=True)
+
+
 def main() -> None:
     """Console-script entry point."""
+    import warnings
+
+    warnings.showwarning = _show_warning
     app()
 
 
@@ -511,8 +524,14 @@ def planners(as_json: bool = typer.Option(False, "--json", help="Print as JSON o
     from apfcli.planners import load_planner_class, planner_names
 
     described = []
+    from apfcli.planners import InvalidPlannerError
+
     for name in planner_names():
-        planner_class = load_planner_class(name)
+        try:
+            planner_class = load_planner_class(name)
+        except InvalidPlannerError as error:  # a broken plug-in: listed as such, the others still shown
+            err_console.print(f"[yellow]warning[/yellow] {_escape(str(error))}", soft_wrap=True)
+            continue
         params = []
         for field_name, field in planner_class.Params.model_fields.items():
             default = field.get_default(call_default_factory=True)

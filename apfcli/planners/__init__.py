@@ -31,14 +31,33 @@ class UnknownPlannerError(LookupError):
     """A planner name that neither apf nor an installed plug-in provides."""
 
 
+class InvalidPlannerError(TypeError):
+    """A registered name whose ``"module:Class"`` does not import, or is not a :class:`Planner` subclass."""
+
+
+class ShadowedPlannerWarning(UserWarning):
+    """A plug-in planner whose name is already taken (by a built-in planner or an earlier plug-in)."""
+
+
 @lru_cache(maxsize=1)
 def planner_specs() -> dict[str, str]:
-    """Every known planner name and its ``"module:Class"`` string; built-ins win over plug-ins."""
-    specs = dict(BUILTIN_PLANNERS)
+    """Every known planner name and its ``"module:Class"`` string; built-ins win over plug-ins, and a
+    plug-in that a name already taken hides is reported (:class:`ShadowedPlannerWarning`)."""
+    import warnings
     from importlib.metadata import entry_points
 
+    specs = dict(BUILTIN_PLANNERS)
     for entry in entry_points(group=ENTRY_POINT_GROUP):
-        specs.setdefault(entry.name, entry.value)
+        if entry.name in specs:
+            if specs[entry.name] != entry.value:
+                warnings.warn(
+                    f"the planner plug-in {entry.name!r} ({entry.value}) is ignored: the name is already "
+                    f"taken by {specs[entry.name]}",
+                    ShadowedPlannerWarning,
+                    stacklevel=2,
+                )
+            continue
+        specs[entry.name] = entry.value
     return specs
 
 
@@ -57,4 +76,14 @@ def load_planner_class(name: str) -> type[Planner]:
     if name not in specs:
         raise UnknownPlannerError(f"unknown planner {name!r}; known planners: {', '.join(specs)}")
     module_name, _, class_name = specs[name].partition(":")
-    return getattr(importlib.import_module(module_name), class_name)
+    try:
+        planner_class = getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError) as error:
+        raise InvalidPlannerError(f"planner {name!r} ({specs[name]}) cannot be imported: {error}") from None
+    from apfcli.planners.base import Planner
+
+    if not (isinstance(planner_class, type) and issubclass(planner_class, Planner)):
+        raise InvalidPlannerError(
+            f"planner {name!r} ({specs[name]}) is not a subclass of apfcli.planners.base.Planner"
+        )
+    return planner_class

@@ -255,7 +255,7 @@ def _literal_choices(annotation: Any) -> tuple[Any, ...]:
 def _yaml_booleans_as_choices(data: Any) -> None:
     """`vortex: off` unquoted is a boolean in YAML 1.1 (and `off`/`on` are words a user means): a boolean
     given to a planner parameter whose choices include 'off' (false) or 'on' (true) is read as that word."""
-    from apfcli.planners import UnknownPlannerError, load_planner_class
+    from apfcli.planners import InvalidPlannerError, UnknownPlannerError, load_planner_class
 
     if not isinstance(data, dict):
         return
@@ -266,7 +266,7 @@ def _yaml_booleans_as_choices(data: Any) -> None:
             continue
         try:
             params_model = load_planner_class(str(entry.get("name"))).Params
-        except UnknownPlannerError:
+        except (UnknownPlannerError, InvalidPlannerError):
             continue  # reported by the planner checks
         params = entry["params"]
         for key, value in params.items():
@@ -633,7 +633,7 @@ def _planner_problems(parts: _Parts, scenario: Scenario | None, locator: _Locato
     """Planner names (with a did-you-mean), their parameters against the planner's own model, labels and
     `expect` keys. A planner's scenario-dependent checks need the whole scenario, so they run only when
     the rest validated."""
-    from apfcli.planners import UnknownPlannerError, load_planner_class, planner_names
+    from apfcli.planners import InvalidPlannerError, UnknownPlannerError, load_planner_class, planner_names
 
     problems: list[Problem] = []
 
@@ -648,6 +648,9 @@ def _planner_problems(parts: _Parts, scenario: Scenario | None, locator: _Locato
                     f"known: {', '.join(planner_names())}",
                 )
             )
+            return
+        except InvalidPlannerError as error:  # a broken plug-in: the user's installation to fix
+            problems.append(locator.problem((*where, "name"), str(error)))
             return
         try:
             params = planner_class.Params.model_validate(spec.params)
