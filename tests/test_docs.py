@@ -177,3 +177,12 @@ def test_the_flow_package_is_mathematics_only():
     for path in (ROOT / "apfcli" / "flow").glob("*.py"):
         text = path.read_text(encoding="utf-8")
         assert "from apfcli.planners" not in text and "import apfcli.planners" not in text, path.name
+
+
+def test_every_planner_parameter_has_a_description():
+    from apfcli.planners import BUILTIN_PLANNERS, load_planner_class
+
+    for name in BUILTIN_PLANNERS:
+        params = load_planner_class(name).Params.model_fields
+        missing = [field for field, info in params.items() if not (info.description or "").strip()]
+        assert missing == [], f"{name}: {missing}"
