@@ -51,19 +51,23 @@ class Failure:
     def __str__(self) -> str:
         note = f" ({self.note})" if self.note else ""
         return (
-            f"{self.condition}: expected {_describe(self.condition, self.expected)}, "
+            f"{self.condition}: expected {describe_expected(self.condition, self.expected)}, "
             f"measured {yaml_repr(self.measured)}{note}"
         )
 
 
-def _describe(condition: str, expected: Any) -> str:
-    if condition.startswith("max_"):
-        return f"<= {yaml_repr(expected)}"
+def bound_of(condition: str) -> str:
+    """How a condition compares (``<= ``, ``>= `` or nothing: equal), as its messages write it."""
+    if condition.startswith("max_") or condition in ("passes_south_of", "passes_west_of"):
+        return "<= "
     if condition.startswith("min_") or condition in ("passes_north_of", "passes_east_of"):
-        return f">= {yaml_repr(expected)}"
-    if condition in ("passes_south_of", "passes_west_of"):
-        return f"<= {yaml_repr(expected)}"
-    return yaml_repr(expected)
+        return ">= "
+    return ""
+
+
+def describe_expected(condition: str, expected: Any) -> str:
+    """What a condition expects, in YAML words with its bound (``<= 70``, ``true``)."""
+    return bound_of(condition) + yaml_repr(expected)
 
 
 def _collided_with(metrics: dict[str, Any]) -> str | None:

@@ -119,6 +119,7 @@ class RunRecord:
                 "timing": self.timing,
                 "failures": [asdict(f) for f in self.failures],
                 "expectations_checked": self.expectations_checked,
+                "index": self.job.index,
             },
         )
 

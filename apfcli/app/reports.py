@@ -69,7 +69,12 @@ def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
     row.update({key: metrics[key] for key in METRIC_COLUMNS})
     row.update({key: timing[key] for key in TIMING_COLUMNS})
     row["path_length_straightened"] = metrics.get("path_length_straightened")
-    row["collision_obstacle"] = metrics["collision"]["obstacle"] if metrics["collision"] else None
+    collision = metrics["collision"] or {}
+    row["collision_obstacle"] = collision.get("obstacle")
+    row["collision_t"], row["collision_x"], row["collision_y"] = (collision.get(k) for k in ("t", "x", "y"))
+    row["planner_type"] = metrics.get("planner_type", metrics["planner"])
+    row["seed"] = metrics.get("seed")
+    row["run_index"] = result.get("index")
     row["expectations"] = expectations_verdict(result.get("expectations_checked", 0), result["failures"])
     row["expectations_failed"] = [failure_text(f) for f in result["failures"]]
     row["planner_params"] = metrics["planner_params"]
@@ -90,11 +95,12 @@ def expectations_verdict(checked: int, failures: Sequence[Any]) -> str:
 def failure_text(failure: dict[str, Any]) -> str:
     """An unmet expectation in the words of the scenario file: `reached: expected true, measured false`
     (YAML's true/false/null, not Python's True/False/None)."""
+    from apfcli.expectations import bound_of
+
     condition = failure["condition"]
-    bound = "<= " if condition.startswith("max_") else ">= " if condition.startswith("min_") else ""
     note = f" ({failure['note']})" if failure.get("note") else ""
     expected, measured = yaml_scalar(failure["expected"]), yaml_scalar(failure["measured"])
-    return f"{condition}: expected {bound}{expected}, measured {measured}{note}"
+    return f"{condition}: expected {bound_of(condition)}{expected}, measured {measured}{note}"
 
 
 def yaml_scalar(value: Any) -> str:
@@ -308,7 +314,16 @@ CREATE TABLE IF NOT EXISTS runs (
     wall_time REAL NOT NULL,
     step_time_us REAL NOT NULL,
     collision_obstacle TEXT,
-    expectations_failed TEXT NOT NULL  -- JSON list
+    expectations_failed TEXT NOT NULL,  -- JSON list
+    planner_type TEXT,               -- the registered planner behind the label in `planner`
+    path_length_straightened REAL,   -- when the path was straightened
+    planner_step_us REAL,
+    sim_step_us REAL,
+    collision_t REAL,                -- the first contact: time and the robot centre's place
+    collision_x REAL,
+    collision_y REAL,
+    seed INTEGER,                    -- the repetition's seed, when the run is a repetition
+    run_index INTEGER                -- the run's place in the batch: ORDER BY run_index is scenario order
 );
 CREATE INDEX IF NOT EXISTS runs_by_planner ON runs (planner, scenario_hash);
 """
@@ -323,7 +338,28 @@ _DB_RUN_COLUMNS = (
     ("step_time_us", "step_time_us"),
     ("collision_obstacle", "collision_obstacle"),
     ("expectations_failed", "expectations_failed"),
+    ("planner_type", "planner_type"),
+    ("path_length_straightened", "path_length_straightened"),
+    ("planner_step_us", "planner_step_us"),
+    ("sim_step_us", "sim_step_us"),
+    ("collision_t", "collision_t"),
+    ("collision_x", "collision_x"),
+    ("collision_y", "collision_y"),
+    ("seed", "seed"),
+    ("run_index", "run_index"),
 )
+# Columns added after the first release, with their types: an older database gains them on opening.
+_ADDED_RUN_COLUMNS = {
+    "planner_type": "TEXT",
+    "path_length_straightened": "REAL",
+    "planner_step_us": "REAL",
+    "sim_step_us": "REAL",
+    "collision_t": "REAL",
+    "collision_x": "REAL",
+    "collision_y": "REAL",
+    "seed": "INTEGER",
+    "run_index": "INTEGER",
+}
 
 
 class ResultsDatabase:
@@ -334,6 +370,18 @@ class ResultsDatabase:
         path.parent.mkdir(parents=True, exist_ok=True)
         self.connection = sqlite3.connect(path)
         self.connection.executescript(DB_SCHEMA)
+        present = {row[1] for row in self.connection.execute("PRAGMA table_info(runs)")}
+        for name, kind in _ADDED_RUN_COLUMNS.items():
+            if name not in present:
+                self.connection.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
+        self.connection.commit()
+        self._experiment = (command, backend, workers)
+        self.experiment_id: int | None = (
+            None  # created with the first run: a batch with nothing to do adds none
+        )
+
+    def _start_experiment(self) -> int:
+        command, backend, workers = self._experiment
         cursor = self.connection.execute(
             "INSERT INTO experiments (started_at, host, platform, apf_version, command, backend, workers) "
             "VALUES (?, ?, ?, ?, ?, ?, ?)",
@@ -347,10 +395,12 @@ class ResultsDatabase:
                 workers,
             ),
         )
-        self.experiment_id = cursor.lastrowid
         self.connection.commit()
+        return int(cursor.lastrowid)
 
     def add(self, row: dict[str, Any]) -> None:
+        if self.experiment_id is None:
+            self.experiment_id = self._start_experiment()
         values = []
         for _, key in _DB_RUN_COLUMNS:
             value = json_ready(row.get(key))
