@@ -21,8 +21,6 @@ DESIGN_CITATION = re.compile(r"ALGORITHMS(\.md)?\b|DESIGN\.md|SCENARIO_FORMAT(\.
 # Files that still cite the design documents, to be rewritten to docs/ citations by their owners; remove a
 # file from this list when it is fixed (the test below fails while a listed file is already clean).
 PENDING: set[str] = set()
-# schema.py names the design documents in order to rewrite their citations in the schema's descriptions.
-REWRITERS = {"apfcli/scenario/schema.py"}
 
 
 def package_files() -> list[Path]:
@@ -35,7 +33,7 @@ def test_no_module_cites_the_design_documents():
         for p in package_files()
         if DESIGN_CITATION.search(p.read_text(encoding="utf-8"))
     }
-    assert citing - PENDING - REWRITERS == set(), "cite docs/ (e.g. docs/algorithms.md §2.3) instead"
+    assert citing - PENDING == set(), "cite docs/ (e.g. docs/algorithms.md §2.3) instead"
     assert PENDING - citing == set(), "these files are clean now: remove them from PENDING"
 
 

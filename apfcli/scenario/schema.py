@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from typing import Any
 
 from apfcli.scenario.models import NULLABLE_SECTIONS, PlannerSpec, Scenario
@@ -64,38 +63,7 @@ def json_schema() -> dict[str, Any]:
         **schema,
         "definitions": definitions,
     }
-    return _cite_docs(_drop_keys(schema, {"discriminator"}))
-
-
-# Citations of the design documents, which users do not have, as citations of the shipped docs/ (the
-# planners' parameter descriptions still carry some; this keeps the schema an editor shows free of them).
-_CITATIONS = (
-    (re.compile(r"\bALGORITHMS(?:\.md)? §?(\d+(?:\.\d+)?)"), r"docs/algorithms.md §\1"),
-    (re.compile(r"\bALGORITHMS(?:\.md)?"), "docs/algorithms.md"),
-    (re.compile(r"\bSCENARIO_FORMAT(?:\.md)?"), "docs/scenario-format.md"),
-    (re.compile(r"\bDESIGN\.md"), "docs/"),
-    (re.compile(r"\bseed 000('s)?"), r"the potential-flow paper\1"),
-    (re.compile(r"\bseed 001('s)?"), r"the follow-wall paper\1"),
-    (re.compile(r"\bseed 002('s)?"), r"the boot-point paper\1"),
-)
-
-
-def cite_docs(text: str) -> str:
-    """``ALGORITHMS.md 6.1`` -> ``docs/algorithms.md §6.1``, ``seed 001`` -> ``the follow-wall paper``."""
-    for pattern, replacement in _CITATIONS:
-        text = pattern.sub(replacement, text)
-    return text
-
-
-def _cite_docs(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {
-            k: cite_docs(v) if k == "description" and isinstance(v, str) else _cite_docs(v)
-            for k, v in value.items()
-        }
-    if isinstance(value, list):
-        return [_cite_docs(v) for v in value]
-    return value
+    return _drop_keys(schema, {"discriminator"})
 
 
 def _drop_keys(value: Any, keys: set[str]) -> Any:
