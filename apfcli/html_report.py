@@ -727,23 +727,13 @@ def _pictures(
 def _card(index: int, run: RunResult, pictures: _Pictures, series: Series | None, is_open: bool) -> str:
     m = run.metrics
     rows = []
-    for key in (
-        "status",
-        "targets_reached",
-        "targets_total",
-        "time",
-        "path_length",
-        "shortest_path_length",
-        "path_length_ratio",
-        "path_length_straightened",
-        "min_clearance",
-        "min_clearance_static",
-        "min_clearance_moving",
-        "smoothness",
-        "oscillations",
-        "escapes",
-        "steps",
-    ):
+    from apfcli.app.reports import METRIC_COLUMNS
+
+    # the summary's metrics (reached and collision_free are told by the status), and the straightened
+    # length where the path was straightened
+    keys = [k for k in METRIC_COLUMNS if k not in ("reached", "collision_free")]
+    keys.insert(keys.index("path_length_ratio") + 1, "path_length_straightened")
+    for key in keys:
         if key in m:
             rows.append(f'<tr><th class="l">{_e(key)}</th><td>{_e(_num(m[key], 6))}</td></tr>')
     collision = m.get("collision")

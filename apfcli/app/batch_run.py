@@ -15,35 +15,23 @@ from apfcli.app.common import (
     AppError,
     ExecutionOptions,
     PlanOutcome,
+    PlanResult,
     PlanStart,
     RunOptions,
     RunRecord,
     check_execution,
     check_writable_folder,
     execute_plan,
-    records_dataframe,
 )
 from apfcli.app.comparison import check_junit_path
 from apfcli.app.jobs import InvalidFile
 
 
 @dataclass
-class BatchResult:
+class BatchResult(PlanResult):
     summary_folder: Path
     invalid: list[InvalidFile] = field(default_factory=list)
     outcome: PlanOutcome = field(default_factory=PlanOutcome)
-
-    @property
-    def records(self) -> list[RunRecord]:
-        return self.outcome.records
-
-    @property
-    def failed(self) -> bool:
-        return self.outcome.failed
-
-    def to_dataframe(self):
-        """One row per run (pandas, optional)."""
-        return records_dataframe(self.records)
 
 
 def batch(

@@ -131,6 +131,24 @@ def records_dataframe(records: Sequence[RunRecord]):
     return dataframe([record.summary_row() for record in records])
 
 
+class PlanResult:
+    """What every workflow result over a plan of runs offers: its records, whether one failed, a frame."""
+
+    outcome: PlanOutcome
+
+    @property
+    def records(self) -> list[RunRecord]:
+        return self.outcome.records
+
+    @property
+    def failed(self) -> bool:
+        return self.outcome.failed
+
+    def to_dataframe(self):
+        """One row per run (pandas, optional)."""
+        return records_dataframe(self.records)
+
+
 @dataclass(frozen=True)
 class PlanStart:
     """Told to the caller before the runs start."""

@@ -15,13 +15,13 @@ from apfcli.app.common import (
     AppError,
     ExecutionOptions,
     PlanOutcome,
+    PlanResult,
     PlanStart,
     RunOptions,
     RunRecord,
     check_execution,
     check_writable_folder,
     execute_plan,
-    records_dataframe,
 )
 from apfcli.app.reports import PlannerAggregate
 from apfcli.scenario import Scenario
@@ -41,23 +41,11 @@ class ScenarioComparison:
 
 
 @dataclass
-class CompareResult:
+class CompareResult(PlanResult):
     comparisons: list[ScenarioComparison] = field(default_factory=list)
     aggregate: list[PlannerAggregate] | None = None  # with several scenarios
     aggregate_folder: Path | None = None
     outcome: PlanOutcome = field(default_factory=PlanOutcome)
-
-    @property
-    def records(self) -> list[RunRecord]:
-        return self.outcome.records
-
-    @property
-    def failed(self) -> bool:
-        return self.outcome.failed
-
-    def to_dataframe(self):
-        """One row per run (pandas, optional)."""
-        return records_dataframe(self.records)
 
 
 def compare(
