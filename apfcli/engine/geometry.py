@@ -66,14 +66,14 @@ def segment_point_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray) -
 def segments_points_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distances (R, C) from each of R segments p0-p1 (R, 2) to each of C points (C, 2)."""
     direction = p1 - p0  # (R, 2)
-    length2 = np.einsum("ij,ij->i", direction, direction)
+    dx, dy = direction[:, 0:1], direction[:, 1:2]
+    length2 = dx * dx + dy * dy  # (R, 1); the same bits as einsum("ij,ij->i"), with fewer calls
     rel_x = points[None, :, 0] - p0[:, 0:1]  # (R, C)
     rel_y = points[None, :, 1] - p0[:, 1:2]
-    dx, dy = direction[:, 0:1], direction[:, 1:2]
-    safe = np.where(length2 < EPS, 1.0, length2)[:, None]
-    s = np.where(
-        length2[:, None] < EPS, 0.0, np.minimum(np.maximum((rel_x * dx + rel_y * dy) / safe, 0.0), 1.0)
-    )
+    degenerate = length2 < EPS
+    s = np.minimum(np.maximum((rel_x * dx + rel_y * dy) / np.where(degenerate, 1.0, length2), 0.0), 1.0)
+    if degenerate.any():
+        s = np.where(degenerate, 0.0, s)
     return np.hypot(rel_x - s * dx, rel_y - s * dy)
 
 

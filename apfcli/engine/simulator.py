@@ -357,7 +357,7 @@ class Lockstep:
         self.timers.sim += time.perf_counter() - clock
 
     def _check_command(self, desired: np.ndarray, rows: np.ndarray, positions: np.ndarray) -> None:
-        if desired.shape != (len(rows), 2) or not np.all(np.isfinite(desired)):
+        if desired.shape != (len(rows), 2) or not np.isfinite(desired).all():
             bad = 0
             if desired.shape == (len(rows), 2):
                 bad = int(np.flatnonzero(~np.all(np.isfinite(desired), axis=1))[0])

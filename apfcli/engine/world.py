@@ -74,6 +74,8 @@ class StaticGeometry:
             self.polygon_edges[p, :count] = np.arange(start, start + count)
 
         self.bounds = np.array(scenario.workspace.bounds, dtype=float)
+        # the same numbers as Python floats: unpacking them costs less per step than the array's
+        self._bounds = tuple(float(b) for b in self.bounds)
         self.n_circles = len(self.circle_radii)
         self.n_polygons = len(self.polygons)
         self.n_columns = self.n_circles + self.n_polygons + 4
@@ -200,7 +202,7 @@ class StaticGeometry:
         ``columns`` (S,) bool restricts the obstacles looked at (the walls are always looked at); the
         caller guarantees that the others cannot attain either minimum (``apfcli.engine.step``).
         """
-        xmin, ymin, xmax, ymax = self.bounds
+        xmin, ymin, xmax, ymax = self._bounds
         x0, y0, x1, y1 = p0[:, 0], p0[:, 1], p1[:, 0], p1[:, 1]
         walls = np.empty((len(p0), 4))
         walls[:, 0] = np.minimum(x0, x1) - xmin
@@ -214,19 +216,14 @@ class StaticGeometry:
         end = np.minimum(np.minimum(x1 - xmin, xmax - x1), np.minimum(y1 - ymin, ymax - y1))
         circles = np.arange(self.n_circles) if columns is None else np.flatnonzero(columns[: self.n_circles])
         if len(circles):
-            gaps = segments_points_distance(p0, p1, self.circle_centers[circles]) - self.circle_radii[circles]
+            centres, radii = self.circle_centers[circles], self.circle_radii[circles]
+            gaps = segments_points_distance(p0, p1, centres) - radii
             k = gaps.argmin(axis=1)
             nearest = gaps[rows, k]
             closer = nearest < best
             best = np.where(closer, nearest, best)
             column = np.where(closer, circles[k], column)
-            end_gaps = (
-                np.hypot(
-                    x1[:, None] - self.circle_centers[circles, 0],
-                    y1[:, None] - self.circle_centers[circles, 1],
-                )
-                - self.circle_radii[circles]
-            )
+            end_gaps = np.hypot(x1[:, None] - centres[:, 0], y1[:, None] - centres[:, 1]) - radii
             end = np.minimum(end, end_gaps.min(axis=1))
         if self.n_polygons:
             if columns is None:
