@@ -67,7 +67,8 @@ class Run:
         return np.stack([self.x, self.y], axis=1)
 
 
-@dataclass(frozen=True)
+# not frozen: a frozen dataclass's __init__ costs microseconds per step, and this one is made every step
+@dataclass
 class StepRecord:
     """One step of the active robots ``rows`` (arrays over those rows): their state at the step's end."""
 
@@ -244,6 +245,7 @@ class OutcomeRecorder:
         self.min_moving = np.full(count, np.inf)
         self.escapes = np.zeros(count, dtype=int)
         self.escaping = np.zeros(count, dtype=bool)
+        self._any_escaping = False  # whether any robot is escaping now (most steps: no work for escapes)
         self.steps = np.zeros(count, dtype=int)
         self._last = np.zeros((count, 2))
         self.first_clearance = np.zeros(count)
@@ -260,11 +262,14 @@ class OutcomeRecorder:
         self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
         self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
         if self.escape_modes.isdisjoint(step.modes):  # the common case, at C speed
-            inside = np.zeros(len(rows), dtype=bool)
+            if self._any_escaping:
+                self.escaping[rows] = False
+                self._any_escaping = bool(self.escaping.any())
         else:
             inside = np.fromiter((mode in self.escape_modes for mode in step.modes), bool, count=len(rows))
-        self.escapes[rows] += inside & ~self.escaping[rows]
-        self.escaping[rows] = inside
+            self.escapes[rows] += inside & ~self.escaping[rows]
+            self.escaping[rows] = inside
+            self._any_escaping = bool(self.escaping.any())
         self.steps[rows] += 1
 
     def min_clearance_static(self) -> np.ndarray:

@@ -278,7 +278,8 @@ class Lockstep:
             self.arrivals[rows[candidates[hit]], target[candidates[hit]]] = t + reached_at[hit] * dt
             target[candidates[hit]] += 1
 
-        step_t = np.full(len(rows), dt)
+        step_t = np.empty(len(rows))
+        step_t.fill(dt)
         status = np.zeros(len(rows), dtype=np.int8)
         finished_goal = np.flatnonzero(target >= len(self.targets)) if advanced else ()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact

@@ -406,7 +406,8 @@ class Sweep:
         return min(self.static_clearance, self.moving_clearance)
 
 
-@dataclass(frozen=True)
+# not frozen: a frozen dataclass's __init__ costs microseconds per step, and this one is made every step
+@dataclass
 class SweepMany:
     """:class:`Sweep` for R robots: arrays (R,)."""
 

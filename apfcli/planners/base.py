@@ -82,7 +82,8 @@ class Command:
     readings: np.ndarray | None = None  # range-sensor readings, recorded when a planner uses sensors
 
 
-@dataclass(frozen=True)
+# not frozen: a frozen dataclass's __init__ costs microseconds, and the simulator makes one every step
+@dataclass
 class BatchObservation:
     """What R robots of a batch may know at one instant (rows: the active robots only).
 
