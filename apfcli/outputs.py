@@ -16,15 +16,19 @@ import numpy as np
 from apfcli.sim import Run
 
 TRAJECTORY_COLUMNS = ("t", "x", "y", "heading_deg", "speed", "target", "mode", "clearance")
+# After the range-sensor columns (so that every earlier column keeps its place): the planner's commanded
+# velocity and the velocity the simulator applied, of the step ending at each state (0 at the start).
+VELOCITY_COLUMNS = ("cmd_vx", "cmd_vy", "vx", "vy")
+DISCS_FILE = "discs.csv"
+DISCS_COLUMNS = ("t", "disc", "x", "y", "vx", "vy")
+FIGURE_FORMATS = ("png", "svg", "pdf")  # apfcli.plotting.FORMATS (not imported: matplotlib is heavy)
 # Optional outputs of a run folder, removed when a new run into the folder does not produce them.
 # field.png/svg draw the folder's earlier path on top: a new run makes them stale too.
 STALE_IF_NOT_REWRITTEN = (
-    "path.png",
-    "path.svg",
+    *(f"{stem}.{fmt}" for stem in ("path", "timeseries", "field") for fmt in FIGURE_FORMATS),
     "run.gif",
     "trajectory_straightened.csv",
-    "field.png",
-    "field.svg",
+    DISCS_FILE,
 )
 
 
@@ -90,7 +94,10 @@ def _fmt(value: float) -> str:
 
 
 def trajectory_rows(run: Run) -> Iterable[list[str]]:
+    from apfcli.metrics import velocities
+
     heading_deg = np.degrees(run.heading)
+    applied = velocities(run)
     for k in range(len(run.t)):
         row = [
             _fmt(run.t[k]),
@@ -104,17 +111,40 @@ def trajectory_rows(run: Run) -> Iterable[list[str]]:
         ]
         if run.readings is not None:
             row.extend(_fmt(v) for v in run.readings[k])
+        # a Run read back from a file (a resumed compare's) has no commanded velocities: empty cells
+        row.extend(["", ""] if run.commanded is None else [_fmt(v) for v in run.commanded[k]])
+        row.extend(_fmt(v) for v in applied[k])
         yield row
 
 
 def write_trajectory(path: Path, run: Run) -> None:
-    """trajectory.csv: t,x,y,heading_deg,speed,target,mode,clearance (+ one column per range sensor)."""
-    header = list(TRAJECTORY_COLUMNS) + list(run.reading_names)
+    """trajectory.csv: t,x,y,heading_deg,speed,target,mode,clearance (+ one column per range sensor),
+    cmd_vx,cmd_vy,vx,vy (docs/metrics.md, "Files of a run")."""
+    header = list(TRAJECTORY_COLUMNS) + list(run.reading_names) + list(VELOCITY_COLUMNS)
 
     def write(f: IO[str]) -> None:
         f.write(",".join(header) + "\n")
         for row in trajectory_rows(run):
             f.write(",".join(row) + "\n")
+
+    atomic_write(path, write)
+
+
+def _exact(value: float) -> str:
+    return repr(float(value))  # the shortest text that reads back as the same float
+
+
+def write_discs(path: Path, run: Run) -> None:
+    """discs.csv: t,disc,x,y,vx,vy, one row per recorded state and moving disc (``disc``: its index in the
+    file's ``obstacles``), the states the simulator used; t as in trajectory.csv, the rest exact."""
+    sources = [index for index, _ in run.scenario.moving_discs()]
+
+    def write(f: IO[str]) -> None:
+        f.write(",".join(DISCS_COLUMNS) + "\n")
+        for k, states in enumerate(run.discs):
+            t = _fmt(run.t[k])
+            for source, (x, y, vx, vy) in zip(sources, states, strict=True):
+                f.write(f"{t},{source},{_exact(x)},{_exact(y)},{_exact(vx)},{_exact(vy)}\n")
 
     atomic_write(path, write)
 
@@ -165,6 +195,9 @@ def write_run(
     written = [folder / "trajectory.csv", folder / "timing.json"]
     write_trajectory(written[0], run)
     write_json(written[1], timing)
+    if run.discs is not None and len(run.discs) and run.discs.shape[1]:
+        write_discs(folder / DISCS_FILE, run)
+        written.append(folder / DISCS_FILE)
     for fmt, data in (plots or {}).items():
         path = folder / f"path.{fmt}"
         atomic_write(path, lambda f, data=data: f.write(data), binary=True)

@@ -725,7 +725,7 @@ def test_run_json_writes_every_output(tmp_path):
     ]
     assert json.loads((folder / "metrics.json").read_text())["status"] == "reached"
     header = (folder / "trajectory.csv").read_text().splitlines()[0]
-    assert header == "t,x,y,heading_deg,speed,target,mode,clearance"
+    assert header == "t,x,y,heading_deg,speed,target,mode,clearance,cmd_vx,cmd_vy,vx,vy"
 
 
 def test_run_without_json_prints_a_summary(tmp_path):

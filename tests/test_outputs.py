@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from apfcli.metrics import compute_metrics, reference_path, timing_metrics
-from apfcli.outputs import TRAJECTORY_COLUMNS, atomic_write, run_folder, write_run
+from apfcli.outputs import TRAJECTORY_COLUMNS, VELOCITY_COLUMNS, atomic_write, run_folder, write_run
 from apfcli.plotting import render_path
 from apfcli.scenario import load_scenario
 from apfcli.sim import simulate
@@ -30,8 +30,10 @@ def test_rerun_gives_byte_identical_csv_json_and_svg(tmp_path: Path) -> None:
     first = write_once(tmp_path / "a")
     write_once(tmp_path / "b")
     names = sorted(p.name for p in first)
-    assert names == sorted(["trajectory.csv", "metrics.json", "timing.json", "path.png", "path.svg"])
-    for name in ("trajectory.csv", "metrics.json", "path.svg"):
+    assert names == sorted(
+        ["trajectory.csv", "discs.csv", "metrics.json", "timing.json", "path.png", "path.svg"]
+    )
+    for name in ("trajectory.csv", "discs.csv", "metrics.json", "path.svg"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
     svg = (tmp_path / "a" / "path.svg").read_text()
     assert "<dc:date>" not in svg  # no timestamp in the SVG metadata
@@ -43,7 +45,7 @@ def test_trajectory_csv_matches_the_run(tmp_path: Path) -> None:
     write_once(tmp_path)
     with (tmp_path / "trajectory.csv").open() as f:
         rows = list(csv.DictReader(f))
-    assert tuple(rows[0].keys()) == TRAJECTORY_COLUMNS
+    assert tuple(rows[0].keys()) == TRAJECTORY_COLUMNS + VELOCITY_COLUMNS
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert len(rows) == metrics["steps"] + 1
     assert float(rows[0]["t"]) == 0.0

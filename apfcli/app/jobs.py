@@ -232,7 +232,11 @@ def expected_files(job: Job) -> list[str]:
     from apfcli.planners import load_planner_class
     from apfcli.straighten import STRAIGHTENED_FILE
 
+    from apfcli.outputs import DISCS_FILE
+
     names = ["trajectory.csv", "timing.json", "metrics.json"]
+    if any(obstacle.get("type") == "moving_disc" for obstacle in job.scenario.get("obstacles", [])):
+        names.append(DISCS_FILE)
     if job.plot:
         names += ["path.png", "path.svg"]
     default = load_planner_class(job.planner_type).straighten_by_default
@@ -362,6 +366,9 @@ def run_to_plain(run) -> dict[str, Any]:
         "escape_modes": sorted(run.escape_modes),
         "readings": run.readings,
         "reading_names": list(run.reading_names),
+        "commanded": run.commanded,
+        "arrivals": run.arrivals,
+        "discs": run.discs,
     }
 
 

@@ -53,6 +53,8 @@ class Run:
         None  # (states, 2) the planner's desired velocity for the step ending there
     )
     arrivals: np.ndarray | None = None  # (targets,) exact time each target was reached; NaN if never
+    # (states, M, 4) x, y, vx, vy of every moving disc at each recorded state, as the simulator used them
+    discs: np.ndarray | None = None
 
     @property
     def steps(self) -> int:
@@ -83,6 +85,9 @@ class StepRecord:
     swept_moving: np.ndarray  # (A,) least moving-disc clearance over the step (inf without discs)
     modes: list[str]  # what each planner did in the step
     readings: np.ndarray | None  # (A, K)
+    # (M, 4) x, y, vx, vy of the moving discs at the step's start, as the planners observed them and the
+    # sweep started from (shared by every robot of the step); None without moving discs
+    discs_at_start: np.ndarray | None = None
 
 
 class TrajectoryRecorder:
@@ -98,6 +103,9 @@ class TrajectoryRecorder:
         self.modes: list[list[str]] = [[] for _ in range(count)]
         self.readings: list[list[np.ndarray]] = [[] for _ in range(count)]
         self.length = np.zeros(count, dtype=int)  # states recorded per robot
+        # the moving discs' state at the start of each step (row k: the step from state k), shared by the
+        # robots, so that each robot's states 0..n-2 find the discs as the step from them saw them
+        self._disc_rows: list[np.ndarray] = []
 
     def _grow(self) -> None:
         capacity = max(64, 2 * self._capacity)
@@ -144,6 +152,8 @@ class TrajectoryRecorder:
         a["clearance"][k, rows] = step.clearances
         a["swept_static"][k - 1, rows] = step.swept_static
         a["swept_moving"][k - 1, rows] = step.swept_moving
+        if step.discs_at_start is not None and len(self._disc_rows) < k:
+            self._disc_rows.append(step.discs_at_start)
         for j, robot in enumerate(rows):
             self.modes[robot].append(step.modes[j])
             if step.readings is not None:
@@ -173,6 +183,14 @@ class TrajectoryRecorder:
         readings = self.readings[robot]
         arrays["readings"] = np.stack([*readings, readings[-1]]) if readings else None
         return arrays
+
+    def disc_states(self, robot: int, final_state: np.ndarray | None) -> np.ndarray | None:
+        """(states, M, 4): the discs at robot ``robot``'s states 0..n-2 as the steps from them used them,
+        and ``final_state`` (M, 4), the discs at its last recorded time, after them; None without discs."""
+        if final_state is None:
+            return None
+        n = int(self.length[robot])
+        return np.stack([*self._disc_rows[: n - 1], final_state])
 
 
 @dataclass

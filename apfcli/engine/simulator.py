@@ -336,6 +336,9 @@ class Lockstep:
                 swept_moving=swept_moving,
                 modes=list(command.modes),
                 readings=None if command.readings is None else np.asarray(command.readings, dtype=float),
+                discs_at_start=(
+                    np.hstack([moving_positions, moving_velocities]) if world.moving.count else None
+                ),
             )
         )
 
@@ -449,6 +452,9 @@ def simulate_many(
     for robot in range(count):
         arrays = recorder.robot_arrays(robot)
         readings = arrays.pop("readings")
+        final_discs = None
+        if engine.world.moving.count:  # the discs at the run's last recorded time (a step's end)
+            final_discs = np.hstack(engine.world.moving.state(float(arrays["t"][-1])))
         runs.append(
             Run(
                 scenario=scenario,
@@ -465,6 +471,7 @@ def simulate_many(
                 readings=readings,
                 reading_names=tuple(engine.planner.reading_names) if readings is not None else (),
                 arrivals=engine.arrivals[robot].copy(),
+                discs=recorder.disc_states(robot, final_discs),
                 **arrays,
             )
         )
