@@ -48,7 +48,9 @@ def observed(monkeypatch) -> list[tuple[float, np.ndarray, np.ndarray]]:
     original = simulator.BatchObservation
 
     def recording(**fields):
-        seen.append((fields["t"], np.array(fields["moving_positions"]), np.array(fields["moving_velocities"])))
+        seen.append(
+            (fields["t"], np.array(fields["moving_positions"]), np.array(fields["moving_velocities"]))
+        )
         return original(**fields)
 
     monkeypatch.setattr(simulator, "BatchObservation", recording)

@@ -229,10 +229,9 @@ def write_result(
 
 def expected_files(job: Job) -> list[str]:
     """Every file a finished run of ``job`` leaves in its folder (metrics.json, written last, included)."""
+    from apfcli.outputs import DISCS_FILE
     from apfcli.planners import load_planner_class
     from apfcli.straighten import STRAIGHTENED_FILE
-
-    from apfcli.outputs import DISCS_FILE
 
     names = ["trajectory.csv", "timing.json", "metrics.json"]
     if any(obstacle.get("type") == "moving_disc" for obstacle in job.scenario.get("obstacles", [])):
