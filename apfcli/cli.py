@@ -300,6 +300,18 @@ def _animate_option(help: str):
     return typer.Option(False, "--animate", help=help)
 
 
+def _format_option():
+    from apfcli.app.figures import FORMAT_HELP
+
+    return typer.Option(None, "--format", help=FORMAT_HELP, metavar="FMT,...", show_default=False)
+
+
+def _width_option():
+    from apfcli.app.figures import WIDTH_HELP
+
+    return typer.Option(None, "--width", help=WIDTH_HELP, metavar="WIDTH", show_default=False)
+
+
 def _command_line() -> str:
     return " ".join(["apf", *sys.argv[1:]])
 
@@ -323,6 +335,8 @@ def run(
     animate: bool = _animate_option("Also write run.gif: the robot, its trail and the discs."),
     straighten: bool | None = _straighten_option(),
     require: str | None = _require_option(),
+    figure_format: str | None = _format_option(),
+    width: str | None = _width_option(),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -332,14 +346,18 @@ def run(
     Example: apf run scenarios/u-cup.yaml --planner boot-point --set sim.max_time=60
     """
     from apfcli.app.common import RunOptions, required_conditions
+    from apfcli.app.figures import figure_options
     from apfcli.app.run import run_scenario
 
     _check_planner_name(planner)
+    figure_width, figure_formats = figure_options(figure_format, width)
     options = RunOptions(
         plots=_plots_choice(plots, no_plot, default=True),
         straighten=straighten,
         animate=animate,
         require=required_conditions(require),
+        figure_width=figure_width,
+        figure_formats=figure_formats,
     )
     loaded = load(scenario, overrides, planner)
     with _sim_progress(loaded, loaded.planner_spec.label or loaded.planner_spec.name, as_json) as progress:
@@ -806,6 +824,8 @@ def compare(
     resume: bool = _resume_option(),
     html: Path | None = _html_option(),
     ompl_log: Path | None = _ompl_log_option(),
+    figure_format: str | None = _format_option(),
+    width: str | None = _width_option(),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
@@ -816,13 +836,17 @@ def compare(
     Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
+    from apfcli.app.figures import figure_options
     from apfcli.app.jobs import stop_signals
 
+    figure_width, figure_formats = figure_options(figure_format, width)
     options = RunOptions(
         plots=_plots_choice(plots, no_plot, default=True),
         straighten=straighten,
         animate=animate,
         require=required_conditions(require),
+        figure_width=figure_width,
+        figure_formats=figure_formats,
     )
     selection = planner_selection(planners)
     execution = _execution(jobs, backend, scheduler, resume, db)
@@ -897,6 +921,8 @@ def batch(
     ),
     html: Path | None = _html_option(),
     ompl_log: Path | None = _ompl_log_option(),
+    figure_format: str | None = _format_option(),
+    width: str | None = _width_option(),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
 
@@ -908,13 +934,17 @@ def batch(
     Example: apf batch scenarios/ --junit report.xml --require collision_free -j 4
     """
     from apfcli.app.common import RunOptions, planner_selection, required_conditions
+    from apfcli.app.figures import figure_options
     from apfcli.app.jobs import stop_signals
 
+    figure_width, figure_formats = figure_options(figure_format, width)
     options = RunOptions(
         plots=_plots_choice(plots, False, default=False),
         straighten=straighten,
         animate=animate,
         require=required_conditions(require),
+        figure_width=figure_width,
+        figure_formats=figure_formats,
     )
     selection = planner_selection(planners) or "scenario"
     execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
@@ -1052,6 +1082,8 @@ def field(
     overrides: list[str] | None = _set_option(),
     out: Path = _out_option(),
     as_json: bool = typer.Option(False, "--json", help="Print the written files as JSON on stdout."),
+    figure_format: str | None = _format_option(),
+    width: str | None = _width_option(),
 ) -> None:
     """Draw the planner's velocity field as streamlines over the scene (the paper's Fig. 1), coloured by
     the flow's own speed, with its stagnation points and saddles marked.
@@ -1061,7 +1093,10 @@ def field(
 
     Example: apf field scenarios/u-cup.yaml -p potential-flow -t 2.5 --target 0
     """
+    from apfcli.app.figures import figure_options
+
     _check_planner_name(planner)
+    figure_width, figure_formats = figure_options(figure_format, width)
     if time_deprecated is not None:
         _deprecated("--t", "-t/--time")
         time = time_deprecated
@@ -1078,7 +1113,7 @@ def field(
         raise UserError("-t/--time must be a finite time >= 0")
     from apfcli.app.jobs import scenario_hash
     from apfcli.outputs import run_folder
-    from apfcli.plotting import field_figure, save_figure
+    from apfcli.plotting import field_figure, figure_layout, save_figure
     from apfcli.sim import make_planner
     from apfcli.world import World
 
@@ -1090,14 +1125,16 @@ def field(
     if planner is not None:
         hashes.add(scenario_hash(load(scenario, overrides)))
     path = _previous_path(folder, hashes, spec)
-    figure = field_figure(
-        loaded, instance, time, target, resolution=resolution, arrows=arrows, path=path, bodies=bodies
-    )
-    written = save_figure(figure, folder / "field")
+    with figure_layout(figure_width, figure_formats):
+        figure = field_figure(
+            loaded, instance, time, target, resolution=resolution, arrows=arrows, path=path, bodies=bodies
+        )
+        written = save_figure(figure, folder / "field")
     if as_json:
         _print_json({"files": [str(p) for p in written], "path_drawn": path is not None})
         return
-    out_console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold] and .svg", soft_wrap=True)
+    others = "".join(f" and .{p.suffix[1:]}" for p in written[1:])
+    out_console.print(f"field written to [bold]{_escape(str(written[0]))}[/bold]{others}", soft_wrap=True)
 
 
 def _previous_path(folder: Path, scenario_hashes: set[str], spec):

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from apfcli.app.figures import FORMAT_HELP, WIDTH_HELP
+
 EXAMPLE = "apf basin scenarios/u-cup.yaml --planners classic,potential-flow --grid 60"
 
 
@@ -29,6 +31,10 @@ def basin(
     out: Path = typer.Option(Path("outputs"), "--out", "-o", help="Output root folder."),
     plots: bool = typer.Option(True, "--plots/--no-plots", help="Write basin.png and basin.svg."),
     as_json: bool = typer.Option(False, "--json", help="Print the summaries as JSON on stdout."),
+    figure_format: str | None = typer.Option(
+        None, "--format", help=FORMAT_HELP, metavar="FMT,...", show_default=False
+    ),
+    width: str | None = typer.Option(None, "--width", help=WIDTH_HELP, metavar="WIDTH", show_default=False),
 ) -> None:
     """Outcome maps: every free start simulated together (many robots in lockstep) to the targets.
 
@@ -48,8 +54,10 @@ def basin(
     if not 2 <= grid <= 500:
         raise cli.UserError(f"--grid: between 2 and 500 cells per side, not {grid}")
     from apfcli.app.common import check_writable_folder, planner_selection
+    from apfcli.app.figures import figure_options
 
     cli._check_planner_name(planner)
+    figure_width, figure_formats = figure_options(figure_format, width)
     selection = planner_selection(planners)
     loaded = cli.load(scenario, overrides, planner)
     if target is not None and not 0 <= target < len(loaded.targets):
@@ -82,13 +90,15 @@ def basin(
         write_text(folder / "basin.csv", result.csv_text())
         write_text(folder / "basin.json", dumps_json(result.summary()))
         if plots:
-            from apfcli.plotting import basin_figure, save_figure
+            from apfcli.plotting import basin_figure, figure_layout, save_figure
 
-            save_figure(basin_figure([result]), folder / "basin")
+            with figure_layout(figure_width, figure_formats):
+                save_figure(basin_figure([result]), folder / "basin")
     if plots and len(results) > 1:
-        from apfcli.plotting import basin_figure, save_figure
+        from apfcli.plotting import basin_figure, figure_layout, save_figure
 
-        save_figure(basin_figure(results), run_folder(out, loaded.name, "basin") / "basin")
+        with figure_layout(figure_width, figure_formats):
+            save_figure(basin_figure(results), run_folder(out, loaded.name, "basin") / "basin")
     summaries = [r.summary() for r in results]
     if as_json:
         from apfcli.outputs import json_ready

@@ -179,9 +179,11 @@ def write_run(
     plots: dict[str, bytes] | None = None,
     extra: dict[str, Callable[[Path], None]] | None = None,
     before_commit: Callable[[], None] | None = None,
+    figures: dict[str, dict[str, bytes]] | None = None,
 ) -> list[Path]:
-    """Write a run's outputs into ``folder``: trajectory.csv, timing.json, path.png/svg when ``plots``
-    (from ``apfcli.plotting.render_path``) are given, each ``extra`` file through its writer, and
+    """Write a run's outputs into ``folder``: trajectory.csv, timing.json, discs.csv with moving discs,
+    path.<format> when ``plots`` (from ``apfcli.plotting.render_path``) are given, <stem>.<format> for
+    each of the other ``figures`` (e.g. timeseries), each ``extra`` file through its writer, and
     metrics.json last.
 
     metrics.json is the run's commit record: it is removed first and written last, so a folder with a
@@ -198,10 +200,11 @@ def write_run(
     if run.discs is not None and len(run.discs) and run.discs.shape[1]:
         write_discs(folder / DISCS_FILE, run)
         written.append(folder / DISCS_FILE)
-    for fmt, data in (plots or {}).items():
-        path = folder / f"path.{fmt}"
-        atomic_write(path, lambda f, data=data: f.write(data), binary=True)
-        written.append(path)
+    for stem, images in {"path": plots or {}, **(figures or {})}.items():
+        for fmt, data in images.items():
+            path = folder / f"{stem}.{fmt}"
+            atomic_write(path, lambda f, data=data: f.write(data), binary=True)
+            written.append(path)
     for name, write in (extra or {}).items():
         write(folder / name)
         written.append(folder / name)

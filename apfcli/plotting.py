@@ -296,7 +296,8 @@ _layout = {"width": None, "formats": ("png", "svg")}
 @contextmanager
 def figure_layout(width: str = "screen", formats: Sequence[str] = ("png", "svg")) -> Iterator[None]:
     """Figures built and saved inside are ``width`` wide (a name of :data:`WIDTHS`) with fonts that stay
-    legible at that width, and are saved in ``formats`` (of :data:`FORMATS`)."""
+    legible at that width, and are saved in ``formats`` (of :data:`FORMATS`). ``screen`` is the figures
+    as they always were: each its own width, matplotlib's fonts."""
     if width not in WIDTHS:
         raise ValueError(f"unknown figure width {width!r}; use one of {', '.join(WIDTHS)}")
     unknown = [f for f in formats if f not in FORMATS]
@@ -310,6 +311,8 @@ def figure_layout(width: str = "screen", formats: Sequence[str] = ("png", "svg")
     fonts.update(
         {key: max(5.5, 8.0 * scale) for key in ("xtick.labelsize", "ytick.labelsize", "legend.fontsize")}
     )
+    if width == "screen":  # today's figures, byte for byte
+        fonts = {}
     previous = dict(_layout)
     _layout.update(width=None if width == "screen" else inches, formats=tuple(formats))
     try:
@@ -349,8 +352,13 @@ def render_path(
 
 
 def save_figure(figure: Figure, stem: Path) -> list[Path]:
-    """Write ``stem``.png and ``stem``.svg atomically; returns the paths."""
-    return write_figure_bytes(figure_bytes(figure), stem)
+    """Write ``stem`` in the layout's formats (PNG and SVG by default) atomically, and remove the stem's
+    files of the other formats (an earlier command's, which would no longer match); returns the paths."""
+    images = figure_bytes(figure)
+    for fmt in FORMATS:
+        if fmt not in images:
+            stem.with_suffix(f".{fmt}").unlink(missing_ok=True)
+    return write_figure_bytes(images, stem)
 
 
 def write_figure_bytes(images: dict[str, bytes], stem: Path) -> list[Path]:
@@ -761,7 +769,12 @@ def field_figure(
         handles.append(Line2D([], [], color="black", lw=1.6, label="robot path (from the last run)"))
     axes.set_title(f"{scenario.name} — {planner.name} velocity field at t = {t:g} s", fontsize=10)
     axes.legend(
-        handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.09), ncol=3, fontsize=8, frameon=False
+        handles=handles,
+        loc="upper left",
+        bbox_to_anchor=(0.0, -0.09),
+        ncol=legend_columns(figure, 3),
+        fontsize=8,
+        frameon=False,
     )
     return figure
 
@@ -829,7 +842,12 @@ def basin_figure(basins: Sequence) -> Figure:
             color = cmap(0.35) if outcome == "reached" else BASIN_COLORS[outcome]
             handles.append(Patch(fc=color, ec="none", label=f"{outcome}: {counts[outcome]}{share}"))
         axes.legend(
-            handles=handles, loc="upper left", bbox_to_anchor=(0.0, -0.1), ncol=3, fontsize=8, frameon=False
+            handles=handles,
+            loc="upper left",
+            bbox_to_anchor=(0.0, -0.1),
+            ncol=legend_columns(figure, 3) if panels == 1 else 3,
+            fontsize=8,
+            frameon=False,
         )
         axes.set_title(f"{result.planner}: {counts['reached']} of {run} starts reach the goal", fontsize=10)
     mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
@@ -859,18 +877,28 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
     axes = figure.subplots(panels, 1, sharex=True)
     t = run.t
     speed_axes, clearance_axes = axes[0], axes[1]
+    max_speed = scenario.robot.max_speed
     if run.commanded is not None:
         commanded = np.hypot(run.commanded[1:, 0], run.commanded[1:, 1])
-        speed_axes.step(t[1:], commanded, where="pre", color="#5f6368", lw=1.0, ls="--", label="commanded")
+        # A planner may ask for many times what the robot can do (classic's attraction grows with the
+        # distance): the axis stops above max_speed so that the applied speed stays readable.
+        clipped = commanded.max(initial=0.0) > 1.3 * max_speed
+        label = "commanded (cut at the top)" if clipped else "commanded"
+        speed_axes.step(t[1:], commanded, where="pre", color="#5f6368", lw=1.0, ls="--", label=label)
+        if clipped:
+            speed_axes.set_ylim(0.0, 1.3 * max_speed)
     speed_axes.plot(t, run.speed, color="#1a73e8", lw=1.4, label="applied")
-    speed_axes.axhline(scenario.robot.max_speed, color="black", lw=0.6, ls=":", label="max_speed")
+    speed_axes.axhline(max_speed, color="black", lw=0.6, ls=":", label="max_speed")
     speed_axes.set_ylabel("speed (m/s)")
     static = world.static.min_distance(run.positions) - scenario.robot.radius
     clearance_axes.plot(t, static, color="#3c4043", lw=1.4, label="static")
     if moving:
-        states = [world.moving.state(float(v)) for v in t]
-        centres = np.stack([c for c, _ in states])
-        disc_velocity = np.stack([v for _, v in states])
+        if run.discs is not None:  # the discs as the simulator used them (discs.csv)
+            centres, disc_velocity = run.discs[..., :2], run.discs[..., 2:]
+        else:
+            states = [world.moving.state(float(v)) for v in t]
+            centres = np.stack([c for c, _ in states])
+            disc_velocity = np.stack([v for _, v in states])
         gap = run.positions[:, None, :] - centres
         contact = world.moving.radii + scenario.robot.radius
         clearance_axes.plot(
@@ -916,8 +944,16 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
     handles, _ = speed_axes.get_legend_handles_labels()
     if escaping.any():
         handles.append(Patch(fc="#f29900", alpha=0.3, label="escape mode"))
-    speed_axes.legend(handles=handles, fontsize=7, loc="lower right", frameon=False, ncol=4)
-    clearance_axes.legend(fontsize=7, loc="upper right", frameon=False)
+    # above the panel: the speed curves fill its width
+    speed_axes.legend(
+        handles=handles,
+        fontsize=7,
+        loc="lower left",
+        bbox_to_anchor=(0.0, 1.0),
+        frameon=False,
+        ncol=legend_columns(figure, 5),
+    )
+    clearance_axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     axes[-1].set_xlabel("time (s)")
     figure.suptitle(f"{scenario.name} · {run.planner_name}: {run.status} at {t[-1]:.1f} s", fontsize=10)
     return figure

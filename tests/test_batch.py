@@ -160,6 +160,8 @@ def test_an_interrupt_at_any_write_leaves_a_run_that_resume_redoes(tmp_path: Pat
             "metrics.json",
             "path.png",
             "path.svg",
+            "timeseries.png",
+            "timeseries.svg",
             "trajectory_straightened.csv",
         ]
     )

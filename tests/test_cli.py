@@ -720,6 +720,8 @@ def test_run_json_writes_every_output(tmp_path):
         "metrics.json",
         "path.png",
         "path.svg",
+        "timeseries.png",
+        "timeseries.svg",
         "timing.json",
         "trajectory.csv",
     ]

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.colors as mcolors
+import pytest
 
 from apfcli.metrics import compute_metrics
 from apfcli.plotting import (
@@ -127,3 +128,35 @@ def test_apf_field_draws_the_planners_bodies_on_request(tmp_path) -> None:
     assert result.exit_code == 0, result.output
     svg = (tmp_path / "potential-flow-fig3-vortices" / "potential-flow" / "field.svg").read_text()
     assert "the planner" in svg or "#12b5cb" in svg
+
+
+def test_timeseries_marks_every_arrival_and_escape_on_every_panel() -> None:
+    import dataclasses
+
+    import numpy as np
+
+    scenario = load_scenario(SCENARIOS / "crossing-disc.yaml")
+    run = simulate(scenario, "classic")
+    modes = list(run.mode)
+    modes[40:81] = ["vortex"] * 41  # an escape from state 40 to state 80
+    arrivals = np.array([run.t[120] + 0.01, np.nan])  # one target reached inside a step, one never
+    marked = dataclasses.replace(run, mode=modes, escape_modes=frozenset({"vortex"}), arrivals=arrivals)
+    figure = timeseries_figure(marked)
+    assert len(figure.axes) >= 3
+    for axes in figure.axes[:3]:
+        vertical = [line.get_xdata() for line in axes.lines if len(set(line.get_xdata())) == 1]
+        assert [x[0] for x in vertical] == pytest.approx([arrivals[0]])  # the reached one only
+        spans = [p.get_x() for p in axes.patches] if axes.patches else []
+        assert spans == pytest.approx([run.t[40]])
+        assert axes.patches[0].get_width() == pytest.approx(run.t[81] - run.t[40])
+    texts = [t.get_text() for t in figure.axes[0].texts]
+    assert texts == ["T1"]
+    legend = [t.get_text() for t in figure.axes[0].get_legend().get_texts()]
+    assert legend[:3] == ["commanded (cut at the top)", "applied", "max_speed"] and "escape mode" in legend
+    # the speed axis stops above max_speed: the applied speed stays readable under classic's large commands
+    assert figure.axes[0].get_ylim()[1] == pytest.approx(1.3 * scenario.robot.max_speed)
+    assert figure_bytes(figure)["png"] == figure_bytes(timeseries_figure(marked))["png"]
+    # the moving clearance drawn is the one of the disc states the simulator recorded
+    moving = [line for line in figure.axes[1].lines if line.get_label() == "moving discs"][0]
+    gap = np.hypot(*(run.positions - run.discs[:, 0, :2]).T) - 0.6 - scenario.robot.radius
+    assert np.asarray(moving.get_ydata()) == pytest.approx(gap)

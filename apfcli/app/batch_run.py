@@ -78,6 +78,8 @@ def batch(
         summary_folder=name,
         overrides=tuple(overrides),
         animate=options.animate,
+        figure_width=options.figure_width,
+        figure_formats=options.figure_formats,
     )
     result = BatchResult(summary_folder=out / name, invalid=plan.invalid)
     if execution.fail_fast and plan.invalid:

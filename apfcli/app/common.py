@@ -44,6 +44,9 @@ class RunOptions:
     straighten: bool | None = None  # None: the planner's default (on for boot-point)
     animate: bool = False  # run.gif per run (compare: compare.gif per scenario)
     require: tuple[str, ...] = ()  # conditions demanded of every run (see jobs.REQUIRABLE)
+    # every figure's width and formats (apfcli.plotting.figure_layout; checked by figure_options)
+    figure_width: str = "screen"
+    figure_formats: tuple[str, ...] = ("png", "svg")
 
 
 @dataclass(frozen=True)

@@ -86,7 +86,17 @@ def compare(
     for source, scenario in zip(sources, loaded, strict=True):
         specs = scenario.compare_specs() if planners is None else planner_specs_for(scenario, planners)
         plan.extend(
-            job_for(len(plan), source, scenario, spec, options.plots, options.straighten, options.require)
+            job_for(
+                len(plan),
+                source,
+                scenario,
+                spec,
+                options.plots,
+                options.straighten,
+                options.require,
+                figure_width=options.figure_width,
+                figure_formats=options.figure_formats,
+            )
             for spec in specs
         )
     # One signal scope for the runs and the tables: a second Ctrl-C is ignored while they are written.
@@ -107,12 +117,13 @@ def compare(
             runs = [r.run for r in mine]
             if options.plots:
                 from apfcli.metrics import reference_path
-                from apfcli.plotting import compare_figure, save_figure
+                from apfcli.plotting import compare_figure, figure_layout, save_figure
 
-                figure = compare_figure(
-                    scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
-                )
-                save_figure(figure, folder / "compare")
+                with figure_layout(options.figure_width, options.figure_formats):
+                    figure = compare_figure(
+                        scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
+                    )
+                    save_figure(figure, folder / "compare")
             if options.animate:
                 from apfcli.plotting import animate
 
@@ -124,9 +135,10 @@ def compare(
             result.aggregate = aggregate(rows)
             write_text(result.aggregate_folder / "aggregate.csv", rows_csv(rows))
             if options.plots:
-                from apfcli.plotting import aggregate_figure, save_figure
+                from apfcli.plotting import aggregate_figure, figure_layout, save_figure
 
-                save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
+                with figure_layout(options.figure_width, options.figure_formats):
+                    save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
         if junit is not None:
             write_junit(junit, rows, [])
         return result

@@ -58,6 +58,9 @@ class Job:
     # Conditions demanded of every run (--require), true unless the scenario's own entry sets them.
     require: tuple[str, ...] = ()
     animate: bool = False  # run.gif, drawn by the parent: resume needs it in the folder too
+    # The figures' layout (apfcli.plotting.figure_layout): the workers render path and time series with it.
+    figure_width: str = "screen"
+    figure_formats: tuple[str, ...] = ("png", "svg")
 
     @property
     def scenario_name(self) -> str:
@@ -121,11 +124,23 @@ def job_for(
     straighten: bool | None = None,
     require: Sequence[str] = (),
     animate: bool = False,
+    figure_width: str = "screen",
+    figure_formats: Sequence[str] = ("png", "svg"),
 ) -> Job:
     data = scenario.model_dump(mode="json")
     planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
     return Job(
-        index, source, data, scenario_hash(scenario), planner, plot, straighten, tuple(require), animate
+        index,
+        source,
+        data,
+        scenario_hash(scenario),
+        planner,
+        plot,
+        straighten,
+        tuple(require),
+        animate,
+        figure_width,
+        tuple(figure_formats),
     )
 
 
@@ -161,6 +176,8 @@ def plan_jobs(
     summary_folder: str | None = None,
     overrides: Sequence[str] = (),
     animate: bool = False,
+    figure_width: str = "screen",
+    figure_formats: Sequence[str] = ("png", "svg"),
 ) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner).
 
@@ -200,7 +217,18 @@ def plan_jobs(
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
             plan.jobs.append(
-                job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten, require, animate)
+                job_for(
+                    len(plan.jobs),
+                    str(path),
+                    scenario,
+                    spec,
+                    plot,
+                    straighten,
+                    require,
+                    animate,
+                    figure_width,
+                    figure_formats,
+                )
             )
     return plan
 
@@ -223,7 +251,16 @@ def write_result(
     if result.get("straightened") is not None:
         points = result["straightened"]
         files = {STRAIGHTENED_FILE: lambda path: write_polyline_csv(path, points), **files}
-    write_run(folder, run, result["metrics"], result["timing"], result["plots"], files, before_commit)
+    write_run(
+        folder,
+        run,
+        result["metrics"],
+        result["timing"],
+        result["plots"],
+        files,
+        before_commit,
+        figures=result.get("figures"),
+    )
     return folder
 
 
@@ -236,8 +273,8 @@ def expected_files(job: Job) -> list[str]:
     names = ["trajectory.csv", "timing.json", "metrics.json"]
     if any(obstacle.get("type") == "moving_disc" for obstacle in job.scenario.get("obstacles", [])):
         names.append(DISCS_FILE)
-    if job.plot:
-        names += ["path.png", "path.svg"]
+    if job.plot:  # every chosen format of every figure (a newly asked format makes the run incomplete)
+        names += [f"{stem}.{fmt}" for stem in ("path", "timeseries") for fmt in job.figure_formats]
     default = load_planner_class(job.planner_type).straighten_by_default
     if job.straighten if job.straighten is not None else default:
         names.append(STRAIGHTENED_FILE)
@@ -325,9 +362,11 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         "straightened": straightened,
     }
     if job.plot:
-        from apfcli.plotting import render_path
+        from apfcli.plotting import figure_bytes, figure_layout, render_path, timeseries_figure
 
-        result["plots"] = render_path(run, metrics, reference.points, straightened)
+        with figure_layout(job.figure_width, job.figure_formats):
+            result["plots"] = render_path(run, metrics, reference.points, straightened)
+            result["figures"] = {"timeseries": figure_bytes(timeseries_figure(run))}
     return result
 
 

@@ -51,6 +51,8 @@ def run_scenario(
         options.straighten,
         options.require,
         options.animate,
+        options.figure_width,
+        options.figure_formats,
     )
     result = execute(job, progress=progress)
     run = run_from_plain(scenario, result["run"])
