@@ -935,11 +935,14 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
         if np.isfinite(arrival):
             speed_axes.annotate(
                 f"T{index + 1}",
-                (arrival, speed_axes.get_ylim()[1]),
+                (arrival, 1.0),
+                xycoords=("data", "axes fraction"),
                 xytext=(2, -10),
                 textcoords="offset points",
                 fontsize=7,
                 color=TARGET_COLOR,
+                bbox={"fc": "white", "ec": "none", "alpha": 0.85, "pad": 0.5},
+                zorder=6,
             )
     handles, _ = speed_axes.get_legend_handles_labels()
     if escaping.any():
