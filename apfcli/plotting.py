@@ -877,6 +877,8 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
     axes = figure.subplots(panels, 1, sharex=True)
     t = run.t
     speed_axes, clearance_axes = axes[0], axes[1]
+    narrow = figure.get_figwidth() < 5  # one column of a paper: legends inside, fonts of the layout
+    small = max(5.5, 7.0 * matplotlib.rcParams["font.size"] / 10.0) if narrow else 7
     max_speed = scenario.robot.max_speed
     if run.commanded is not None:
         commanded = np.hypot(run.commanded[1:, 0], run.commanded[1:, 1])
@@ -939,7 +941,7 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
                 xycoords=("data", "axes fraction"),
                 xytext=(2, -10),
                 textcoords="offset points",
-                fontsize=7,
+                fontsize=small,
                 color=TARGET_COLOR,
                 bbox={"fc": "white", "ec": "none", "alpha": 0.85, "pad": 0.5},
                 zorder=6,
@@ -950,13 +952,17 @@ def timeseries_figure(run, width: float = 8.0) -> Figure:
     # above the panel: the speed curves fill its width
     speed_axes.legend(
         handles=handles,
-        fontsize=7,
+        fontsize=small,
         loc="lower left",
         bbox_to_anchor=(0.0, 1.0),
         frameon=False,
-        ncol=legend_columns(figure, 5),
+        ncol=2 if narrow else 5,
     )
-    clearance_axes.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    if narrow:
+        clearance_axes.legend(fontsize=small, loc="upper right", frameon=False)
+    else:
+        clearance_axes.legend(fontsize=small, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
     axes[-1].set_xlabel("time (s)")
-    figure.suptitle(f"{scenario.name} · {run.planner_name}: {run.status} at {t[-1]:.1f} s", fontsize=10)
+    title = f"{scenario.name} · {run.planner_name}:{chr(10) if narrow else ' '}{run.status} at {t[-1]:.1f} s"
+    figure.suptitle(title, fontsize=matplotlib.rcParams["font.size"] if narrow else 10)
     return figure
