@@ -147,3 +147,14 @@ def test_basin_and_field_honour_the_layout(tmp_path) -> None:
     result = invoke("field", OPEN_FIELD, "-o", out, "--format", "pdf", "--resolution", "40")
     assert result.exit_code == 0, result.output
     assert "field.pdf" in files(out / "open-field" / "classic")
+
+
+def test_the_library_refuses_a_bad_layout_before_any_run() -> None:
+    from apfcli.app.common import RunOptions
+    from apfcli.app.errors import AppError
+
+    with pytest.raises(AppError, match="--width: unknown figure width 'poster'"):
+        RunOptions(figure_width="poster")
+    with pytest.raises(AppError, match="--format: unknown figure format"):
+        RunOptions(figure_formats=("png", "tiff"))
+    assert RunOptions(figure_formats=("pdf",)).figure_formats == ("pdf",)

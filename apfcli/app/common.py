@@ -48,6 +48,12 @@ class RunOptions:
     figure_width: str = "screen"
     figure_formats: tuple[str, ...] = ("png", "svg")
 
+    def __post_init__(self) -> None:
+        # refused here, before any run, rather than in a worker as it draws the first figure
+        from apfcli.app.figures import figure_options
+
+        figure_options(",".join(self.figure_formats), self.figure_width)
+
 
 @dataclass(frozen=True)
 class ExecutionOptions:
