@@ -44,6 +44,15 @@ class RunOptions:
     straighten: bool | None = None  # None: the planner's default (on for boot-point)
     animate: bool = False  # run.gif per run (compare: compare.gif per scenario)
     require: tuple[str, ...] = ()  # conditions demanded of every run (see jobs.REQUIRABLE)
+    # every figure's width and formats (apfcli.plotting.figure_layout; checked by figure_options)
+    figure_width: str = "screen"
+    figure_formats: tuple[str, ...] = ("png", "svg")
+
+    def __post_init__(self) -> None:
+        # refused here, before any run, rather than in a worker as it draws the first figure
+        from apfcli.app.figures import figure_options
+
+        figure_options(",".join(self.figure_formats), self.figure_width)
 
 
 @dataclass(frozen=True)
