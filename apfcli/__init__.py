@@ -43,7 +43,7 @@ _LAZY = {
     "Outcomes": "apfcli.sim",
     "basin": "apfcli.app.basin",
     "repeat": "apfcli.app.repetitions",
-    "Noise": "apfcli.app.repetitions",
+    "Noise": "apfcli.scenario",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -51,10 +51,10 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.app.batch_run import batch
     from apfcli.app.common import ExecutionOptions, RunOptions
     from apfcli.app.comparison import compare
-    from apfcli.app.repetitions import Noise, repeat
+    from apfcli.app.repetitions import repeat
     from apfcli.app.run import run_scenario
     from apfcli.metrics import compute_metrics
-    from apfcli.scenario import Scenario, ScenarioError, load_scenario
+    from apfcli.scenario import Noise, Scenario, ScenarioError, load_scenario
     from apfcli.sim import Outcomes, Run, simulate, simulate_many
     from apfcli.world import World
 

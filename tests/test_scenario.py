@@ -618,3 +618,71 @@ def test_a_bad_key_does_not_hide_the_problems_of_its_mapping(tmp_path):
     found = {p.field: p.message for p in problems_of(tmp_path, text)}
     assert found["robot"] == "mapping keys must be plain scalars"
     assert "greater than 0" in found["robot.max_speed"]
+
+
+# ---------------------------------------------------------------------------------------------------------
+# noise and repeat (docs/scenario-format.md, "Repetitions and noise")
+
+
+def test_noise_and_repeat_load_with_their_values(tmp_path):
+    text = MINIMAL + (
+        "noise:\n  start: 0.1\n  heading: 5\n  disc_phase: 0.5\n  disc_speed: 0.1\n"
+        "  sensor_sigma: 0.02\n  sensor_dropout: 0.25\n  actuation: 0.05\nrepeat: 7\n"
+    )
+    scenario = load_text(tmp_path, text)
+    noise = scenario.noise
+    assert (noise.start, noise.heading, noise.disc_phase, noise.disc_speed) == (0.1, 5.0, 0.5, 0.1)
+    assert (noise.sensor_sigma, noise.sensor_dropout, noise.actuation) == (0.02, 0.25, 0.05)
+    assert scenario.repeat == 7 and scenario.repetitions == 7
+    assert noise.moves_discs and noise.senses and noise.any
+
+
+def test_without_noise_and_repeat_a_file_is_one_deterministic_run_and_hashes_as_before(tmp_path):
+    from apfcli.app.jobs import scenario_hash
+
+    scenario = load_text(tmp_path, MINIMAL)
+    assert scenario.noise is None and scenario.repeat is None
+    assert scenario.repetitions == 1 and not scenario.noise_model.any
+    dump = scenario.model_dump(mode="json")
+    assert "noise" not in dump and "repeat" not in dump  # an older file's dump (and hash) is unchanged
+    # the hash the release before these sections computed for this very file
+    assert scenario_hash(scenario) == "07f20b720d864c38"
+    given = load_text(tmp_path, MINIMAL + "noise: {start: 0.1}\nrepeat: 3\n")
+    assert given.model_dump(mode="json")["noise"]["start"] == 0.1
+    assert given.model_dump(mode="json")["repeat"] == 3
+    assert scenario_hash(given) != scenario_hash(scenario)
+    assert scenario_from_dict(given.model_dump(mode="json")) == given
+
+
+def test_empty_noise_and_repeat_read_as_their_defaults(tmp_path):
+    scenario = load_text(tmp_path, MINIMAL + "noise:\nrepeat:\n")
+    assert scenario.noise is None and scenario.repeat is None
+
+
+@pytest.mark.parametrize(
+    ("line", "field", "message"),
+    [
+        ("noise: {start: -0.1}", "noise.start", "greater than or equal to 0"),
+        ("noise: {heading: -2}", "noise.heading", "greater than or equal to 0"),
+        ("noise: {disc_phase: -1}", "noise.disc_phase", "greater than or equal to 0"),
+        ("noise: {disc_speed: -0.5}", "noise.disc_speed", "greater than or equal to 0"),
+        ("noise: {sensor_sigma: -0.01}", "noise.sensor_sigma", "greater than or equal to 0"),
+        ("noise: {actuation: -0.2}", "noise.actuation", "greater than or equal to 0"),
+        ("noise: {sensor_dropout: 1.5}", "noise.sensor_dropout", "less than or equal to 1"),
+        ("noise: {sensor_dropout: -0.1}", "noise.sensor_dropout", "greater than or equal to 0"),
+        ("noise: {start: .nan}", "noise.start", "finite"),
+        ("noise: {jitter: 1}", "noise.jitter", "unknown field 'jitter'"),
+        ("repeat: 0", "repeat", "greater than or equal to 1"),
+        ("repeat: -3", "repeat", "greater than or equal to 1"),
+        ("repeat: 2.5", "repeat", "integer"),
+    ],
+)
+def test_bad_noise_and_repeat_are_located(tmp_path, line, field, message):
+    path = write(tmp_path, MINIMAL + line + "\n")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path)
+    [problem] = caught.value.problems
+    assert problem.field == field
+    assert problem.line == MINIMAL.count("\n") + 1  # the line the field is written on
+    assert message in problem.message, problem.message
+    assert str(problem).startswith(f"{path}:{problem.line}:{problem.column}: {field}: ")

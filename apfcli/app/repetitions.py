@@ -18,31 +18,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
-
-from apfcli.scenario import PlannerSpec, Scenario
-
-
-class Noise(BaseModel):
-    """Standard deviations of the perturbations of one repetition (docs/metrics.md, repetitions)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    start: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start position jitter (m, per axis).")
-    heading: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start heading jitter (deg).")
-    disc_phase: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Moving-disc phase jitter: a time offset (s) per disc."
-    )
-    disc_speed: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Moving-disc speed-factor jitter: factor ~ N(1, sigma)."
-    )
-    actuation: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Actuation noise (m/s): Gaussian error on each command."
-    )
-
-    @property
-    def moves_discs(self) -> bool:
-        return self.disc_phase > 0 or self.disc_speed > 0
+from apfcli.scenario import Noise, PlannerSpec, Scenario
 
 
 @dataclass

@@ -196,6 +196,50 @@ class Sim(_Model):
         return {k: v for k, v in data.items() if not (k == "danger_distance" and v is None)}
 
 
+Probability = Annotated[float, Field(ge=0, le=1, allow_inf_nan=False)]
+
+
+class Noise(_Model):
+    """Standard deviations (and a probability) of the perturbations of each repetition (docs/metrics.md,
+    repetitions); every one 0 by default, i.e. the deterministic run."""
+
+    start: NonNegativeFloat = Field(0.0, description="Start position jitter (m): Gaussian, per axis.")
+    heading: NonNegativeFloat = Field(0.0, description="Start heading jitter (deg): Gaussian.")
+    disc_phase: NonNegativeFloat = Field(
+        0.0, description="Moving-disc phase jitter (s): a Gaussian time offset of each disc's whole motion."
+    )
+    disc_speed: NonNegativeFloat = Field(
+        0.0, description="Moving-disc speed-factor jitter: each disc's speed times a factor ~ N(1, sigma)."
+    )
+    sensor_sigma: NonNegativeFloat = Field(
+        0.0,
+        description="Range-sensor noise (m): a Gaussian error on each echo of a planner's sonars "
+        "(follow-wall); a noisy reading beyond the range is no echo.",
+    )
+    sensor_dropout: Probability = Field(
+        0.0,
+        description="Probability that a sonar reading is lost, each sonar each step: it reads as nothing "
+        "within range (no echo).",
+    )
+    actuation: NonNegativeFloat = Field(
+        0.0,
+        description="Actuation noise (m/s): a Gaussian error on each command, per axis, before the robot's "
+        "limits.",
+    )
+
+    @property
+    def moves_discs(self) -> bool:
+        return self.disc_phase > 0 or self.disc_speed > 0
+
+    @property
+    def senses(self) -> bool:
+        return self.sensor_sigma > 0 or self.sensor_dropout > 0
+
+    @property
+    def any(self) -> bool:
+        return any(value > 0 for value in self.model_dump().values())
+
+
 class Expectation(_Model):
     """Conditions on a run's outcome, each checked against a key of metrics.json (docs/metrics.md)."""
 
@@ -279,7 +323,7 @@ _ADDED_CONDITIONS = frozenset(
 
 # Optional sections that may be left empty in a file (`obstacles:` with every obstacle commented out reads
 # as null): null means "not given", i.e. the default.
-NULLABLE_SECTIONS = ("description", "obstacles", "planner", "compare", "sim", "expect")
+NULLABLE_SECTIONS = ("description", "obstacles", "planner", "compare", "sim", "expect", "noise", "repeat")
 
 
 class Scenario(_Model):
@@ -311,6 +355,23 @@ class Scenario(_Model):
         description="Expected outcomes keyed by `all`, a planner name or a compare label; checked by "
         "`apf run`, `compare` and `batch`.",
     )
+    noise: Noise | None = Field(
+        None,
+        description="Perturbations of each repetition (start, heading, moving discs, sonars, actuation); "
+        "default none: every repetition is the deterministic run.",
+    )
+    repeat: Annotated[int, Field(ge=1)] | None = Field(
+        None,
+        description="Repetitions of each run (`--repeat` overrides it), each with its own generator from "
+        "SeedSequence(seed).spawn; default 1.",
+    )
+
+    @model_serializer(mode="wrap")
+    def _added_sections_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # Sections added after the first release are left out of a dump while unset (the scenario hash of
+        # an older file stays as it was).
+        data = handler(self)
+        return {k: v for k, v in data.items() if not (k in ("noise", "repeat") and v is None)}
 
     @field_validator("version")
     @classmethod
@@ -379,6 +440,16 @@ class Scenario(_Model):
                 entry if display == entry.display_name else entry.model_copy(update={"label": display})
             )
         return specs
+
+    @property
+    def repetitions(self) -> int:
+        """The file's `repeat`, else 1."""
+        return 1 if self.repeat is None else self.repeat
+
+    @property
+    def noise_model(self) -> Noise:
+        """The file's `noise`, else no noise."""
+        return self.noise if self.noise is not None else Noise()
 
     def target_tolerance(self, index: int) -> float:
         tolerance = self.targets[index].tolerance

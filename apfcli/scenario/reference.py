@@ -18,6 +18,7 @@ from apfcli.scenario.models import (
     Circle,
     Expectation,
     MovingDisc,
+    Noise,
     PlannerSpec,
     Polygon,
     Rectangle,
@@ -47,6 +48,7 @@ SECTIONS: list[tuple[str, type[BaseModel], str]] = [
         "`planner:` or an item of `compare:`; a bare name is short for `{name: NAME}`",
     ),
     ("`sim`", Sim, "`sim:`"),
+    ("`noise`", Noise, "`noise:`"),
     ("An expectation", Expectation, "`expect.all:`, `expect.PLANNER:` or `expect.LABEL:`"),
 ]
 
@@ -60,6 +62,8 @@ _TYPE_OVERRIDES = {
     (Scenario, "workspace"): "`workspace`",
     (Scenario, "robot"): "`robot`",
     (Scenario, "sim"): "`sim`",
+    (Scenario, "noise"): "`noise`, or null",
+    (Scenario, "repeat"): "integer >= 1, or null",
 }
 
 
