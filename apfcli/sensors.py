@@ -22,6 +22,13 @@ is the intersection of two half-planes through the sensor, so:
 
 Every obstacle and every sensor is handled in one set of numpy operations, (sensors × segments) and
 (sensors × discs) arrays: no Python loop over obstacles.
+
+**Noise** (the scenario's ``noise.sensor_sigma`` and ``noise.sensor_dropout``, docs/scenario-format.md,
+"Repetitions and noise"): a ring given a :class:`RangeNoise` perturbs every scan after the exact
+computation. Each robot draws from its own generator, per scan: one Gaussian error per sonar (when sigma >
+0), then one uniform number per sonar (when dropout > 0). An echo ``d`` becomes ``max(0, d + e)``, and its
+hit point moves along the line of sight with it; a reading beyond the range, or dropped, is no echo.
+Without noise the readings are the exact ones, bit for bit.
 """
 
 from __future__ import annotations
@@ -58,6 +65,55 @@ class SonarScan:
     def echo(self) -> np.ndarray:
         """(K,) whether each sonar has an echo."""
         return self.readings >= 0
+
+
+@dataclass(frozen=True)
+class RangeNoise:
+    """Noise on range readings: ``sigma`` (m), ``dropout`` (probability per sonar and scan), and one random
+    generator per robot of the batch (indexed by robot)."""
+
+    sigma: float
+    dropout: float
+    generators: Sequence[np.random.Generator]
+
+    def for_robot(self, robot: int) -> RangeNoise:
+        """The noise of robot ``robot`` alone, as robot 0 of a ring that scans for that robot only."""
+        return RangeNoise(self.sigma, self.dropout, [self.generators[robot]])
+
+    def apply(
+        self,
+        readings: np.ndarray,
+        hits: np.ndarray,
+        origins: np.ndarray,
+        directions: np.ndarray,
+        robots: np.ndarray,
+        max_range: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Noisy copies of ``readings`` (R, K) and ``hits`` (R, K, 2) of robots ``robots`` (R,), whose sensors
+        sit at ``origins`` (R, K, 2) looking along ``directions`` (R, K)."""
+        count, sonars = readings.shape
+        error = np.zeros((count, sonars))
+        dropped = np.zeros((count, sonars), dtype=bool)
+        for row, robot in enumerate(robots):  # one draw per robot: robot i draws what it would alone
+            generator = self.generators[int(robot)]
+            if self.sigma > 0:
+                error[row] = generator.normal(0.0, self.sigma, sonars)
+            if self.dropout > 0:
+                dropped[row] = generator.random(sonars) < self.dropout
+        echo = readings >= 0
+        noisy = np.maximum(readings + error, 0.0)
+        keep = echo & ~dropped & (noisy <= max_range)
+        # the hit moves along its line of sight from the sensor (the beam axis when it touches the sensor)
+        sight = hits - origins
+        length = np.hypot(sight[..., 0], sight[..., 1])
+        axis = np.stack([np.cos(directions), np.sin(directions)], axis=-1)
+        safe = np.where(length > _EPS, length, 1.0)
+        unit = np.where((length > _EPS)[..., None], sight / safe[..., None], axis)
+        moved = origins + unit * noisy[..., None]
+        return (
+            np.where(keep, noisy, NO_ECHO),
+            np.where(keep[..., None], moved, np.nan),
+        )
 
 
 @dataclass(frozen=True)
@@ -247,12 +303,15 @@ class SonarRing:
         self.edge_high = np.maximum(self.edge_start, self.edge_end)
         self.reach = self.robot_radius + self.max_range  # from the robot centre
         self.names = tuple(f"sonar{i + 1}" for i in range(len(self.bearings)))
+        # Noise on every scan (module docstring); None: the exact readings.
+        self.noise: RangeNoise | None = None
 
     def __len__(self) -> int:
         return len(self.bearings)
 
-    def scan(self, position: np.ndarray, heading: float, t: float) -> SonarScan:
-        """Every sonar's reading for the robot at ``position`` with ``heading`` (rad) at time ``t``."""
+    def scan(self, position: np.ndarray, heading: float, t: float, robot: int = 0) -> SonarScan:
+        """Every sonar's reading for the robot at ``position`` with ``heading`` (rad) at time ``t``;
+        ``robot`` picks the generator of :attr:`noise`."""
         directions = heading + self.bearings
         origins = np.asarray(position, dtype=float)[None] + self.robot_radius * np.stack(
             [np.cos(directions), np.sin(directions)], axis=1
@@ -284,11 +343,19 @@ class SonarRing:
         echo = distance <= self.max_range
         readings = np.where(echo, distance, NO_ECHO)
         hits = np.where(echo[:, None], hits, np.nan)
+        if self.noise is not None:
+            noisy, moved = self.noise.apply(
+                readings[None], hits[None], origins[None], directions[None], np.array([robot]), self.max_range
+            )
+            readings, hits = noisy[0], moved[0]
         return SonarScan(readings, hits, origins, directions)
 
-    def scan_many(self, positions: np.ndarray, headings: np.ndarray, t: float) -> SonarScans:
+    def scan_many(
+        self, positions: np.ndarray, headings: np.ndarray, t: float, robots: np.ndarray | None = None
+    ) -> SonarScans:
         """:meth:`scan` for R robots at ``positions`` (R, 2) with ``headings`` (R,) at time ``t``: row by row
-        the same numbers, computed for blocks of robots at once.
+        the same numbers, computed for blocks of robots at once. ``robots`` (R,) are the robots' indices,
+        which pick the generators of :attr:`noise` (default 0..R-1).
 
         Each robot keeps the pieces within its reach, exactly the ones :meth:`scan` keeps, gathered in the
         same order into a padded (robots, pieces) table, so that a robot pays for what is near it, not for
@@ -337,6 +404,10 @@ class SonarRing:
             distance[rows] = block_distance.reshape(-1, sonars)
             hits[rows] = block_hits.reshape(-1, sonars, 2)
         readings = np.where(distance <= self.max_range, distance, NO_ECHO)
+        if self.noise is not None:
+            robots = np.arange(count) if robots is None else np.asarray(robots)
+            origins = _sensor_origins(positions, directions, self.robot_radius)
+            readings, hits = self.noise.apply(readings, hits, origins, directions, robots, self.max_range)
         return SonarScans(readings, hits, directions, positions, self.robot_radius)
 
     def _near_many(

@@ -4,9 +4,10 @@ same bytes and repetition i can be rerun alone (``SeedSequence(seed).spawn(N)[i]
 
 What is perturbed (:class:`Noise`, every standard deviation 0 by default, i.e. today's deterministic run):
 the start position (Gaussian, per axis) and heading; each moving disc's phase (a time offset of its whole
-motion) and speed (a factor ~ N(1, sigma)); and the actuation (a Gaussian error on each command before the
+motion) and speed (a factor ~ N(1, sigma)); the planner's range sensors (apfcli.sensors); and the actuation (a Gaussian error on each command before the
 simulator's limits, so the limits still hold). Each repetition draws, in this order: the start (2), the
-heading (1), the discs' phases (M) and speed factors (M), then the actuation errors step by step.
+heading (1), the discs' phases (M) and speed factors (M), then step by step the sonar errors and the
+actuation errors.
 
 Repetitions whose discs are not perturbed run together in the lockstep engine; perturbed discs make each
 repetition its own scene, run one after another.
@@ -165,7 +166,9 @@ def repeat(
             spec,
             headings=headings[members],
             actuation_noise=noise.actuation,
-            generators=[rngs[i] for i in members] if noise.actuation > 0 else None,
+            generators=[rngs[i] for i in members] if noise.actuation > 0 or noise.senses else None,
+            sensor_sigma=noise.sensor_sigma,
+            sensor_dropout=noise.sensor_dropout,
         )
         for name in fields:
             results[name].extend(getattr(outcomes, name))

@@ -115,6 +115,8 @@ class Lockstep:
         world: World | None = None,
         actuation_noise: float = 0.0,
         generators: list[np.random.Generator] | None = None,
+        sensor_sigma: float = 0.0,
+        sensor_dropout: float = 0.0,
     ):
         self.scenario = scenario
         self.spec = spec
@@ -154,8 +156,13 @@ class Lockstep:
         self.status = np.where(self.target >= len(self.targets), REACHED, RUNNING).astype(np.int8)
         # exact arrival time at each target (NaN: not reached); targets the robots start within: 0
         self.arrivals = np.where(np.arange(len(self.targets))[None, :] < self.target[:, None], 0.0, np.nan)
-        if actuation_noise > 0 and (generators is None or len(generators) != self.count):
-            raise ValueError("actuation noise needs one random generator per robot")
+        noisy = actuation_noise > 0 or sensor_sigma > 0 or sensor_dropout > 0
+        if noisy and (generators is None or len(generators) != self.count):
+            raise ValueError("actuation and sensor noise need one random generator per robot")
+        if sensor_sigma > 0 or sensor_dropout > 0:
+            from apfcli.sensors import RangeNoise
+
+            self.planner.add_range_noise(RangeNoise(float(sensor_sigma), float(sensor_dropout), generators))
         self.actuation_noise = float(actuation_noise)
         self.generators = generators
         self.end_time = np.zeros(self.count)
@@ -395,13 +402,16 @@ def simulate_many(
     world: World | None = None,
     actuation_noise: float = 0.0,
     generators: list[np.random.Generator] | None = None,
+    sensor_sigma: float = 0.0,
+    sensor_dropout: float = 0.0,
 ) -> Outcomes | list[Run]:
     """Simulate robots from ``starts`` (R, 2) (default: the scenario's start) in lockstep.
 
     ``record="outcome"`` returns :class:`Outcomes` (arrays over the robots); ``record="full"`` returns
     one :class:`Run` per robot. ``headings`` (R,) in rad; default the file's heading, else facing the
     first target. ``actuation_noise`` (m/s, the standard deviation of a Gaussian error added to each
-    command before the limits) needs ``generators``, one per robot.
+    command before the limits) needs ``generators``, one per robot, and so do ``sensor_sigma`` (m) and
+    ``sensor_dropout`` (probability), the noise on the planner's range sensors (apfcli.sensors).
     """
     if record not in ("outcome", "full"):
         raise ValueError(f"record must be 'outcome' or 'full', not {record!r}")
@@ -416,7 +426,9 @@ def simulate_many(
     # from a single-threaded one, and a batch's workers run single-threaded, so every backend and every
     # -j must compute the same way to give the same bytes.
     with threadpool_limits(limits=1, user_api="blas"):
-        engine = Lockstep(scenario, spec, starts, headings, world, actuation_noise, generators)
+        engine = Lockstep(
+            scenario, spec, starts, headings, world, actuation_noise, generators, sensor_sigma, sensor_dropout
+        )
         count = engine.count
         if record == "full":
             recorder = TrajectoryRecorder(count, len(engine.planner.reading_names) or None)

@@ -19,6 +19,7 @@ from apfcli.engine.geometry import wrap_angle
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.engine.world import World
     from apfcli.scenario import Scenario
+    from apfcli.sensors import RangeNoise, SonarRing
 
 __all__ = [
     "ESCAPE_MODES",
@@ -143,6 +144,10 @@ class BatchPlanner(ABC):
     def command_many(self, obs: BatchObservation) -> BatchCommand:
         """Desired velocities for the rows of ``obs``; per-robot state is kept by robot index."""
 
+    def add_range_noise(self, noise: RangeNoise) -> None:
+        """Perturb the planner's range sensors (the scenario's ``noise.sensor_*``); without sensors,
+        nothing to do. A batch planner with its own sonar rings overrides this."""
+
 
 class Planner(ABC):
     """Base class of planners (the planner protocol of docs/engine.md with shared helpers)."""
@@ -163,6 +168,12 @@ class Planner(ABC):
         self.inflation = scenario.robot.radius + params.safety_margin
         self.targets = np.array([t.position for t in scenario.targets], dtype=float)
         self.max_speed = scenario.robot.max_speed
+
+    def range_sensors(self) -> tuple[SonarRing, ...]:
+        """The planner's sonar rings (for the scenario's sensor noise): every SonarRing it holds."""
+        from apfcli.sensors import SonarRing
+
+        return tuple(value for value in vars(self).values() if isinstance(value, SonarRing))
 
     @property
     def default_safety_filter(self) -> bool:
@@ -268,6 +279,7 @@ class PerRobotPlanners(BatchPlanner):
         self._starts = np.asarray(starts, dtype=float)
         self._headings = np.asarray(headings, dtype=float)
         self._instances: list[Planner | None] = [None] * len(self._starts)
+        self._range_noise: RangeNoise | None = None
         first = self.instance(0)  # built now: its construction errors surface before the run starts
         self.reading_names = tuple(first.reading_names)
 
@@ -277,8 +289,20 @@ class PerRobotPlanners(BatchPlanner):
         if planner is None:
             scenario = robot_scenario(self.scenario, self._starts[robot], self._headings[robot])
             planner = self.planner_class(self.world, scenario, self.params)
+            self._add_noise_to(planner, robot)
             self._instances[robot] = planner
         return planner
+
+    def add_range_noise(self, noise: RangeNoise) -> None:
+        self._range_noise = noise
+        for robot, planner in enumerate(self._instances):
+            if planner is not None:
+                self._add_noise_to(planner, robot)
+
+    def _add_noise_to(self, planner: Planner, robot: int) -> None:
+        if self._range_noise is not None:
+            for ring in planner.range_sensors():  # each instance scans for its robot alone, as robot 0
+                ring.noise = self._range_noise.for_robot(robot)
 
     def command_many(self, obs: BatchObservation) -> BatchCommand:
         count = len(obs)

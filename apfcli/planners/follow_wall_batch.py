@@ -174,6 +174,10 @@ class FollowWallBatch(BatchPlanner):
 
     # -- one step -----------------------------------------------------------------------------------------
 
+    def add_range_noise(self, noise) -> None:
+        # every robot scans through the one ring of the scalar planner, each with its own generator
+        self.planner.sonar.noise = noise
+
     def command_many(self, obs: BatchObservation) -> BatchCommand:
         p = self.planner
         robots = np.asarray(obs.robots, dtype=int)
@@ -193,7 +197,7 @@ class FollowWallBatch(BatchPlanner):
         self.heading[robots] = heading
         self.has_heading[robots] = True
 
-        scan = p.sonar.scan_many(positions, heading, obs.t)
+        scan = p.sonar.scan_many(positions, heading, obs.t, robots)
         echo = scan.echo
         moving_echo = np.zeros_like(echo)
         discs = self.world.moving
