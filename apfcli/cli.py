@@ -300,6 +300,27 @@ def _animate_option(help: str):
     return typer.Option(False, "--animate", help=help)
 
 
+def _repeat_option():
+    return typer.Option(
+        None,
+        "--repeat",
+        min=1,
+        help="Run each scenario x planner N times under the scenario's noise (default: the file's "
+        "`repeat`, else 1); N > 1 writes OUT/<scenario>/<planner>/rep-000/, ...",
+        metavar="N",
+    )
+
+
+def _seed_option():
+    return typer.Option(
+        0,
+        "--seed",
+        min=0,
+        help="Seed S of the repetitions: repetition i draws from SeedSequence(S).spawn(N)[i].",
+        metavar="S",
+    )
+
+
 def _command_line() -> str:
     return " ".join(["apf", *sys.argv[1:]])
 
@@ -323,6 +344,8 @@ def run(
     animate: bool = _animate_option("Also write run.gif: the robot, its trail and the discs."),
     straighten: bool | None = _straighten_option(),
     require: str | None = _require_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -342,13 +365,47 @@ def run(
         require=required_conditions(require),
     )
     loaded = load(scenario, overrides, planner)
+    if repetition_count_of(loaded, repeat) > 1:
+        _run_repetitions(loaded, out, options, repeat, seed, as_json)
     with _sim_progress(loaded, loaded.planner_spec.label or loaded.planner_spec.name, as_json) as progress:
-        record = run_scenario(loaded, out, options=options, progress=progress)
+        record = run_scenario(loaded, out, options=options, progress=progress, seed=seed)
     if as_json:
         _print_json(_json_record(record))
     else:
         _print_run_summary(record)
     raise typer.Exit(EXIT_EXPECTATION if record.failures else EXIT_OK)
+
+
+def _run_repetitions(loaded, out: Path, options, repeat: int | None, seed: int, as_json: bool) -> None:
+    from apfcli.app.run import run_repetitions
+
+    with _JobsBar(quiet=as_json) as bar:
+        from apfcli.app.common import PlanStart
+
+        bar.start(PlanStart(to_run=repetition_count_of(loaded, repeat), resumed=0))
+        result = run_repetitions(
+            loaded, out, options=options, repeat=repeat, seed=seed, on_finished=bar.advance
+        )
+    rows = [record.summary_row() for record in result.records]
+    if as_json:
+        _print_json({"runs": rows, "aggregates": [result.aggregate]})
+    else:
+        out_console.print(
+            _results_table(
+                f"{loaded.name} · {loaded.planner_spec.display_name}  ({result.folder}/runs.csv)",
+                rows,
+                first="repetition",
+            )
+        )
+        out_console.print(_interval_table([result.aggregate]))
+        out_console.print(f"outputs in [bold]{_escape(str(result.folder))}[/bold]", soft_wrap=True)
+    raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
+
+
+def repetition_count_of(loaded, repeat: int | None) -> int:
+    from apfcli.app.jobs import repetition_count
+
+    return repetition_count(loaded, repeat)
 
 
 @contextmanager
@@ -649,6 +706,31 @@ def _aggregate_table(aggregates) -> Table:
     return table
 
 
+def _interval_table(aggregates) -> Table:
+    """The aggregate rows (aggregate.csv) with their 95 % intervals."""
+    table = Table(title="aggregate (95 % intervals: Wilson; bootstrap of the median)", title_justify="left")
+    for header in ("scenario · planner", "n", "success [95 %]", "× shortest [95 %]", "time s [95 %]"):
+        table.add_column(header, justify="left" if header.startswith("scenario") else "right")
+
+    def median(a: dict, name: str, digits: int) -> str:
+        if a[f"{name}_median"] is None:
+            return "—"
+        return (
+            f"{a[f'{name}_median']:.{digits}f} "
+            f"[{a[f'{name}_ci_low']:.{digits}f}, {a[f'{name}_ci_high']:.{digits}f}]"
+        )
+
+    for a in aggregates:
+        table.add_row(
+            _escape(f"{a['scenario']} · {a['planner']}"),
+            str(a["n"]),
+            f"{a['success_rate']:.0%} [{a['success_low']:.0%}, {a['success_high']:.0%}]",
+            median(a, "path_length_ratio", 2),
+            median(a, "time", 1),
+        )
+    return table
+
+
 class _JobsBar:
     """A bar of finished runs on stderr, started when the workflow knows how many runs are left; silent off
     a terminal or with --json. Also prints what --resume and planning found."""
@@ -806,12 +888,15 @@ def compare(
     resume: bool = _resume_option(),
     html: Path | None = _html_option(),
     ompl_log: Path | None = _ompl_log_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
-    Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv, compare.png, compare.svg
-    (every path over the scene). With several scenarios, also OUT/compare/aggregate.csv and box plots of
-    the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
+    Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv (one row per run),
+    aggregate.csv and aggregate.json (per planner, with 95 % intervals), compare.png, compare.svg (every
+    path over the scene). With several scenarios, also OUT/compare/runs.csv, aggregate.csv, aggregate.json
+    and box plots of the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
 
     Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
@@ -828,11 +913,24 @@ def compare(
     execution = _execution(jobs, backend, scheduler, resume, db)
     _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _compare(scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log)
+        _compare(
+            scenarios,
+            out,
+            selection,
+            overrides,
+            options,
+            execution,
+            junit,
+            as_json,
+            html,
+            ompl_log,
+            repeat,
+            seed,
+        )
 
 
 def _compare(
-    scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log
+    scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log, repeat, seed
 ) -> None:
     from apfcli.app.comparison import compare as run_compare
 
@@ -847,11 +945,13 @@ def _compare(
             junit=junit,
             on_start=bar.start,
             on_finished=bar.advance,
+            repeat=repeat,
+            seed=seed,
         )
     _report_interruption(result.outcome)
     rows = [record.summary_row() for record in result.records]
     if as_json:
-        _print_json({"runs": rows})
+        _print_json({"runs": rows, "aggregates": result.aggregates})
     else:
         for comparison in result.comparisons:
             out_console.print(
@@ -862,6 +962,8 @@ def _compare(
             )
         if result.aggregate is not None:
             out_console.print(_aggregate_table(result.aggregate))
+        if any(a["n"] > 1 for a in result.aggregates):
+            out_console.print(_interval_table(result.aggregates))
     _write_result_files(
         [c.folder / "compare.csv" for c in result.comparisons if (c.folder / "compare.csv").is_file()],
         html,
@@ -897,6 +999,8 @@ def batch(
     ),
     html: Path | None = _html_option(),
     ompl_log: Path | None = _ompl_log_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
 
@@ -920,11 +1024,25 @@ def batch(
     execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
     _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _batch(paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log)
+        _batch(
+            paths,
+            out,
+            selection,
+            overrides,
+            options,
+            execution,
+            name,
+            junit,
+            as_json,
+            html,
+            ompl_log,
+            repeat,
+            seed,
+        )
 
 
 def _batch(
-    paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log
+    paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log, repeat, seed
 ) -> None:
     from apfcli.app.batch_run import batch as run_batch
 
@@ -940,12 +1058,20 @@ def _batch(
             junit=junit,
             on_start=bar.start,
             on_finished=bar.advance,
+            repeat=repeat,
+            seed=seed,
         )
     if execution.fail_fast and result.invalid and not result.records:
         raise typer.Exit(EXIT_USAGE)
     rows = [record.summary_row() for record in result.records]
     if as_json:
-        _print_json({"runs": rows, "invalid_files": [b.source for b in result.invalid]})
+        _print_json(
+            {
+                "runs": rows,
+                "aggregates": result.aggregates,
+                "invalid_files": [b.source for b in result.invalid],
+            }
+        )
     else:
         if rows:
             from apfcli.app.reports import aggregate
@@ -958,6 +1084,8 @@ def _batch(
                 )
             )
             out_console.print(_aggregate_table(aggregate(rows)))
+            if any(a["n"] > 1 for a in result.aggregates):
+                out_console.print(_interval_table(result.aggregates))
         if result.invalid:
             err_console.print(
                 f"[red]{len(result.invalid)} invalid file(s)[/red]: "

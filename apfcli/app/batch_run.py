@@ -1,7 +1,8 @@
 """`apf batch`: every scenario file under some paths, each with its planner (or a selection), for CI.
 
-OUT/<scenario>/<planner>/ per run; OUT/NAME/summary.csv, summary.json and timing.csv (one row per run);
-optionally a JUnit report and rows appended to an SQLite database. Invalid files do not stop the valid
+OUT/<scenario>/<planner>/ per run (rep-000/, rep-001/, ... under it with repetitions); OUT/NAME/summary.csv,
+summary.json and timing.csv (one row per run), aggregate.csv and aggregate.json (one row per scenario x
+planner); optionally a JUnit report and rows appended to an SQLite database. Invalid files do not stop the valid
 ones: they are reported with the results.
 """
 
@@ -22,8 +23,9 @@ from apfcli.app.common import (
     check_execution,
     check_writable_folder,
     execute_plan,
+    record_aggregates,
 )
-from apfcli.app.comparison import check_junit_path
+from apfcli.app.comparison import check_junit_path, check_repetitions
 from apfcli.app.jobs import InvalidFile
 
 
@@ -31,6 +33,7 @@ from apfcli.app.jobs import InvalidFile
 class BatchResult(PlanResult):
     summary_folder: Path
     invalid: list[InvalidFile] = field(default_factory=list)
+    aggregates: list[dict] = field(default_factory=list)  # aggregate.csv rows
     outcome: PlanOutcome = field(default_factory=PlanOutcome)
 
 
@@ -46,15 +49,19 @@ def batch(
     junit: Path | None = None,
     on_start: Callable[[PlanStart], None] | None = None,
     on_finished: Callable[[RunRecord], None] | None = None,
+    repeat: int | None = None,
+    seed: int = 0,
 ) -> BatchResult:
     """Run every *.yaml/*.yml under ``paths``. Usage errors raise AppError before anything runs; invalid
-    scenario files are collected in ``invalid`` (with ``execution.fail_fast`` nothing runs then)."""
+    scenario files are collected in ``invalid`` (with ``execution.fail_fast`` nothing runs then). Each
+    scenario x planner runs ``repeat`` times (None: the file's `repeat`) with seed ``seed``."""
     from apfcli.app.jobs import discover, plan_jobs, stop_signals
-    from apfcli.app.reports import write_junit, write_summary
+    from apfcli.app.reports import write_aggregates, write_junit, write_summary
     from apfcli.outputs import run_folder
 
     out = Path(out)
     check_execution(execution)
+    check_repetitions(repeat, seed)
     try:
         run_folder(out, name, "summary")  # refuses unsafe --name values before anything runs
     except ValueError as error:
@@ -78,6 +85,8 @@ def batch(
         summary_folder=name,
         overrides=tuple(overrides),
         animate=options.animate,
+        repeat=repeat,
+        seed=seed,
     )
     result = BatchResult(summary_folder=out / name, invalid=plan.invalid)
     if execution.fail_fast and plan.invalid:
@@ -100,8 +109,10 @@ def batch(
         with signals.recording_section():
             rows = [record.summary_row() for record in result.records]
             write_summary(result.summary_folder, rows, plan.invalid, {"complete": result.outcome.complete})
+            result.aggregates = write_aggregates(result.summary_folder, rows)
             if junit is not None:
                 write_junit(junit, rows, plan.invalid)
+            record_aggregates(execution, result.outcome, result.aggregates)
     return result
 
 

@@ -166,6 +166,7 @@ class PlanOutcome:
     planned: int = 0
     interrupted_by: int | None = None  # the signal that stopped it (Ctrl-C, SIGTERM)
     stopped_early: bool = False  # --fail-fast
+    experiment_id: int | None = None  # the database's experiment of the executed runs (--db)
 
     @property
     def complete(self) -> bool:
@@ -230,7 +231,7 @@ def execute_plan(
     records (resumed runs are read back from their trajectory.csv). Ctrl-C or SIGTERM end the plan early
     with ``interrupted_by`` set; every run finished by then is kept on disk and in the outcome.
     """
-    from apfcli.outputs import run_folder
+    from apfcli.app.jobs import job_folder, scene_of
 
     records: dict[int, RunRecord] = {}
     to_run = []
@@ -239,7 +240,7 @@ def execute_plan(
         if previous is None:
             to_run.append(job)
             continue
-        folder = run_folder(out, job.scenario_name, job.planner_name)
+        folder = job_folder(out, job)
         run = load_run(job, folder, previous["metrics"]) if keep_runs else None
         records[job.index] = RunRecord.from_result(job, previous, folder, run)
     if on_start is not None:
@@ -258,14 +259,15 @@ def execute_plan(
     def on_result(job: Job, result: dict[str, Any]) -> None:
         # One step per finished run (run_jobs defers Ctrl-C until it is done): its files, its database
         # row just before metrics.json (the folder's commit record), then the record in memory.
-        folder = run_folder(out, job.scenario_name, job.planner_name)
-        run = run_from_plain(_scenario_of(job), result["run"]) if keep_runs or animate_each else None
+        folder = job_folder(out, job)
+        scene = scene_of(job, result)
+        run = run_from_plain(scene, result["run"]) if keep_runs or animate_each else None
         record = RunRecord.from_result(job, result, folder, run if keep_runs else None)
         extra = None
         if animate_each:
             from apfcli.plotting import animate
 
-            extra = {"run.gif": lambda path: animate(_scenario_of(job), [run], path)}
+            extra = {"run.gif": lambda path: animate(scene, [run], path)}
         add_row = None if database is None else lambda: database.add(record.summary_row())
         write_result(out, job, result, extra, before_commit=add_row)
         records[job.index] = record
@@ -291,15 +293,23 @@ def execute_plan(
         outcome.stopped_early = True
     finally:
         if database is not None:
+            outcome.experiment_id = database.experiment_id
             database.close()
     outcome.records = [records[job.index] for job in jobs if job.index in records]
     return outcome
 
 
-def _scenario_of(job: Job):
-    from apfcli.scenario import Scenario
-
-    return Scenario.model_validate(job.scenario)
+def record_aggregates(execution: ExecutionOptions, outcome: PlanOutcome, aggregates: Sequence[dict]) -> None:
+    """Add the aggregates to the database's experiment of these runs (--db); none when no run was
+    executed (a resumed plan with nothing left to do adds no experiment)."""
+    if execution.database is None or outcome.experiment_id is None:
+        return
+    database = ResultsDatabase(execution.database, execution.command, execution.backend, execution.workers)
+    try:
+        database.experiment_id = outcome.experiment_id
+        database.add_aggregates(aggregates)
+    finally:
+        database.close()
 
 
 def planner_selection(text: str | None) -> str | None:

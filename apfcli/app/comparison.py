@@ -1,8 +1,11 @@
 """`apf compare`: several planners on the same scenario(s), side by side.
 
-Per scenario: OUT/<scenario>/<planner>/ per run, OUT/<scenario>/compare.csv and compare_timing.csv, the
-overlay of every path (compare.png/svg) and, when asked, compare.gif. With several scenarios also
-OUT/compare/aggregate.csv and box plots per planner (aggregate.png/svg).
+Per scenario: OUT/<scenario>/<planner>/ per run (OUT/<scenario>/<planner>/rep-000/, ... with repetitions),
+OUT/<scenario>/compare.csv and compare_timing.csv (one row per run), aggregate.csv and aggregate.json (one
+row per planner), the overlay of every path (compare.png/svg; each planner's first repetition) and, when
+asked, compare.gif; with repetitions also box plots per planner (aggregate.png/svg). With several scenarios
+also OUT/compare/runs.csv (every run), aggregate.csv and aggregate.json (per scenario x planner) and box
+plots per planner (aggregate.png/svg).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from apfcli.app.common import (
     check_execution,
     check_writable_folder,
     execute_plan,
+    record_aggregates,
 )
 from apfcli.app.reports import PlannerAggregate
 from apfcli.scenario import Scenario
@@ -45,6 +49,8 @@ class CompareResult(PlanResult):
     comparisons: list[ScenarioComparison] = field(default_factory=list)
     aggregate: list[PlannerAggregate] | None = None  # with several scenarios
     aggregate_folder: Path | None = None
+    # per scenario x planner (aggregate.csv rows, docs/metrics.md "Aggregates"), every scenario's
+    aggregates: list[dict] = field(default_factory=list)
     outcome: PlanOutcome = field(default_factory=PlanOutcome)
 
 
@@ -59,16 +65,27 @@ def compare(
     junit: Path | None = None,
     on_start: Callable[[PlanStart], None] | None = None,
     on_finished: Callable[[RunRecord], None] | None = None,
+    repeat: int | None = None,
+    seed: int = 0,
 ) -> CompareResult:
     """Run every planner of ``planners`` (None: each file's `compare` list, else all; `all`; or a,b) on
-    each scenario. Bad input raises before anything runs or is written."""
-    from apfcli.app.jobs import job_for, planner_specs_for, stop_signals
-    from apfcli.app.reports import TIMING_FILE_COLUMNS, aggregate, rows_csv, write_junit
+    each scenario, ``repeat`` times (None: each file's `repeat`) with seed ``seed``. Bad input raises
+    before anything runs or is written."""
+    from apfcli.app.jobs import jobs_for, planner_specs_for, stop_signals
+    from apfcli.app.reports import (
+        TIMING_FILE_COLUMNS,
+        aggregate,
+        rows_csv,
+        summary_columns,
+        write_aggregates,
+        write_junit,
+    )
     from apfcli.app.run import load
     from apfcli.outputs import write_text
 
     out = Path(out)
     check_execution(execution)
+    check_repetitions(repeat, seed)
     sources = [s.name if isinstance(s, Scenario) else str(s) for s in scenarios]
     loaded = [s if isinstance(s, Scenario) else load(s, overrides) for s in scenarios]
     check_writable_folder(out)
@@ -85,10 +102,20 @@ def compare(
     plan = []
     for source, scenario in zip(sources, loaded, strict=True):
         specs = scenario.compare_specs() if planners is None else planner_specs_for(scenario, planners)
-        plan.extend(
-            job_for(len(plan), source, scenario, spec, options.plots, options.straighten, options.require)
-            for spec in specs
-        )
+        for spec in specs:
+            plan.extend(
+                jobs_for(
+                    len(plan),
+                    source,
+                    scenario,
+                    spec,
+                    options.plots,
+                    options.straighten,
+                    options.require,
+                    repeat=repeat,
+                    seed=seed,
+                )
+            )
     # One signal scope for the runs and the tables: a second Ctrl-C is ignored while they are written.
     with stop_signals():
         outcome = execute_plan(
@@ -102,17 +129,23 @@ def compare(
             mine = [r for r in outcome.records if r.scenario_name == scenario.name]
             folder = out / scenario.name
             rows = [r.summary_row() for r in mine]
-            write_text(folder / "compare.csv", rows_csv(rows))
+            write_text(folder / "compare.csv", rows_csv(rows, summary_columns(rows)))
             write_text(folder / "compare_timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
-            runs = [r.run for r in mine]
+            result.aggregates.extend(write_aggregates(folder, rows))
+            # the overlay and the animation draw each planner's first repetition (one path per planner)
+            first = [r for r in mine if not r.job.repetition]
+            runs = [r.run for r in first]
+            repeated = len(first) < len(mine)
             if options.plots:
                 from apfcli.metrics import reference_path
-                from apfcli.plotting import compare_figure, save_figure
+                from apfcli.plotting import aggregate_figure, compare_figure, save_figure
 
                 figure = compare_figure(
-                    scenario, runs, [r.metrics for r in mine], reference_path(scenario).points
+                    scenario, runs, [r.metrics for r in first], reference_path(scenario).points
                 )
                 save_figure(figure, folder / "compare")
+                if repeated:
+                    save_figure(aggregate_figure(rows), folder / "aggregate")
             if options.animate:
                 from apfcli.plotting import animate
 
@@ -122,14 +155,24 @@ def compare(
         if len(loaded) > 1:
             result.aggregate_folder = out / AGGREGATE_FOLDER
             result.aggregate = aggregate(rows)
-            write_text(result.aggregate_folder / "aggregate.csv", rows_csv(rows))
+            write_text(result.aggregate_folder / "runs.csv", rows_csv(rows, summary_columns(rows)))
+            write_aggregates(result.aggregate_folder, rows)
             if options.plots:
                 from apfcli.plotting import aggregate_figure, save_figure
 
                 save_figure(aggregate_figure(rows), result.aggregate_folder / "aggregate")
         if junit is not None:
             write_junit(junit, rows, [])
+        record_aggregates(execution, outcome, result.aggregates)
         return result
+
+
+def check_repetitions(repeat: int | None, seed: int) -> None:
+    """Refuse unusable --repeat and --seed values before anything runs."""
+    if repeat is not None and repeat < 1:
+        raise AppError(f"--repeat must be at least 1, not {repeat}")
+    if seed < 0:
+        raise AppError(f"--seed must be a non-negative integer (numpy's SeedSequence entropy), not {seed}")
 
 
 def check_junit_path(junit: Path) -> None:

@@ -58,6 +58,11 @@ class Job:
     # Conditions demanded of every run (--require), true unless the scenario's own entry sets them.
     require: tuple[str, ...] = ()
     animate: bool = False  # run.gif, drawn by the parent: resume needs it in the folder too
+    # A repetition (docs/scenario-format.md, "Repetitions and noise"): number `repetition` of `repetitions`
+    # under seed `seed`; None for the one deterministic run of a scenario without noise.
+    seed: int | None = None
+    repetition: int | None = None
+    repetitions: int = 1
 
     @property
     def scenario_name(self) -> str:
@@ -121,12 +126,71 @@ def job_for(
     straighten: bool | None = None,
     require: Sequence[str] = (),
     animate: bool = False,
+    seed: int | None = None,
+    repetition: int | None = None,
+    repetitions: int = 1,
 ) -> Job:
+    # The repetition count is how many runs are made, not what any of them computes: it stays out of the
+    # job's scenario and of its hash (repetition i of seed S is the same run whatever N is).
+    scenario = scenario.model_copy(update={"repeat": None}) if scenario.repeat is not None else scenario
     data = scenario.model_dump(mode="json")
     planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
     return Job(
-        index, source, data, scenario_hash(scenario), planner, plot, straighten, tuple(require), animate
+        index,
+        source,
+        data,
+        scenario_hash(scenario),
+        planner,
+        plot,
+        straighten,
+        tuple(require),
+        animate,
+        seed,
+        repetition,
+        repetitions,
     )
+
+
+def repetition_count(scenario: Scenario, repeat: int | None) -> int:
+    """How many times each planner runs on ``scenario``: ``repeat`` (--repeat) when given, else the file's."""
+    return scenario.repetitions if repeat is None else repeat
+
+
+def jobs_for(
+    first_index: int,
+    source: str,
+    scenario: Scenario,
+    spec: PlannerSpec,
+    plot: bool = False,
+    straighten: bool | None = None,
+    require: Sequence[str] = (),
+    animate: bool = False,
+    repeat: int | None = None,
+    seed: int = 0,
+) -> list[Job]:
+    """The jobs of one scenario x planner: one, or one per repetition. Runs are repetitions (with a seed)
+    when there are several or when the scenario has noise; else the one job is today's deterministic run."""
+    count = repetition_count(scenario, repeat)
+    if count == 1 and not scenario.noise_model.any:
+        return [job_for(first_index, source, scenario, spec, plot, straighten, require, animate)]
+    return [
+        job_for(first_index + i, source, scenario, spec, plot, straighten, require, animate, seed, i, count)
+        for i in range(count)
+    ]
+
+
+REPETITION_FOLDER = "rep-{:03d}"
+
+
+def job_folder(out: Path, job: Job) -> Path:
+    """Where a job's files go: OUT/<scenario>/<planner>/, and rep-000/, rep-001/, ... under it when the
+    scenario x planner runs several repetitions."""
+    from apfcli.outputs import run_folder
+
+    folder = run_folder(out, job.scenario_name, job.planner_name)
+    if job.repetitions > 1:
+        folder = folder / REPETITION_FOLDER.format(job.repetition)
+    return folder
 
 
 # Conditions that --require can demand of every run: the boolean expectations, demanded true.
@@ -161,6 +225,8 @@ def plan_jobs(
     summary_folder: str | None = None,
     overrides: Sequence[str] = (),
     animate: bool = False,
+    repeat: int | None = None,
+    seed: int = 0,
 ) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner).
 
@@ -199,8 +265,19 @@ def plan_jobs(
             continue
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(
-                job_for(len(plan.jobs), str(path), scenario, spec, plot, straighten, require, animate)
+            plan.jobs.extend(
+                jobs_for(
+                    len(plan.jobs),
+                    str(path),
+                    scenario,
+                    spec,
+                    plot,
+                    straighten,
+                    require,
+                    animate,
+                    repeat,
+                    seed,
+                )
             )
     return plan
 
@@ -214,11 +291,11 @@ def write_result(
 ) -> Path:
     """Write one finished job's files into OUT/<scenario>/<planner>/ (in the parent process), metrics.json
     last (see outputs.write_run); ``extra`` files (e.g. run.gif) are written before it."""
-    from apfcli.outputs import run_folder, write_polyline_csv, write_run
+    from apfcli.outputs import write_polyline_csv, write_run
     from apfcli.straighten import STRAIGHTENED_FILE
 
-    folder = run_folder(out, job.scenario_name, job.planner_name)
-    run = run_from_plain(Scenario.model_validate(job.scenario), result["run"])
+    folder = job_folder(out, job)
+    run = run_from_plain(scene_of(job, result), result["run"])
     files = dict(extra or {})
     if result.get("straightened") is not None:
         points = result["straightened"]
@@ -250,10 +327,9 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     """
     import json
 
-    from apfcli.outputs import run_folder
     from apfcli.planners import load_planner_class
 
-    folder = run_folder(out, job.scenario_name, job.planner_name)
+    folder = job_folder(out, job)
     # Every file this job writes must be there (an interrupted write leaves some out, metrics.json first).
     if not all((folder / name).is_file() for name in expected_files(job)):
         return None
@@ -269,6 +345,8 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     same_params = metrics.get("planner_params") == params.model_dump(mode="json")
     same_version = metrics.get("apf_version") == __version__
     if metrics.get("scenario_hash") != job.scenario_hash or not same_params or not same_version:
+        return None
+    if (metrics.get("seed"), metrics.get("repetition")) != (job.seed, job.repetition):
         return None
     straighten = job.straighten if job.straighten is not None else planner_class.straighten_by_default
     if straighten != ("path_length_straightened" in metrics):
@@ -298,11 +376,17 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
 
     scenario = Scenario.model_validate(job.scenario)
     spec = PlannerSpec(**job.planner)
-    run = simulate(scenario, spec, progress=progress)
-    reference = reference_path(scenario)
+    scene = None
+    if job.seed is None:
+        run = simulate(scenario, spec, progress=progress)
+    else:
+        run, scene = _simulate_repetition(scenario, spec, job, progress)
+    reference = reference_path(scene or scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash
     metrics["apf_version"] = __version__
+    if scene is not None:
+        metrics.update(repetition_metrics(job, scene))
     straightened = None
     if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
         from apfcli.straighten import straighten_run, straightening_metrics
@@ -320,12 +404,54 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         "run": run_to_plain(run),
         "plots": None,
         "straightened": straightened,
+        "scene": None if scene is None else scene.model_dump(mode="json"),
     }
     if job.plot:
         from apfcli.plotting import render_path
 
         result["plots"] = render_path(run, metrics, reference.points, straightened)
     return result
+
+
+def _simulate_repetition(scenario: Scenario, spec: PlannerSpec, job: Job, progress=None):
+    """Repetition ``job.repetition`` of ``job.seed``, alone: its run and its scene."""
+    import numpy as np
+
+    from apfcli.app.repetitions import prepare
+    from apfcli.sim import simulate_many
+
+    noise = scenario.noise_model
+    repetition = prepare(scenario, job.seed, job.repetition)
+    [run] = simulate_many(
+        repetition.scene,
+        repetition.start[None],
+        spec,
+        headings=np.array([repetition.heading]),
+        record="full",
+        progress=progress,
+        actuation_noise=noise.actuation,
+        generators=[repetition.generator] if noise.draws_during_run else None,
+        sensor_sigma=noise.sensor_sigma,
+        sensor_dropout=noise.sensor_dropout,
+    )
+    return run, repetition.scene
+
+
+def repetition_metrics(job: Job, scene: Scenario) -> dict[str, Any]:
+    """What metrics.json says of a repetition (docs/metrics.md, "Repetitions")."""
+    robot = scene.robot
+    return {
+        "seed": job.seed,
+        "repetition": job.repetition,
+        "start": [float(robot.start[0]), float(robot.start[1])],
+        "start_heading_deg": None if robot.heading is None else float(robot.heading),
+    }
+
+
+def scene_of(job: Job, result: dict[str, Any]) -> Scenario:
+    """The scene a result was run in: a repetition's own (perturbed discs, drawn start), else the job's."""
+    scene = result.get("scene")
+    return Scenario.model_validate(scene if scene is not None else job.scenario)
 
 
 def execute_in_worker(job: Job) -> dict[str, Any]:

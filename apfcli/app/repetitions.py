@@ -19,6 +19,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
 from apfcli.scenario import Noise, PlannerSpec, Scenario
 
 
@@ -82,6 +83,29 @@ def generators(seed: int, count: int) -> list[np.random.Generator]:
     return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(count)]
 
 
+def generator(seed: int, repetition: int) -> np.random.Generator:
+    """Repetition ``repetition``'s generator alone: ``SeedSequence(seed).spawn(N)[repetition]`` is
+    ``SeedSequence(seed, spawn_key=(repetition,))`` whatever N is."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(repetition,)))
+
+
+def draw(
+    scenario: Scenario, rng: np.random.Generator, noise: Noise, base_heading: float
+) -> tuple[np.ndarray, float, Scenario]:
+    """One repetition's draws before it runs, in the documented order: its start (2 numbers), its heading
+    (1), the moving discs' phases (M) and speed factors (M); a field that is 0 draws nothing. Returns the
+    start (not yet checked for clearance), the heading (rad) and the scene (discs perturbed)."""
+    start = np.asarray(scenario.robot.start, dtype=float)
+    n_discs = len(scenario.moving_discs())
+    if noise.start > 0:
+        start = start + rng.normal(0.0, noise.start, 2)
+    heading = base_heading + (math.radians(rng.normal(0.0, noise.heading)) if noise.heading > 0 else 0.0)
+    phases = rng.normal(0.0, noise.disc_phase, n_discs) if noise.disc_phase > 0 else np.zeros(n_discs)
+    factors = rng.normal(1.0, noise.disc_speed, n_discs) if noise.disc_speed > 0 else np.ones(n_discs)
+    scene = perturbed_discs(scenario, phases, factors) if noise.moves_discs else scenario
+    return start, float(heading), scene
+
+
 def perturbed_discs(scenario: Scenario, phases: np.ndarray, factors: np.ndarray) -> Scenario:
     """The scenario with moving disc j's motion shifted by ``phases[j]`` seconds and its speed multiplied by
     ``factors[j]``: a constant-velocity disc starts where it would be at that time (bounces included), a
@@ -136,18 +160,12 @@ def repeat(
     rngs = generators(seed, count)
     start = np.asarray(scenario.robot.start, dtype=float)
     base_heading = default_headings(scenario, start[None])[0]
-    n_discs = len(scenario.moving_discs())
     starts = np.empty((count, 2))
     headings = np.empty(count)
     scenes: list[Scenario] = []
     for i, rng in enumerate(rngs):
-        starts[i] = start + rng.normal(0.0, noise.start, 2) if noise.start > 0 else start
-        headings[i] = base_heading + (
-            math.radians(rng.normal(0.0, noise.heading)) if noise.heading > 0 else 0.0
-        )
-        phases = rng.normal(0.0, noise.disc_phase, n_discs) if noise.disc_phase > 0 else np.zeros(n_discs)
-        factors = rng.normal(1.0, noise.disc_speed, n_discs) if noise.disc_speed > 0 else np.ones(n_discs)
-        scenes.append(perturbed_discs(scenario, phases, factors) if noise.moves_discs else scenario)
+        starts[i], headings[i], scene = draw(scenario, rng, noise, base_heading)
+        scenes.append(scene)
     # a jittered start inside an obstacle (or outside the box) is moved back to the nominal start: a
     # repetition must start where the robot can be
     clear = World(scenario).clearance(starts, 0.0) > 0
@@ -166,7 +184,7 @@ def repeat(
             spec,
             headings=headings[members],
             actuation_noise=noise.actuation,
-            generators=[rngs[i] for i in members] if noise.actuation > 0 or noise.senses else None,
+            generators=[rngs[i] for i in members] if noise.draws_during_run else None,
             sensor_sigma=noise.sensor_sigma,
             sensor_dropout=noise.sensor_dropout,
         )
@@ -180,3 +198,30 @@ def repeat(
         headings=headings,
         **{name: np.array(values) for name, values in results.items()},
     )
+
+
+@dataclass(frozen=True)
+class Repetition:
+    """One repetition ready to run alone: its start, heading, scene and generator (after its draws)."""
+
+    start: np.ndarray  # (2,) the start it drew, moved back to the nominal start if not clear
+    heading: float  # rad
+    scene: Scenario  # the scenario with the discs perturbed and the robot at ``start`` with ``heading``
+    generator: np.random.Generator  # positioned after the set-up draws: the run's own draws follow
+
+
+def prepare(scenario: Scenario, seed: int, repetition: int) -> Repetition:
+    """Repetition ``repetition`` of ``seed`` under the scenario's own `noise`, exactly as :func:`repeat`
+    draws it (the same generator, the same order, the same fall-back to the nominal start)."""
+    from apfcli.engine.simulator import default_headings
+    from apfcli.engine.world import World
+    from apfcli.planners.base import robot_scenario
+
+    noise = scenario.noise_model
+    rng = generator(seed, repetition)
+    nominal = np.asarray(scenario.robot.start, dtype=float)
+    base_heading = default_headings(scenario, nominal[None])[0]
+    start, heading, scene = draw(scenario, rng, noise, base_heading)
+    if not World(scenario).clearance(start[None], 0.0)[0] > 0:
+        start = nominal
+    return Repetition(start, heading, robot_scenario(scene, start, heading), rng)

@@ -55,6 +55,15 @@ SUMMARY_COLUMNS = (
     )
 )
 TIMING_FILE_COLUMNS = RUN_KEY_COLUMNS + TIMING_COLUMNS
+# With repetitions among the runs, their files gain these columns (docs/metrics.md, "Repetitions").
+REPETITION_COLUMNS = ("repetition", "seed")
+
+
+def summary_columns(rows: Sequence[dict[str, Any]]) -> tuple[str, ...]:
+    """SUMMARY_COLUMNS, and REPETITION_COLUMNS when some row is a repetition."""
+    if any(row.get("repetition") is not None for row in rows):
+        return SUMMARY_COLUMNS[:3] + REPETITION_COLUMNS + SUMMARY_COLUMNS[3:]
+    return SUMMARY_COLUMNS
 
 
 def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
@@ -74,6 +83,10 @@ def summary_row(source: str, result: dict[str, Any]) -> dict[str, Any]:
     row["collision_t"], row["collision_x"], row["collision_y"] = (collision.get(k) for k in ("t", "x", "y"))
     row["planner_type"] = metrics.get("planner_type", metrics["planner"])
     row["seed"] = metrics.get("seed")
+    if (
+        "repetition" in metrics
+    ):  # a repetition (rows of other runs keep their keys: their files stay as they were)
+        row["repetition"] = metrics["repetition"]
     row["run_index"] = result.get("index")
     row["expectations"] = expectations_verdict(result.get("expectations_checked", 0), result["failures"])
     row["expectations_failed"] = [failure_text(f) for f in result["failures"]]
@@ -149,7 +162,7 @@ def write_summary(
 ) -> None:
     """summary.csv and summary.json (one row per run, every deterministic metric, plus the files that did
     not validate), and timing.csv (the wall-clock costs of the same runs)."""
-    write_text(folder / "summary.csv", rows_csv(rows))
+    write_text(folder / "summary.csv", rows_csv(rows, summary_columns(rows)))
     write_text(folder / "timing.csv", rows_csv(rows, TIMING_FILE_COLUMNS))
     write_json(
         folder / "summary.json",
@@ -168,7 +181,30 @@ def deterministic(row: dict[str, Any]) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Aggregates per planner
+# Aggregates on disk: per scenario x planner over its runs (docs/metrics.md, "Aggregates")
+
+AGGREGATE_FILES = ("aggregate.csv", "aggregate.json")
+
+
+def aggregate_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One flat row per scenario x planner (apfcli.statistics.aggregate), in order of first appearance."""
+    from apfcli.statistics import aggregate as aggregates_of
+
+    return [a.flat() for a in aggregates_of(rows)]
+
+
+def write_aggregates(folder: Path, rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """aggregate.csv and aggregate.json over the run rows ``rows``; returns the aggregate rows."""
+    from apfcli.statistics import AGGREGATE_COLUMNS
+
+    flat = aggregate_rows(rows)
+    write_text(folder / "aggregate.csv", rows_csv(flat, AGGREGATE_COLUMNS))
+    write_json(folder / "aggregate.json", {"apf_version": __version__, "aggregates": flat})
+    return flat
+
+
+# ---------------------------------------------------------------------------------------------------------
+# Aggregates per planner (the printed table)
 
 
 @dataclass(frozen=True)
@@ -323,9 +359,38 @@ CREATE TABLE IF NOT EXISTS runs (
     collision_x REAL,
     collision_y REAL,
     seed INTEGER,                    -- the repetition's seed, when the run is a repetition
-    run_index INTEGER                -- the run's place in the batch: ORDER BY run_index is scenario order
+    run_index INTEGER,               -- the run's place in the batch: ORDER BY run_index is scenario order
+    repetition INTEGER               -- the repetition's number (0-based), when the run is a repetition
 );
 CREATE INDEX IF NOT EXISTS runs_by_planner ON runs (planner, scenario_hash);
+CREATE TABLE IF NOT EXISTS aggregates (
+    id INTEGER PRIMARY KEY,
+    experiment_id INTEGER NOT NULL REFERENCES experiments(id),
+    scenario TEXT NOT NULL,
+    planner TEXT NOT NULL,
+    n INTEGER NOT NULL,
+    success_rate REAL NOT NULL,
+    success_low REAL NOT NULL,       -- Wilson 95 %
+    success_high REAL NOT NULL,
+    collision_rate REAL NOT NULL,
+    stuck_rate REAL NOT NULL,
+    timeout_rate REAL NOT NULL,
+    path_length_ratio_n INTEGER NOT NULL,  -- then median, IQR and bootstrap 95 % interval of the median
+    path_length_ratio_median REAL,
+    path_length_ratio_iqr REAL,
+    path_length_ratio_ci_low REAL,
+    path_length_ratio_ci_high REAL,
+    time_n INTEGER NOT NULL,
+    time_median REAL,
+    time_iqr REAL,
+    time_ci_low REAL,
+    time_ci_high REAL,
+    min_clearance_n INTEGER NOT NULL,
+    min_clearance_median REAL,
+    min_clearance_iqr REAL,
+    min_clearance_ci_low REAL,
+    min_clearance_ci_high REAL
+);
 """
 _DB_RUN_COLUMNS = (
     ("scenario_file", "file"),
@@ -347,6 +412,7 @@ _DB_RUN_COLUMNS = (
     ("collision_y", "collision_y"),
     ("seed", "seed"),
     ("run_index", "run_index"),
+    ("repetition", "repetition"),
 )
 # Columns added after the first release, with their types: an older database gains them on opening.
 _ADDED_RUN_COLUMNS = {
@@ -359,6 +425,7 @@ _ADDED_RUN_COLUMNS = {
     "collision_y": "REAL",
     "seed": "INTEGER",
     "run_index": "INTEGER",
+    "repetition": "INTEGER",
 }
 
 
@@ -411,6 +478,22 @@ class ResultsDatabase:
         marks = ", ".join("?" for _ in _DB_RUN_COLUMNS)
         self.connection.execute(
             f"INSERT INTO runs (experiment_id, {names}) VALUES (?, {marks})", (self.experiment_id, *values)
+        )
+        self.connection.commit()
+
+    def add_aggregates(self, aggregates: Sequence[dict[str, Any]]) -> None:
+        """The aggregates of this experiment's runs (aggregate_rows), once its runs are in."""
+        from apfcli.statistics import AGGREGATE_COLUMNS
+
+        if not aggregates:
+            return
+        if self.experiment_id is None:
+            self.experiment_id = self._start_experiment()
+        names = ", ".join(AGGREGATE_COLUMNS)
+        marks = ", ".join("?" for _ in AGGREGATE_COLUMNS)
+        self.connection.executemany(
+            f"INSERT INTO aggregates (experiment_id, {names}) VALUES (?, {marks})",
+            [(self.experiment_id, *(json_ready(a[c]) for c in AGGREGATE_COLUMNS)) for a in aggregates],
         )
         self.connection.commit()
 

@@ -1,8 +1,10 @@
-"""`apf run`: one scenario, one planner, in this process; its files in OUT/<scenario>/<planner>/."""
+"""`apf run`: one scenario, one planner, in this process; its files in OUT/<scenario>/<planner>/, or with
+repetitions in OUT/<scenario>/<planner>/rep-000/, ... beside runs.csv, aggregate.csv and aggregate.json."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from apfcli.app.common import RunOptions, RunRecord, check_writable_folder
@@ -30,19 +32,21 @@ def run_scenario(
     overrides: Iterable[str] = (),
     options: RunOptions = RunOptions(),
     progress: Callable[[float, float], None] | None = None,
+    seed: int = 0,
 ) -> RunRecord:
     """Simulate one scenario (a Scenario, a file, or the bundled showcase) with its planner or ``planner``,
     through the same job code as compare and batch; write its outputs; return the record with the run.
 
-    ``progress(t, max_time)`` is called as simulated time advances.
+    ``progress(t, max_time)`` is called as simulated time advances. A scenario with `noise` runs as
+    repetition 0 of ``seed`` (its `repeat` is ignored here: :func:`run_repetitions` runs them all).
     """
-    from apfcli.app.jobs import execute, job_for, run_from_plain, write_result
+    from apfcli.app.jobs import jobs_for
 
     out = Path(out)
     if not isinstance(scenario, Scenario):
         scenario = load(scenario, overrides, planner)
     check_writable_folder(out)
-    job = job_for(
+    [job] = jobs_for(
         0,
         scenario.name,
         scenario,
@@ -51,13 +55,91 @@ def run_scenario(
         options.straighten,
         options.require,
         options.animate,
+        repeat=1,
+        seed=seed,
     )
+    return _run_job(job, out, options, progress)
+
+
+def _run_job(job, out: Path, options: RunOptions, progress=None) -> RunRecord:
+    from apfcli.app.jobs import execute, run_from_plain, scene_of, write_result
+
     result = execute(job, progress=progress)
-    run = run_from_plain(scenario, result["run"])
+    scene = scene_of(job, result)
+    run = run_from_plain(scene, result["run"])
     extra = None
     if options.animate:
         from apfcli.plotting import animate
 
-        extra = {"run.gif": lambda path: animate(scenario, [run], path)}
+        extra = {"run.gif": lambda path: animate(scene, [run], path)}
     folder = write_result(out, job, result, extra)
     return RunRecord.from_result(job, result, folder, run)
+
+
+@dataclass
+class RepetitionsResult:
+    """The repetitions of one scenario x planner (`apf run --repeat N`): a record per repetition, in
+    order, and their aggregate (an aggregate.csv row, docs/metrics.md "Aggregates")."""
+
+    folder: Path  # OUT/<scenario>/<planner>: runs.csv, aggregate.csv, aggregate.json, rep-000/, ...
+    records: list[RunRecord] = field(default_factory=list)
+    aggregate: dict | None = None
+
+    @property
+    def failed(self) -> bool:
+        return any(record.failures for record in self.records)
+
+    def to_dataframe(self):
+        """One row per repetition (pandas, optional)."""
+        from apfcli.app.common import records_dataframe
+
+        return records_dataframe(self.records)
+
+
+def run_repetitions(
+    scenario: Scenario | str | Path | None = None,
+    out: str | Path = Path("outputs"),
+    *,
+    planner: str | None = None,
+    overrides: Iterable[str] = (),
+    options: RunOptions = RunOptions(),
+    repeat: int | None = None,
+    seed: int = 0,
+    on_finished: Callable[[RunRecord], None] | None = None,
+) -> RepetitionsResult:
+    """``repeat`` repetitions (None: the file's `repeat`) of one scenario with its planner, one after
+    another in this process, each written as it finishes; then runs.csv and the aggregate files."""
+    from apfcli.app.comparison import check_repetitions
+    from apfcli.app.jobs import jobs_for
+    from apfcli.app.reports import rows_csv, summary_columns, write_aggregates
+    from apfcli.outputs import run_folder, write_text
+
+    out = Path(out)
+    check_repetitions(repeat, seed)
+    if not isinstance(scenario, Scenario):
+        scenario = load(scenario, overrides, planner)
+    check_writable_folder(out)
+    spec = scenario.planner_spec
+    jobs = jobs_for(
+        0,
+        scenario.name,
+        scenario,
+        spec,
+        options.plots,
+        options.straighten,
+        options.require,
+        options.animate,
+        repeat=repeat,
+        seed=seed,
+    )
+    result = RepetitionsResult(folder=run_folder(out, scenario.name, spec.display_name))
+    for job in jobs:
+        record = _run_job(job, out, options)
+        result.records.append(record)
+        if on_finished is not None:
+            on_finished(record)
+    if len(jobs) > 1:
+        rows = [record.summary_row() for record in result.records]
+        write_text(result.folder / "runs.csv", rows_csv(rows, summary_columns(rows)))
+        [result.aggregate] = write_aggregates(result.folder, rows)
+    return result

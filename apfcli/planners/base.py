@@ -147,6 +147,7 @@ class BatchPlanner(ABC):
     def add_range_noise(self, noise: RangeNoise) -> None:
         """Perturb the planner's range sensors (the scenario's ``noise.sensor_*``); without sensors,
         nothing to do. A batch planner with its own sonar rings overrides this."""
+        return None
 
 
 class Planner(ABC):

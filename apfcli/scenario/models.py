@@ -236,6 +236,11 @@ class Noise(_Model):
         return self.sensor_sigma > 0 or self.sensor_dropout > 0
 
     @property
+    def draws_during_run(self) -> bool:
+        """Whether the run itself draws (sonar and actuation errors), not only its set-up."""
+        return self.senses or self.actuation > 0
+
+    @property
     def any(self) -> bool:
         return any(value > 0 for value in self.model_dump().values())
 
