@@ -390,14 +390,12 @@ def _run_repetitions(loaded, out: Path, options, repeat: int | None, seed: int, 
     if as_json:
         _print_json({"runs": rows, "aggregates": [result.aggregate]})
     else:
-        out_console.print(
-            _results_table(
-                f"{loaded.name} · {loaded.planner_spec.display_name}  ({result.folder}/runs.csv)",
-                rows,
-                first="repetition",
-            )
-        )
+        # one row per repetition is in runs.csv; the terminal gets what they add up to
         out_console.print(_interval_table([result.aggregate]))
+        _print_failures(result.records)
+        out_console.print(
+            f"one row per repetition in [bold]{_escape(str(result.folder / 'runs.csv'))}[/bold]"
+        )
         out_console.print(f"outputs in [bold]{_escape(str(result.folder))}[/bold]", soft_wrap=True)
     raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
 
@@ -706,6 +704,16 @@ def _aggregate_table(aggregates) -> Table:
     return table
 
 
+def _print_failures(records) -> None:
+    """Every unmet expectation of runs not shown in a table (repetitions), with the run's folder."""
+    for record in records:
+        for failure in record.failure_texts:
+            out_console.print(
+                f"[red]expectation failed[/red] {_escape(str(record.folder))}: {_escape(failure)}",
+                soft_wrap=True,
+            )
+
+
 def _interval_table(aggregates) -> Table:
     """The aggregate rows (aggregate.csv) with their 95 % intervals."""
     table = Table(title="aggregate (95 % intervals: Wilson; bootstrap of the median)", title_justify="left")
@@ -953,7 +961,8 @@ def _compare(
     if as_json:
         _print_json({"runs": rows, "aggregates": result.aggregates})
     else:
-        for comparison in result.comparisons:
+        repeated = any(a["n"] > 1 for a in result.aggregates)
+        for comparison in [] if repeated else result.comparisons:  # repetitions: rows in compare.csv
             out_console.print(
                 _results_table(
                     f"{comparison.scenario.name}  ({comparison.folder}/compare.csv)",
@@ -962,8 +971,12 @@ def _compare(
             )
         if result.aggregate is not None:
             out_console.print(_aggregate_table(result.aggregate))
-        if any(a["n"] > 1 for a in result.aggregates):
+        if repeated:
             out_console.print(_interval_table(result.aggregates))
+            _print_failures(result.records)
+            _print_failures(result.records)
+            for comparison in result.comparisons:
+                out_console.print(f"one row per run in {_escape(str(comparison.folder / 'compare.csv'))}")
     _write_result_files(
         [c.folder / "compare.csv" for c in result.comparisons if (c.folder / "compare.csv").is_file()],
         html,
@@ -1073,7 +1086,8 @@ def _batch(
             }
         )
     else:
-        if rows:
+        repeated = any(a["n"] > 1 for a in result.aggregates)
+        if rows and not repeated:  # with repetitions the rows are in summary.csv, the aggregate below
             from apfcli.app.reports import aggregate
 
             out_console.print(
@@ -1084,8 +1098,8 @@ def _batch(
                 )
             )
             out_console.print(_aggregate_table(aggregate(rows)))
-            if any(a["n"] > 1 for a in result.aggregates):
-                out_console.print(_interval_table(result.aggregates))
+        if repeated:
+            out_console.print(_interval_table(result.aggregates))
         if result.invalid:
             err_console.print(
                 f"[red]{len(result.invalid)} invalid file(s)[/red]: "

@@ -370,25 +370,46 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
 
 def execute(job: Job, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
     """Run one job and return plain results (in a worker process, or in the parent when sequential)."""
-    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
-    from apfcli.planners import load_planner_class
     from apfcli.sim import simulate
 
+    if job.seed is not None:
+        return execute_repetitions([job], progress)[0]
+    run = simulate(Scenario.model_validate(job.scenario), PlannerSpec(**job.planner), progress=progress)
+    return _result(job, run)
+
+
+def execute_repetitions(
+    jobs: Sequence[Job], progress: Callable[[float, float], None] | None = None
+) -> list[dict[str, Any]]:
+    """Repetitions of one scenario x planner (jobs that :func:`lockstep_groups` put together) in one
+    lockstep batch; their results in job order, each what its job gives alone."""
+    from apfcli.app.repetitions import prepare, simulate_repetitions
+
+    first = jobs[0]
+    scenario = Scenario.model_validate(first.scenario)
+    repetitions = [prepare(scenario, job.seed, job.repetition) for job in jobs]
+    runs = simulate_repetitions(scenario, PlannerSpec(**first.planner), repetitions, progress)
+    return [
+        _result(job, run, repetition_metrics(r)) for job, run, r in zip(jobs, runs, repetitions, strict=True)
+    ]
+
+
+def _result(job: Job, run, extra_metrics: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The plain result of a finished run of ``job``: metrics (with ``extra_metrics``), timings,
+    unmet expectations, the arrays, and the plots when asked."""
+    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
+    from apfcli.planners import load_planner_class
+
     scenario = Scenario.model_validate(job.scenario)
-    spec = PlannerSpec(**job.planner)
-    scene = None
-    if job.seed is None:
-        run = simulate(scenario, spec, progress=progress)
-    else:
-        run, scene = _simulate_repetition(scenario, spec, job, progress)
-    reference = reference_path(scene or scenario)
+    scene = run.scenario if job.seed is not None else None  # a repetition's own scene
+    reference = reference_path(run.scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash
     metrics["apf_version"] = __version__
-    if scene is not None:
-        metrics.update(repetition_metrics(job, scene))
+    metrics.update(extra_metrics or {})
     straightened = None
-    if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
+    default = load_planner_class(job.planner_type).straighten_by_default
+    if job.straighten if job.straighten is not None else default:
         from apfcli.straighten import straighten_run, straightening_metrics
 
         straight = straighten_run(run)
@@ -413,39 +434,51 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     return result
 
 
-def _simulate_repetition(scenario: Scenario, spec: PlannerSpec, job: Job, progress=None):
-    """Repetition ``job.repetition`` of ``job.seed``, alone: its run and its scene."""
-    import numpy as np
-
-    from apfcli.app.repetitions import prepare
-    from apfcli.sim import simulate_many
-
-    noise = scenario.noise_model
-    repetition = prepare(scenario, job.seed, job.repetition)
-    [run] = simulate_many(
-        repetition.scene,
-        repetition.start[None],
-        spec,
-        headings=np.array([repetition.heading]),
-        record="full",
-        progress=progress,
-        actuation_noise=noise.actuation,
-        generators=[repetition.generator] if noise.draws_during_run else None,
-        sensor_sigma=noise.sensor_sigma,
-        sensor_dropout=noise.sensor_dropout,
-    )
-    return run, repetition.scene
-
-
-def repetition_metrics(job: Job, scene: Scenario) -> dict[str, Any]:
+def repetition_metrics(repetition) -> dict[str, Any]:
     """What metrics.json says of a repetition (docs/metrics.md, "Repetitions")."""
-    robot = scene.robot
+    import math
+
     return {
-        "seed": job.seed,
-        "repetition": job.repetition,
-        "start": [float(robot.start[0]), float(robot.start[1])],
-        "start_heading_deg": None if robot.heading is None else float(robot.heading),
+        "seed": repetition.seed,
+        "repetition": repetition.index,
+        "start": [float(repetition.start[0]), float(repetition.start[1])],
+        "start_heading_deg": math.degrees(repetition.heading),
     }
+
+
+def lockstep_groups(jobs: Sequence[Job], workers: int = 1) -> list[list[Job]]:
+    """The jobs in runs of consecutive repetitions that can share one lockstep batch (the same scenario,
+    planner, seed and outputs, discs not perturbed), each run cut into at most ``workers`` pieces so that
+    every worker gets some; every other job alone. Job order is kept."""
+    import math
+
+    def key(job: Job):
+        if job.seed is None or Scenario.model_validate(job.scenario).noise_model.moves_discs:
+            return None
+        options = (job.plot, job.straighten, job.require, job.animate, job.repetitions)
+        return (job.scenario_hash, repr(job.planner), job.seed, options)
+
+    runs: list[list[Job]] = []
+    previous = object()
+    for job in jobs:
+        current = key(job)
+        if current is not None and current == previous:
+            runs[-1].append(job)
+        else:
+            runs.append([job])
+        previous = current
+    groups: list[list[Job]] = []
+    for run in runs:
+        size = max(1, math.ceil(len(run) / max(workers, 1)))
+        groups.extend(run[first : first + size] for first in range(0, len(run), size))
+    return groups
+
+
+def execute_group(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """A group of :func:`lockstep_groups`: a batch of repetitions, or one job."""
+    if len(jobs) == 1:
+        return [execute(jobs[0])]
+    return execute_repetitions(jobs)
 
 
 def scene_of(job: Job, result: dict[str, Any]) -> Scenario:
@@ -454,13 +487,13 @@ def scene_of(job: Job, result: dict[str, Any]) -> Scenario:
     return Scenario.model_validate(scene if scene is not None else job.scenario)
 
 
-def execute_in_worker(job: Job) -> dict[str, Any]:
-    """``execute`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT to the
-    whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt would only
-    print a traceback)."""
+def execute_in_worker(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """``execute_group`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT
+    to the whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt
+    would only print a traceback)."""
     if threading.current_thread() is threading.main_thread():  # dask runs tasks in threads
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    return execute(job)
+    return execute_group(jobs)
 
 
 def run_to_plain(run) -> dict[str, Any]:
@@ -666,25 +699,25 @@ def run_jobs(
 
 def _results(jobs: Sequence[Job], n_jobs: int | None, backend: str, scheduler: str | None) -> Iterable[dict]:
     workers = n_jobs or default_workers()
-    if (
-        backend == "sequential"
-        or (backend == "loky" and workers == 1)
-        or len(jobs) <= 1
-        and backend != "dask"
-    ):
-        for job in jobs:
-            yield execute(job)
+    # Repetitions that can share a lockstep batch run as one task (the same numbers, fewer steps)
+    sequential = backend == "sequential" or (backend == "loky" and workers == 1)
+    groups = lockstep_groups(jobs, 1 if sequential else workers)
+    if sequential or len(groups) <= 1 and backend != "dask":
+        for group in groups:
+            yield from execute_group(group)
         return
     from joblib import Parallel, delayed, parallel_config
 
     if backend == "loky":
         parallel = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered", batch_size=1)
-        yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
+        for results in parallel(delayed(execute_in_worker)(group) for group in groups):
+            yield from results
         return
     with _dask_client(scheduler, workers) as client:
         with parallel_config(backend="dask", wait_for_workers_timeout=60):
             parallel = Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)
-            yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
+            for results in parallel(delayed(execute_in_worker)(group) for group in groups):
+                yield from results
         del client
 
 

@@ -202,12 +202,21 @@ def repeat(
 
 @dataclass(frozen=True)
 class Repetition:
-    """One repetition ready to run alone: its start, heading, scene and generator (after its draws)."""
+    """One repetition ready to run: its start, heading, scene and generator (after its set-up draws)."""
 
+    seed: int
+    index: int
     start: np.ndarray  # (2,) the start it drew, moved back to the nominal start if not clear
     heading: float  # rad
-    scene: Scenario  # the scenario with the discs perturbed and the robot at ``start`` with ``heading``
+    scene: Scenario  # the scenario with its discs perturbed (the robot as in the file)
     generator: np.random.Generator  # positioned after the set-up draws: the run's own draws follow
+
+    @property
+    def robot_scene(self) -> Scenario:
+        """The scene with the robot at its drawn start and heading (for metrics and figures)."""
+        from apfcli.planners.base import robot_scenario
+
+        return robot_scenario(self.scene, self.start, self.heading)
 
 
 def prepare(scenario: Scenario, seed: int, repetition: int) -> Repetition:
@@ -215,7 +224,6 @@ def prepare(scenario: Scenario, seed: int, repetition: int) -> Repetition:
     draws it (the same generator, the same order, the same fall-back to the nominal start)."""
     from apfcli.engine.simulator import default_headings
     from apfcli.engine.world import World
-    from apfcli.planners.base import robot_scenario
 
     noise = scenario.noise_model
     rng = generator(seed, repetition)
@@ -224,4 +232,35 @@ def prepare(scenario: Scenario, seed: int, repetition: int) -> Repetition:
     start, heading, scene = draw(scenario, rng, noise, base_heading)
     if not World(scenario).clearance(start[None], 0.0)[0] > 0:
         start = nominal
-    return Repetition(start, heading, robot_scenario(scene, start, heading), rng)
+    return Repetition(seed, repetition, start, heading, scene, rng)
+
+
+def simulate_repetitions(
+    scenario: Scenario, spec: PlannerSpec, repetitions: list[Repetition], progress=None
+) -> list:
+    """Full runs (apfcli.sim.Run) of ``repetitions`` of ``scenario``, in lockstep: every repetition must
+    share its scene (no disc perturbed, or a single repetition). Each run's scenario is its robot scene.
+    Robot i of the batch gives what it gives alone (docs/engine.md), so grouping changes no number."""
+    import dataclasses
+
+    from apfcli.engine.simulator import simulate_many
+
+    scene = repetitions[0].scene
+    if len(repetitions) > 1 and scenario.noise_model.moves_discs:
+        raise ValueError("repetitions with perturbed discs each run in their own scene")
+    noise = scenario.noise_model
+    runs = simulate_many(
+        scene,
+        np.array([r.start for r in repetitions]),
+        spec,
+        headings=np.array([r.heading for r in repetitions]),
+        record="full",
+        progress=progress,
+        actuation_noise=noise.actuation,
+        generators=[r.generator for r in repetitions] if noise.draws_during_run else None,
+        sensor_sigma=noise.sensor_sigma,
+        sensor_dropout=noise.sensor_dropout,
+    )
+    return [
+        dataclasses.replace(run, scenario=r.robot_scene) for run, r in zip(runs, repetitions, strict=True)
+    ]

@@ -58,13 +58,14 @@ def run_scenario(
         repeat=1,
         seed=seed,
     )
-    return _run_job(job, out, options, progress)
+    from apfcli.app.jobs import execute
+
+    return _write_job(job, execute(job, progress=progress), out, options)
 
 
-def _run_job(job, out: Path, options: RunOptions, progress=None) -> RunRecord:
-    from apfcli.app.jobs import execute, run_from_plain, scene_of, write_result
+def _write_job(job, result: dict, out: Path, options: RunOptions) -> RunRecord:
+    from apfcli.app.jobs import run_from_plain, scene_of, write_result
 
-    result = execute(job, progress=progress)
     scene = scene_of(job, result)
     run = run_from_plain(scene, result["run"])
     extra = None
@@ -107,10 +108,11 @@ def run_repetitions(
     seed: int = 0,
     on_finished: Callable[[RunRecord], None] | None = None,
 ) -> RepetitionsResult:
-    """``repeat`` repetitions (None: the file's `repeat`) of one scenario with its planner, one after
-    another in this process, each written as it finishes; then runs.csv and the aggregate files."""
+    """``repeat`` repetitions (None: the file's `repeat`) of one scenario with its planner, in this
+    process, in lockstep where they share a scene (docs/engine.md), each written as it finishes; then
+    runs.csv and the aggregate files."""
     from apfcli.app.comparison import check_repetitions
-    from apfcli.app.jobs import jobs_for
+    from apfcli.app.jobs import execute_group, jobs_for, lockstep_groups
     from apfcli.app.reports import rows_csv, summary_columns, write_aggregates
     from apfcli.outputs import run_folder, write_text
 
@@ -133,11 +135,12 @@ def run_repetitions(
         seed=seed,
     )
     result = RepetitionsResult(folder=run_folder(out, scenario.name, spec.display_name))
-    for job in jobs:
-        record = _run_job(job, out, options)
-        result.records.append(record)
-        if on_finished is not None:
-            on_finished(record)
+    for group in lockstep_groups(jobs):
+        for job, job_result in zip(group, execute_group(group), strict=True):
+            record = _write_job(job, job_result, out, options)
+            result.records.append(record)
+            if on_finished is not None:
+                on_finished(record)
     if len(jobs) > 1:
         rows = [record.summary_row() for record in result.records]
         write_text(result.folder / "runs.csv", rows_csv(rows, summary_columns(rows)))
