@@ -974,7 +974,6 @@ def _compare(
         if repeated:
             out_console.print(_interval_table(result.aggregates))
             _print_failures(result.records)
-            _print_failures(result.records)
             for comparison in result.comparisons:
                 out_console.print(f"one row per run in {_escape(str(comparison.folder / 'compare.csv'))}")
     _write_result_files(
@@ -1100,6 +1099,7 @@ def _batch(
             out_console.print(_aggregate_table(aggregate(rows)))
         if repeated:
             out_console.print(_interval_table(result.aggregates))
+            _print_failures(result.records)
         if result.invalid:
             err_console.print(
                 f"[red]{len(result.invalid)} invalid file(s)[/red]: "

@@ -113,6 +113,9 @@ def _compare_figures(compare_csv: Path) -> list[tuple[str, Path]]:
     overlay = compare_csv.with_name("compare.png")
     if overlay.is_file():
         found.append((f"{compare_csv.parent.name}: every planner's path", overlay))
+    repeated = compare_csv.with_name("aggregate.png")  # with repetitions: this scenario's box plots
+    if repeated.is_file():
+        found.append((f"{compare_csv.parent.name}: the metrics per planner over the repetitions", repeated))
     aggregate = compare_csv.parent.parent / "compare" / "aggregate.png"
     if aggregate.is_file() and compare_csv.parent.name in _aggregate_scenarios(aggregate.with_suffix(".csv")):
         found.append(("apf compare: the metrics per planner", aggregate))
@@ -120,7 +123,8 @@ def _compare_figures(compare_csv: Path) -> list[tuple[str, Path]]:
 
 
 def _aggregate_scenarios(aggregate_csv: Path) -> set[str]:
-    """The scenarios whose runs the box plots of apf compare cover (an older compare's are not ours)."""
+    """The scenarios whose runs the box plots of apf compare cover (an older compare's are not ours):
+    the `scenario` column of its aggregate.csv (per scenario x planner; per run before 0.2's runs.csv)."""
     try:
         with aggregate_csv.open(encoding="utf-8", newline="") as f:
             return {row.get("scenario", "") for row in csv.DictReader(f)}
@@ -160,6 +164,15 @@ def _from_folder(root: Path, row: dict[str, Any], where: Path, failures: list[st
         if not isinstance(row.get(key), str):
             raise ResultsError(f"{where}: a run without a {key} name")
     folder = root / row["scenario"] / row["planner"]
+    repetition = row.get("repetition")
+    if repetition not in (None, ""):  # one of several repetitions: its own folder (docs/cli.md)
+        from apfcli.app.jobs import REPETITION_FOLDER
+
+        try:
+            own = folder / REPETITION_FOLDER.format(int(repetition))
+        except (TypeError, ValueError):
+            raise ResultsError(f"{where}: repetition {repetition!r} is not an integer") from None
+        folder = own if own.is_dir() else folder
     metrics_path = folder / "metrics.json"
     metrics: dict[str, Any] = dict(row)
     run_folder: Path | None = None
@@ -225,6 +238,8 @@ def _read_compare_csv(path: Path, results: Results) -> list[RunResult]:
         plain = {"scenario": row["scenario"], "planner": row["planner"], "file": row.get("file", "")}
         if row.get("scenario_hash"):
             plain["scenario_hash"] = row["scenario_hash"]
+        if row.get("repetition"):
+            plain["repetition"] = row["repetition"]
         if params is not None:
             plain["planner_params"] = params
         failed = [text for text in (row.get("expectations_failed") or "").split("; ") if text]

@@ -53,8 +53,10 @@ def test_compare_writes_tables_overlays_and_aggregate(tmp_path: Path) -> None:
         assert float(rows[0]["path_length"]) == float(f"{metrics['path_length']:.6g}")
         assert (out / name / "compare.png").stat().st_size > 10_000
         assert (out / name / "compare.svg").is_file()
-    aggregate = read_csv(out / "compare" / "aggregate.csv")
-    assert len(aggregate) == 2
+    runs = read_csv(out / "compare" / "runs.csv")  # one row per run
+    assert [(r["scenario"], r["planner"]) for r in runs] == [("open-field", "classic"), ("u-cup", "classic")]
+    aggregate = read_csv(out / "compare" / "aggregate.csv")  # one row per scenario x planner
+    assert [(r["scenario"], r["n"]) for r in aggregate] == [("open-field", "1"), ("u-cup", "1")]
     assert (out / "compare" / "aggregate.png").is_file()
 
 
@@ -545,6 +547,7 @@ def test_compare_and_batch_summaries_are_byte_identical_on_rerun(tmp_path: Path)
         "open-field/compare.csv",
         "open-field/compare.svg",
         "compare/aggregate.csv",
+        "compare/runs.csv",
         "compare/aggregate.svg",
         "batch/summary.csv",
         "batch/summary.json",

@@ -243,6 +243,12 @@ def test_compare_of_several_scenarios_names_its_per_run_rows_runs_csv(tmp_path) 
     # without noise both repetitions of `plain` are the deterministic run
     plain = csv_rows(tmp_path / "out" / "plain" / "compare.csv")
     assert plain[0]["path_length"] == plain[1]["path_length"]
+    # apf report and apf export find every repetition in its own folder
+    from apfcli.html_report import read_results
+
+    results = read_results([tmp_path / "out"])
+    folders = sorted(str(run.folder.relative_to(tmp_path / "out")) for run in results.runs)
+    assert folders == [f"{name}/classic/rep-00{i}" for name in ("noisy", "plain") for i in range(2)]
 
 
 # ---------------------------------------------------------------------------------------------------------

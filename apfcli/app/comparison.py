@@ -146,6 +146,9 @@ def compare(
                 save_figure(figure, folder / "compare")
                 if repeated:
                     save_figure(aggregate_figure(rows), folder / "aggregate")
+                else:  # box plots of an earlier comparison with repetitions would be stale
+                    for suffix in (".png", ".svg"):
+                        (folder / "aggregate").with_suffix(suffix).unlink(missing_ok=True)
             if options.animate:
                 from apfcli.plotting import animate
 
