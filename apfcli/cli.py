@@ -300,6 +300,9 @@ def _animate_option(help: str):
     return typer.Option(False, "--animate", help=help)
 
 
+MAX_SEED = 2**63 - 1  # the SQLite `seed` column is a 64-bit integer
+
+
 def _repeat_option():
     return typer.Option(
         None,
@@ -316,6 +319,7 @@ def _seed_option():
         0,
         "--seed",
         min=0,
+        max=MAX_SEED,
         help="Seed S of the repetitions: repetition i draws from SeedSequence(S).spawn(N)[i].",
         metavar="S",
     )
@@ -365,8 +369,12 @@ def run(
         require=required_conditions(require),
     )
     loaded = load(scenario, overrides, planner)
-    if repetition_count_of(loaded, repeat) > 1:
-        _run_repetitions(loaded, out, options, repeat, seed, as_json)
+    from apfcli.app.jobs import repetition_count
+
+    if repetition_count(loaded, repeat) > 1:  # repetitions: apfcli/cli_repeat.py
+        from apfcli.cli_repeat import run_repetitions
+
+        run_repetitions(loaded, out, options, repeat, seed, as_json)
     with _sim_progress(loaded, loaded.planner_spec.label or loaded.planner_spec.name, as_json) as progress:
         record = run_scenario(loaded, out, options=options, progress=progress, seed=seed)
     if as_json:
@@ -374,36 +382,6 @@ def run(
     else:
         _print_run_summary(record)
     raise typer.Exit(EXIT_EXPECTATION if record.failures else EXIT_OK)
-
-
-def _run_repetitions(loaded, out: Path, options, repeat: int | None, seed: int, as_json: bool) -> None:
-    from apfcli.app.run import run_repetitions
-
-    with _JobsBar(quiet=as_json) as bar:
-        from apfcli.app.common import PlanStart
-
-        bar.start(PlanStart(to_run=repetition_count_of(loaded, repeat), resumed=0))
-        result = run_repetitions(
-            loaded, out, options=options, repeat=repeat, seed=seed, on_finished=bar.advance
-        )
-    rows = [record.summary_row() for record in result.records]
-    if as_json:
-        _print_json({"runs": rows, "aggregates": [result.aggregate]})
-    else:
-        # one row per repetition is in runs.csv; the terminal gets what they add up to
-        out_console.print(_interval_table([result.aggregate]))
-        _print_failures(result.records)
-        out_console.print(
-            f"one row per repetition in [bold]{_escape(str(result.folder / 'runs.csv'))}[/bold]"
-        )
-        out_console.print(f"outputs in [bold]{_escape(str(result.folder))}[/bold]", soft_wrap=True)
-    raise typer.Exit(EXIT_EXPECTATION if result.failed else EXIT_OK)
-
-
-def repetition_count_of(loaded, repeat: int | None) -> int:
-    from apfcli.app.jobs import repetition_count
-
-    return repetition_count(loaded, repeat)
 
 
 @contextmanager
@@ -704,41 +682,6 @@ def _aggregate_table(aggregates) -> Table:
     return table
 
 
-def _print_failures(records) -> None:
-    """Every unmet expectation of runs not shown in a table (repetitions), with the run's folder."""
-    for record in records:
-        for failure in record.failure_texts:
-            out_console.print(
-                f"[red]expectation failed[/red] {_escape(str(record.folder))}: {_escape(failure)}",
-                soft_wrap=True,
-            )
-
-
-def _interval_table(aggregates) -> Table:
-    """The aggregate rows (aggregate.csv) with their 95 % intervals."""
-    table = Table(title="aggregate (95 % intervals: Wilson; bootstrap of the median)", title_justify="left")
-    for header in ("scenario · planner", "n", "success [95 %]", "× shortest [95 %]", "time s [95 %]"):
-        table.add_column(header, justify="left" if header.startswith("scenario") else "right")
-
-    def median(a: dict, name: str, digits: int) -> str:
-        if a[f"{name}_median"] is None:
-            return "—"
-        return (
-            f"{a[f'{name}_median']:.{digits}f} "
-            f"[{a[f'{name}_ci_low']:.{digits}f}, {a[f'{name}_ci_high']:.{digits}f}]"
-        )
-
-    for a in aggregates:
-        table.add_row(
-            _escape(f"{a['scenario']} · {a['planner']}"),
-            str(a["n"]),
-            f"{a['success_rate']:.0%} [{a['success_low']:.0%}, {a['success_high']:.0%}]",
-            median(a, "path_length_ratio", 2),
-            median(a, "time", 1),
-        )
-    return table
-
-
 class _JobsBar:
     """A bar of finished runs on stderr, started when the workflow knows how many runs are left; silent off
     a terminal or with --json. Also prints what --resume and planning found."""
@@ -972,8 +915,9 @@ def _compare(
         if result.aggregate is not None:
             out_console.print(_aggregate_table(result.aggregate))
         if repeated:
-            out_console.print(_interval_table(result.aggregates))
-            _print_failures(result.records)
+            from apfcli.cli_repeat import print_repetitions
+
+            print_repetitions(result.aggregates, result.records)
             for comparison in result.comparisons:
                 out_console.print(f"one row per run in {_escape(str(comparison.folder / 'compare.csv'))}")
     _write_result_files(
@@ -1098,8 +1042,9 @@ def _batch(
             )
             out_console.print(_aggregate_table(aggregate(rows)))
         if repeated:
-            out_console.print(_interval_table(result.aggregates))
-            _print_failures(result.records)
+            from apfcli.cli_repeat import print_repetitions
+
+            print_repetitions(result.aggregates, result.records)
         if result.invalid:
             err_console.print(
                 f"[red]{len(result.invalid)} invalid file(s)[/red]: "

@@ -174,8 +174,8 @@ def check_repetitions(repeat: int | None, seed: int) -> None:
     """Refuse unusable --repeat and --seed values before anything runs."""
     if repeat is not None and repeat < 1:
         raise AppError(f"--repeat must be at least 1, not {repeat}")
-    if seed < 0:
-        raise AppError(f"--seed must be a non-negative integer (numpy's SeedSequence entropy), not {seed}")
+    if not 0 <= seed < 2**63:  # numpy's SeedSequence entropy, stored in a 64-bit SQLite column
+        raise AppError(f"--seed must be an integer from 0 to 2**63 - 1, not {seed}")
 
 
 def check_junit_path(junit: Path) -> None:
