@@ -359,3 +359,15 @@ def test_sonar_noise_moves_the_hit_along_the_line_of_sight() -> None:
         assert sight[0] * moved[1] - sight[1] * moved[0] == pytest.approx(0.0, abs=1e-9)  # same direction
     ring.noise = RangeNoise(0.0, 1.0, [np.random.default_rng(3)])
     assert np.all(ring.scan(np.array([4.0, 3.4]), 0.0, 0.0).readings == -1.0)
+
+
+def test_the_files_sonar_noise_reaches_the_sonars_through_apf_run(tmp_path) -> None:
+    scenario = Path(__file__).parent.parent / "scenarios" / "u-cup.yaml"
+    args = ("run", scenario, "-p", "follow-wall", "--no-plots", "--set", "noise.sensor_dropout=1")
+    result = invoke(*args, "-o", tmp_path / "out", "--json")
+    assert result.exit_code in (0, 1), result.output  # u-cup expects follow-wall to reach the goal
+    assert json.loads(result.stdout)["seed"] == 0
+    rows = csv_rows(tmp_path / "out" / "u-cup" / "follow-wall" / "trajectory.csv")
+    sonars = [name for name in rows[0] if name.startswith("sonar")]
+    assert len(sonars) == 10
+    assert {row[name] for row in rows for name in sonars} == {"-1.000000"}  # blind: no sonar ever echoes

@@ -1,7 +1,7 @@
 """The workflows under the `apf` commands, as a library: each takes typed options, runs, writes the same
 files as the command, and returns a typed result that the CLI only renders (and tests call directly).
 
-    run.py          run_scenario: one scenario, one planner, in this process
+    run.py          run_scenario: one scenario, one planner, in this process; run_repetitions: N of them
     comparison.py   compare: several planners on the same scenario(s), tables, overlays, aggregate
     batch_run.py    batch: every scenario file under some paths, summaries, JUnit
     common.py       options, RunRecord, executing a plan (resume, database, fail-fast)
@@ -31,6 +31,8 @@ _LAZY = {
     "RunOptions": "apfcli.app.common",
     "RunRecord": "apfcli.app.common",
     "run_scenario": "apfcli.app.run",
+    "run_repetitions": "apfcli.app.run",
+    "RepetitionsResult": "apfcli.app.run",
     "load": "apfcli.app.run",
     "compare": "apfcli.app.comparison",
     "CompareResult": "apfcli.app.comparison",
@@ -45,7 +47,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.app.common import ExecutionOptions, PlanOutcome, PlanStart, RunOptions, RunRecord
     from apfcli.app.comparison import AGGREGATE_FOLDER, CompareResult, ScenarioComparison, compare
     from apfcli.app.errors import AppError
-    from apfcli.app.run import load, run_scenario
+    from apfcli.app.run import RepetitionsResult, load, run_repetitions, run_scenario
 
 __all__ = [  # noqa: F822 - resolved lazily by __getattr__
     "AGGREGATE_FOLDER",
@@ -56,11 +58,13 @@ __all__ = [  # noqa: F822 - resolved lazily by __getattr__
     "PlanOutcome",
     "PlanStart",
     "RunOptions",
+    "RepetitionsResult",
     "RunRecord",
     "ScenarioComparison",
     "batch",
     "compare",
     "load",
+    "run_repetitions",
     "run_scenario",
 ]
 
