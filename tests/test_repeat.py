@@ -17,6 +17,7 @@ import pytest
 from typer.testing import CliRunner
 
 from apfcli.cli import app
+from apfcli.planners.follow_wall import FollowWallPlanner
 
 runner = CliRunner()
 
@@ -371,3 +372,30 @@ def test_the_files_sonar_noise_reaches_the_sonars_through_apf_run(tmp_path) -> N
     sonars = [name for name in rows[0] if name.startswith("sonar")]
     assert len(sonars) == 10
     assert {row[name] for row in rows for name in sonars} == {"-1.000000"}  # blind: no sonar ever echoes
+
+
+class RelabelledFollowWall(FollowWallPlanner):
+    """A follow-wall with its own `command`: the engine runs it through the per-robot adapter."""
+
+    name = "relabelled-follow-wall"
+
+    def command(self, obs):
+        return super().command(obs)
+
+
+def test_sonar_noise_reaches_the_rings_of_planners_run_per_robot(register_planner) -> None:
+    from apfcli.engine.simulator import Lockstep
+    from apfcli.planners.base import PerRobotPlanners
+    from apfcli.scenario import PlannerSpec, load_scenario
+    from apfcli.sim import simulate_many
+
+    register_planner("relabelled-follow-wall", RelabelledFollowWall)
+    scenario = load_scenario(Path(__file__).parent.parent / "scenarios" / "u-cup.yaml")
+    starts = np.array([scenario.robot.start, scenario.robot.start])
+    spec = PlannerSpec(name="relabelled-follow-wall")
+    assert isinstance(Lockstep(scenario, spec, starts).planner, PerRobotPlanners)
+    generators = [np.random.default_rng(1), np.random.default_rng(2)]
+    blind = simulate_many(scenario, starts, spec, record="full", generators=generators, sensor_dropout=1.0)
+    assert all(np.all(run.readings == -1.0) for run in blind)
+    exact = simulate_many(scenario, starts[:1], spec, record="full")[0]
+    assert (exact.readings >= 0).any()
