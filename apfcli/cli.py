@@ -312,6 +312,31 @@ def _width_option():
     return typer.Option(None, "--width", help=WIDTH_HELP, metavar="WIDTH", show_default=False)
 
 
+MAX_SEED = 2**63 - 1  # the SQLite `seed` column is a 64-bit integer
+
+
+def _repeat_option():
+    return typer.Option(
+        None,
+        "--repeat",
+        min=1,
+        help="Run each scenario x planner N times under the scenario's noise (default: the file's "
+        "`repeat`, else 1); N > 1 writes OUT/<scenario>/<planner>/rep-000/, ...",
+        metavar="N",
+    )
+
+
+def _seed_option():
+    return typer.Option(
+        0,
+        "--seed",
+        min=0,
+        max=MAX_SEED,
+        help="Seed S of the repetitions: repetition i draws from SeedSequence(S).spawn(N)[i].",
+        metavar="S",
+    )
+
+
 def _command_line() -> str:
     return " ".join(["apf", *sys.argv[1:]])
 
@@ -337,6 +362,8 @@ def run(
     require: str | None = _require_option(),
     figure_format: str | None = _format_option(),
     width: str | None = _width_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Simulate one scenario with one planner, report metrics, write plots and the trajectory.
 
@@ -360,8 +387,14 @@ def run(
         figure_formats=figure_formats,
     )
     loaded = load(scenario, overrides, planner)
+    from apfcli.app.jobs import repetition_count
+
+    if repetition_count(loaded, repeat) > 1:  # repetitions: apfcli/cli_repeat.py
+        from apfcli.cli_repeat import run_repetitions
+
+        run_repetitions(loaded, out, options, repeat, seed, as_json)
     with _sim_progress(loaded, loaded.planner_spec.label or loaded.planner_spec.name, as_json) as progress:
-        record = run_scenario(loaded, out, options=options, progress=progress)
+        record = run_scenario(loaded, out, options=options, progress=progress, seed=seed)
     if as_json:
         _print_json(_json_record(record))
     else:
@@ -826,12 +859,15 @@ def compare(
     ompl_log: Path | None = _ompl_log_option(),
     figure_format: str | None = _format_option(),
     width: str | None = _width_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Run several planners on the same scenario(s) and compare them side by side.
 
-    Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv, compare.png, compare.svg
-    (every path over the scene). With several scenarios, also OUT/compare/aggregate.csv and box plots of
-    the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
+    Writes OUT/<scenario>/<planner>/ per run, and OUT/<scenario>/compare.csv (one row per run),
+    aggregate.csv and aggregate.json (per planner, with 95 % intervals), compare.png, compare.svg (every
+    path over the scene). With several scenarios, also OUT/compare/runs.csv, aggregate.csv, aggregate.json
+    and box plots of the metrics per planner (aggregate.png, aggregate.svg). Exit 1 if an expectation fails.
 
     Example: apf compare scenarios/u-cup.yaml scenarios/twin-cylinders.yaml --planners classic,boot-point
     """
@@ -852,11 +888,24 @@ def compare(
     execution = _execution(jobs, backend, scheduler, resume, db)
     _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _compare(scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log)
+        _compare(
+            scenarios,
+            out,
+            selection,
+            overrides,
+            options,
+            execution,
+            junit,
+            as_json,
+            html,
+            ompl_log,
+            repeat,
+            seed,
+        )
 
 
 def _compare(
-    scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log
+    scenarios, out, selection, overrides, options, execution, junit, as_json, html, ompl_log, repeat, seed
 ) -> None:
     from apfcli.app.comparison import compare as run_compare
 
@@ -871,13 +920,16 @@ def _compare(
             junit=junit,
             on_start=bar.start,
             on_finished=bar.advance,
+            repeat=repeat,
+            seed=seed,
         )
     _report_interruption(result.outcome)
     rows = [record.summary_row() for record in result.records]
     if as_json:
-        _print_json({"runs": rows})
+        _print_json({"runs": rows, "aggregates": result.aggregates})
     else:
-        for comparison in result.comparisons:
+        repeated = any(a["n"] > 1 for a in result.aggregates)
+        for comparison in [] if repeated else result.comparisons:  # repetitions: rows in compare.csv
             out_console.print(
                 _results_table(
                     f"{comparison.scenario.name}  ({comparison.folder}/compare.csv)",
@@ -886,6 +938,12 @@ def _compare(
             )
         if result.aggregate is not None:
             out_console.print(_aggregate_table(result.aggregate))
+        if repeated:
+            from apfcli.cli_repeat import print_repetitions
+
+            print_repetitions(result.aggregates, result.records)
+            for comparison in result.comparisons:
+                out_console.print(f"one row per run in {_escape(str(comparison.folder / 'compare.csv'))}")
     _write_result_files(
         [c.folder / "compare.csv" for c in result.comparisons if (c.folder / "compare.csv").is_file()],
         html,
@@ -923,6 +981,8 @@ def batch(
     ompl_log: Path | None = _ompl_log_option(),
     figure_format: str | None = _format_option(),
     width: str | None = _width_option(),
+    repeat: int | None = _repeat_option(),
+    seed: int = _seed_option(),
 ) -> None:
     """Run every scenario under PATH(s), each with its planner (or --planners), in parallel, for CI.
 
@@ -950,11 +1010,25 @@ def batch(
     execution = _execution(jobs, backend, scheduler, resume, db, fail_fast)
     _check_result_files(html, ompl_log)
     with stop_signals(ignore_once_stopped=True):
-        _batch(paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log)
+        _batch(
+            paths,
+            out,
+            selection,
+            overrides,
+            options,
+            execution,
+            name,
+            junit,
+            as_json,
+            html,
+            ompl_log,
+            repeat,
+            seed,
+        )
 
 
 def _batch(
-    paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log
+    paths, out, selection, overrides, options, execution, name, junit, as_json, html, ompl_log, repeat, seed
 ) -> None:
     from apfcli.app.batch_run import batch as run_batch
 
@@ -970,14 +1044,23 @@ def _batch(
             junit=junit,
             on_start=bar.start,
             on_finished=bar.advance,
+            repeat=repeat,
+            seed=seed,
         )
     if execution.fail_fast and result.invalid and not result.records:
         raise typer.Exit(EXIT_USAGE)
     rows = [record.summary_row() for record in result.records]
     if as_json:
-        _print_json({"runs": rows, "invalid_files": [b.source for b in result.invalid]})
+        _print_json(
+            {
+                "runs": rows,
+                "aggregates": result.aggregates,
+                "invalid_files": [b.source for b in result.invalid],
+            }
+        )
     else:
-        if rows:
+        repeated = any(a["n"] > 1 for a in result.aggregates)
+        if rows and not repeated:  # with repetitions the rows are in summary.csv, the aggregate below
             from apfcli.app.reports import aggregate
 
             out_console.print(
@@ -988,6 +1071,10 @@ def _batch(
                 )
             )
             out_console.print(_aggregate_table(aggregate(rows)))
+        if repeated:
+            from apfcli.cli_repeat import print_repetitions
+
+            print_repetitions(result.aggregates, result.records)
         if result.invalid:
             err_console.print(
                 f"[red]{len(result.invalid)} invalid file(s)[/red]: "

@@ -61,6 +61,11 @@ class Job:
     # The figures' layout (apfcli.plotting.figure_layout): the workers render path and time series with it.
     figure_width: str = "screen"
     figure_formats: tuple[str, ...] = ("png", "svg")
+    # A repetition (docs/scenario-format.md, "Repetitions and noise"): number `repetition` of `repetitions`
+    # under seed `seed`; None for the one deterministic run of a scenario without noise.
+    seed: int | None = None
+    repetition: int | None = None
+    repetitions: int = 1
 
     @property
     def scenario_name(self) -> str:
@@ -126,7 +131,13 @@ def job_for(
     animate: bool = False,
     figure_width: str = "screen",
     figure_formats: Sequence[str] = ("png", "svg"),
+    seed: int | None = None,
+    repetition: int | None = None,
+    repetitions: int = 1,
 ) -> Job:
+    # The repetition count is how many runs are made, not what any of them computes: it stays out of the
+    # job's scenario and of its hash (repetition i of seed S is the same run whatever N is).
+    scenario = scenario.model_copy(update={"repeat": None}) if scenario.repeat is not None else scenario
     data = scenario.model_dump(mode="json")
     planner = {"name": spec.name, "params": dict(spec.params), "label": spec.label}
     return Job(
@@ -141,7 +152,70 @@ def job_for(
         animate,
         figure_width,
         tuple(figure_formats),
+        seed,
+        repetition,
+        repetitions,
     )
+
+
+def repetition_count(scenario: Scenario, repeat: int | None) -> int:
+    """How many times each planner runs on ``scenario``: ``repeat`` (--repeat) when given, else the file's."""
+    return scenario.repetitions if repeat is None else repeat
+
+
+def jobs_for(
+    first_index: int,
+    source: str,
+    scenario: Scenario,
+    spec: PlannerSpec,
+    plot: bool = False,
+    straighten: bool | None = None,
+    require: Sequence[str] = (),
+    animate: bool = False,
+    repeat: int | None = None,
+    seed: int = 0,
+    *,
+    figure_width: str = "screen",
+    figure_formats: Sequence[str] = ("png", "svg"),
+) -> list[Job]:
+    """The jobs of one scenario x planner: one, or one per repetition. Runs are repetitions (with a seed)
+    when there are several or when the scenario has noise; else the one job is today's deterministic run."""
+    count = repetition_count(scenario, repeat)
+    if count == 1 and not scenario.noise_model.any:
+        args = (plot, straighten, require, animate, figure_width, figure_formats)
+        return [job_for(first_index, source, scenario, spec, *args)]
+    return [
+        job_for(
+            first_index + i,
+            source,
+            scenario,
+            spec,
+            plot,
+            straighten,
+            require,
+            animate,
+            figure_width,
+            figure_formats,
+            seed=seed,
+            repetition=i,
+            repetitions=count,
+        )
+        for i in range(count)
+    ]
+
+
+REPETITION_FOLDER = "rep-{:03d}"
+
+
+def job_folder(out: Path, job: Job) -> Path:
+    """Where a job's files go: OUT/<scenario>/<planner>/, and rep-000/, rep-001/, ... under it when the
+    scenario x planner runs several repetitions."""
+    from apfcli.outputs import run_folder
+
+    folder = run_folder(out, job.scenario_name, job.planner_name)
+    if job.repetitions > 1:
+        folder = folder / REPETITION_FOLDER.format(job.repetition)
+    return folder
 
 
 # Conditions that --require can demand of every run: the boolean expectations, demanded true.
@@ -178,6 +252,8 @@ def plan_jobs(
     animate: bool = False,
     figure_width: str = "screen",
     figure_formats: Sequence[str] = ("png", "svg"),
+    repeat: int | None = None,
+    seed: int = 0,
 ) -> JobPlan:
     """Load every file (collecting invalid ones) and make one job per (scenario, planner).
 
@@ -216,8 +292,8 @@ def plan_jobs(
             continue
         seen_names[scenario.name] = str(path)
         for spec in planner_specs_for(scenario, selection):
-            plan.jobs.append(
-                job_for(
+            plan.jobs.extend(
+                jobs_for(
                     len(plan.jobs),
                     str(path),
                     scenario,
@@ -226,8 +302,10 @@ def plan_jobs(
                     straighten,
                     require,
                     animate,
-                    figure_width,
-                    figure_formats,
+                    repeat,
+                    seed,
+                    figure_width=figure_width,
+                    figure_formats=figure_formats,
                 )
             )
     return plan
@@ -242,11 +320,11 @@ def write_result(
 ) -> Path:
     """Write one finished job's files into OUT/<scenario>/<planner>/ (in the parent process), metrics.json
     last (see outputs.write_run); ``extra`` files (e.g. run.gif) are written before it."""
-    from apfcli.outputs import run_folder, write_polyline_csv, write_run
+    from apfcli.outputs import write_polyline_csv, write_run
     from apfcli.straighten import STRAIGHTENED_FILE
 
-    folder = run_folder(out, job.scenario_name, job.planner_name)
-    run = run_from_plain(Scenario.model_validate(job.scenario), result["run"])
+    folder = job_folder(out, job)
+    run = run_from_plain(scene_of(job, result), result["run"])
     files = dict(extra or {})
     if result.get("straightened") is not None:
         points = result["straightened"]
@@ -290,10 +368,9 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     """
     import json
 
-    from apfcli.outputs import run_folder
     from apfcli.planners import load_planner_class
 
-    folder = run_folder(out, job.scenario_name, job.planner_name)
+    folder = job_folder(out, job)
     # Every file this job writes must be there (an interrupted write leaves some out, metrics.json first).
     if not all((folder / name).is_file() for name in expected_files(job)):
         return None
@@ -309,6 +386,8 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
     same_params = metrics.get("planner_params") == params.model_dump(mode="json")
     same_version = metrics.get("apf_version") == __version__
     if metrics.get("scenario_hash") != job.scenario_hash or not same_params or not same_version:
+        return None
+    if (metrics.get("seed"), metrics.get("repetition")) != (job.seed, job.repetition):
         return None
     straighten = job.straighten if job.straighten is not None else planner_class.straighten_by_default
     if straighten != ("path_length_straightened" in metrics):
@@ -332,19 +411,46 @@ def previous_result(out: Path, job: Job) -> dict[str, Any] | None:
 
 def execute(job: Job, progress: Callable[[float, float], None] | None = None) -> dict[str, Any]:
     """Run one job and return plain results (in a worker process, or in the parent when sequential)."""
-    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
-    from apfcli.planners import load_planner_class
     from apfcli.sim import simulate
 
+    if job.seed is not None:
+        return execute_repetitions([job], progress)[0]
+    run = simulate(Scenario.model_validate(job.scenario), PlannerSpec(**job.planner), progress=progress)
+    return _result(job, run)
+
+
+def execute_repetitions(
+    jobs: Sequence[Job], progress: Callable[[float, float], None] | None = None
+) -> list[dict[str, Any]]:
+    """Repetitions of one scenario x planner (jobs that :func:`lockstep_groups` put together) in one
+    lockstep batch; their results in job order, each what its job gives alone."""
+    from apfcli.app.repetitions import prepare, simulate_repetitions
+
+    first = jobs[0]
+    scenario = Scenario.model_validate(first.scenario)
+    repetitions = [prepare(scenario, job.seed, job.repetition) for job in jobs]
+    runs = simulate_repetitions(scenario, PlannerSpec(**first.planner), repetitions, progress)
+    return [
+        _result(job, run, repetition_metrics(r)) for job, run, r in zip(jobs, runs, repetitions, strict=True)
+    ]
+
+
+def _result(job: Job, run, extra_metrics: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The plain result of a finished run of ``job``: metrics (with ``extra_metrics``), timings,
+    unmet expectations, the arrays, and the plots when asked."""
+    from apfcli.metrics import compute_metrics, reference_path, timing_metrics
+    from apfcli.planners import load_planner_class
+
     scenario = Scenario.model_validate(job.scenario)
-    spec = PlannerSpec(**job.planner)
-    run = simulate(scenario, spec, progress=progress)
-    reference = reference_path(scenario)
+    scene = run.scenario if job.seed is not None else None  # a repetition's own scene
+    reference = reference_path(run.scenario)
     metrics = compute_metrics(run, reference)
     metrics["scenario_hash"] = job.scenario_hash
     metrics["apf_version"] = __version__
+    metrics.update(extra_metrics or {})
     straightened = None
-    if job.straighten if job.straighten is not None else load_planner_class(spec.name).straighten_by_default:
+    default = load_planner_class(job.planner_type).straighten_by_default
+    if job.straighten if job.straighten is not None else default:
         from apfcli.straighten import straighten_run, straightening_metrics
 
         straight = straighten_run(run)
@@ -360,6 +466,7 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
         "run": run_to_plain(run),
         "plots": None,
         "straightened": straightened,
+        "scene": None if scene is None else scene.model_dump(mode="json"),
     }
     if job.plot:
         from apfcli.plotting import figure_bytes, figure_layout, render_path, timeseries_figure
@@ -370,13 +477,66 @@ def execute(job: Job, progress: Callable[[float, float], None] | None = None) ->
     return result
 
 
-def execute_in_worker(job: Job) -> dict[str, Any]:
-    """``execute`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT to the
-    whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt would only
-    print a traceback)."""
+def repetition_metrics(repetition) -> dict[str, Any]:
+    """What metrics.json says of a repetition (docs/metrics.md, "Repetitions")."""
+    import math
+
+    return {
+        "seed": repetition.seed,
+        "repetition": repetition.index,
+        "start": [float(repetition.start[0]), float(repetition.start[1])],
+        "start_heading_deg": math.degrees(repetition.heading),
+    }
+
+
+def lockstep_groups(jobs: Sequence[Job], workers: int = 1) -> list[list[Job]]:
+    """The jobs in runs of consecutive repetitions that can share one lockstep batch (the same scenario,
+    planner, seed and outputs, discs not perturbed), each run cut into at most ``workers`` pieces so that
+    every worker gets some; every other job alone. Job order is kept."""
+    import math
+
+    def key(job: Job):
+        if job.seed is None or Scenario.model_validate(job.scenario).noise_model.moves_discs:
+            return None
+        options = (job.plot, job.straighten, job.require, job.animate, job.repetitions)
+        return (job.scenario_hash, repr(job.planner), job.seed, options)
+
+    runs: list[list[Job]] = []
+    previous = object()
+    for job in jobs:
+        current = key(job)
+        if current is not None and current == previous:
+            runs[-1].append(job)
+        else:
+            runs.append([job])
+        previous = current
+    groups: list[list[Job]] = []
+    for run in runs:
+        size = max(1, math.ceil(len(run) / max(workers, 1)))
+        groups.extend(run[first : first + size] for first in range(0, len(run), size))
+    return groups
+
+
+def execute_group(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """A group of :func:`lockstep_groups`: a batch of repetitions, or one job."""
+    if len(jobs) == 1:
+        return [execute(jobs[0])]
+    return execute_repetitions(jobs)
+
+
+def scene_of(job: Job, result: dict[str, Any]) -> Scenario:
+    """The scene a result was run in: a repetition's own (perturbed discs, drawn start), else the job's."""
+    scene = result.get("scene")
+    return Scenario.model_validate(scene if scene is not None else job.scenario)
+
+
+def execute_in_worker(jobs: Sequence[Job]) -> list[dict[str, Any]]:
+    """``execute_group`` in a worker process, which leaves Ctrl-C to the parent: a terminal sends SIGINT
+    to the whole process group, and the parent stops the workers itself (a worker's KeyboardInterrupt
+    would only print a traceback)."""
     if threading.current_thread() is threading.main_thread():  # dask runs tasks in threads
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    return execute(job)
+    return execute_group(jobs)
 
 
 def run_to_plain(run) -> dict[str, Any]:
@@ -585,25 +745,25 @@ def run_jobs(
 
 def _results(jobs: Sequence[Job], n_jobs: int | None, backend: str, scheduler: str | None) -> Iterable[dict]:
     workers = n_jobs or default_workers()
-    if (
-        backend == "sequential"
-        or (backend == "loky" and workers == 1)
-        or len(jobs) <= 1
-        and backend != "dask"
-    ):
-        for job in jobs:
-            yield execute(job)
+    # Repetitions that can share a lockstep batch run as one task (the same numbers, fewer steps)
+    sequential = backend == "sequential" or (backend == "loky" and workers == 1)
+    groups = lockstep_groups(jobs, 1 if sequential else workers)
+    if sequential or len(groups) <= 1 and backend != "dask":
+        for group in groups:
+            yield from execute_group(group)
         return
     from joblib import Parallel, delayed, parallel_config
 
     if backend == "loky":
         parallel = Parallel(n_jobs=workers, backend="loky", return_as="generator_unordered", batch_size=1)
-        yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
+        for results in parallel(delayed(execute_in_worker)(group) for group in groups):
+            yield from results
         return
     with _dask_client(scheduler, workers) as client:
         with parallel_config(backend="dask", wait_for_workers_timeout=60):
             parallel = Parallel(n_jobs=-1, return_as="generator_unordered", batch_size=1)
-            yield from parallel(delayed(execute_in_worker)(job) for job in jobs)
+            for results in parallel(delayed(execute_in_worker)(group) for group in groups):
+                yield from results
         del client
 
 

@@ -4,9 +4,10 @@ same bytes and repetition i can be rerun alone (``SeedSequence(seed).spawn(N)[i]
 
 What is perturbed (:class:`Noise`, every standard deviation 0 by default, i.e. today's deterministic run):
 the start position (Gaussian, per axis) and heading; each moving disc's phase (a time offset of its whole
-motion) and speed (a factor ~ N(1, sigma)); and the actuation (a Gaussian error on each command before the
+motion) and speed (a factor ~ N(1, sigma)); the planner's range sensors (apfcli.sensors); and the actuation (a Gaussian error on each command before the
 simulator's limits, so the limits still hold). Each repetition draws, in this order: the start (2), the
-heading (1), the discs' phases (M) and speed factors (M), then the actuation errors step by step.
+heading (1), the discs' phases (M) and speed factors (M), then step by step the sonar errors and the
+actuation errors.
 
 Repetitions whose discs are not perturbed run together in the lockstep engine; perturbed discs make each
 repetition its own scene, run one after another.
@@ -18,31 +19,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
-from apfcli.scenario import PlannerSpec, Scenario
-
-
-class Noise(BaseModel):
-    """Standard deviations of the perturbations of one repetition (docs/metrics.md, repetitions)."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    start: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start position jitter (m, per axis).")
-    heading: float = Field(0.0, ge=0, allow_inf_nan=False, description="Start heading jitter (deg).")
-    disc_phase: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Moving-disc phase jitter: a time offset (s) per disc."
-    )
-    disc_speed: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Moving-disc speed-factor jitter: factor ~ N(1, sigma)."
-    )
-    actuation: float = Field(
-        0.0, ge=0, allow_inf_nan=False, description="Actuation noise (m/s): Gaussian error on each command."
-    )
-
-    @property
-    def moves_discs(self) -> bool:
-        return self.disc_phase > 0 or self.disc_speed > 0
+from apfcli.scenario import Noise, PlannerSpec, Scenario
 
 
 @dataclass
@@ -105,6 +83,29 @@ def generators(seed: int, count: int) -> list[np.random.Generator]:
     return [np.random.default_rng(child) for child in np.random.SeedSequence(seed).spawn(count)]
 
 
+def generator(seed: int, repetition: int) -> np.random.Generator:
+    """Repetition ``repetition``'s generator alone: ``SeedSequence(seed).spawn(N)[repetition]`` is
+    ``SeedSequence(seed, spawn_key=(repetition,))`` whatever N is."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(repetition,)))
+
+
+def draw(
+    scenario: Scenario, rng: np.random.Generator, noise: Noise, base_heading: float
+) -> tuple[np.ndarray, float, Scenario]:
+    """One repetition's draws before it runs, in the documented order: its start (2 numbers), its heading
+    (1), the moving discs' phases (M) and speed factors (M); a field that is 0 draws nothing. Returns the
+    start (not yet checked for clearance), the heading (rad) and the scene (discs perturbed)."""
+    start = np.asarray(scenario.robot.start, dtype=float)
+    n_discs = len(scenario.moving_discs())
+    if noise.start > 0:
+        start = start + rng.normal(0.0, noise.start, 2)
+    heading = base_heading + (math.radians(rng.normal(0.0, noise.heading)) if noise.heading > 0 else 0.0)
+    phases = rng.normal(0.0, noise.disc_phase, n_discs) if noise.disc_phase > 0 else np.zeros(n_discs)
+    factors = rng.normal(1.0, noise.disc_speed, n_discs) if noise.disc_speed > 0 else np.ones(n_discs)
+    scene = perturbed_discs(scenario, phases, factors) if noise.moves_discs else scenario
+    return start, float(heading), scene
+
+
 def perturbed_discs(scenario: Scenario, phases: np.ndarray, factors: np.ndarray) -> Scenario:
     """The scenario with moving disc j's motion shifted by ``phases[j]`` seconds and its speed multiplied by
     ``factors[j]``: a constant-velocity disc starts where it would be at that time (bounces included), a
@@ -159,18 +160,12 @@ def repeat(
     rngs = generators(seed, count)
     start = np.asarray(scenario.robot.start, dtype=float)
     base_heading = default_headings(scenario, start[None])[0]
-    n_discs = len(scenario.moving_discs())
     starts = np.empty((count, 2))
     headings = np.empty(count)
     scenes: list[Scenario] = []
     for i, rng in enumerate(rngs):
-        starts[i] = start + rng.normal(0.0, noise.start, 2) if noise.start > 0 else start
-        headings[i] = base_heading + (
-            math.radians(rng.normal(0.0, noise.heading)) if noise.heading > 0 else 0.0
-        )
-        phases = rng.normal(0.0, noise.disc_phase, n_discs) if noise.disc_phase > 0 else np.zeros(n_discs)
-        factors = rng.normal(1.0, noise.disc_speed, n_discs) if noise.disc_speed > 0 else np.ones(n_discs)
-        scenes.append(perturbed_discs(scenario, phases, factors) if noise.moves_discs else scenario)
+        starts[i], headings[i], scene = draw(scenario, rng, noise, base_heading)
+        scenes.append(scene)
     # a jittered start inside an obstacle (or outside the box) is moved back to the nominal start: a
     # repetition must start where the robot can be
     clear = World(scenario).clearance(starts, 0.0) > 0
@@ -189,7 +184,9 @@ def repeat(
             spec,
             headings=headings[members],
             actuation_noise=noise.actuation,
-            generators=[rngs[i] for i in members] if noise.actuation > 0 else None,
+            generators=[rngs[i] for i in members] if noise.draws_during_run else None,
+            sensor_sigma=noise.sensor_sigma,
+            sensor_dropout=noise.sensor_dropout,
         )
         for name in fields:
             results[name].extend(getattr(outcomes, name))
@@ -201,3 +198,69 @@ def repeat(
         headings=headings,
         **{name: np.array(values) for name, values in results.items()},
     )
+
+
+@dataclass(frozen=True)
+class Repetition:
+    """One repetition ready to run: its start, heading, scene and generator (after its set-up draws)."""
+
+    seed: int
+    index: int
+    start: np.ndarray  # (2,) the start it drew, moved back to the nominal start if not clear
+    heading: float  # rad
+    scene: Scenario  # the scenario with its discs perturbed (the robot as in the file)
+    generator: np.random.Generator  # positioned after the set-up draws: the run's own draws follow
+
+    @property
+    def robot_scene(self) -> Scenario:
+        """The scene with the robot at its drawn start and heading (for metrics and figures)."""
+        from apfcli.planners.base import robot_scenario
+
+        return robot_scenario(self.scene, self.start, self.heading)
+
+
+def prepare(scenario: Scenario, seed: int, repetition: int) -> Repetition:
+    """Repetition ``repetition`` of ``seed`` under the scenario's own `noise`, exactly as :func:`repeat`
+    draws it (the same generator, the same order, the same fall-back to the nominal start)."""
+    from apfcli.engine.simulator import default_headings
+    from apfcli.engine.world import World
+
+    noise = scenario.noise_model
+    rng = generator(seed, repetition)
+    nominal = np.asarray(scenario.robot.start, dtype=float)
+    base_heading = default_headings(scenario, nominal[None])[0]
+    start, heading, scene = draw(scenario, rng, noise, base_heading)
+    if not World(scenario).clearance(start[None], 0.0)[0] > 0:
+        start = nominal
+    return Repetition(seed, repetition, start, heading, scene, rng)
+
+
+def simulate_repetitions(
+    scenario: Scenario, spec: PlannerSpec, repetitions: list[Repetition], progress=None
+) -> list:
+    """Full runs (apfcli.sim.Run) of ``repetitions`` of ``scenario``, in lockstep: every repetition must
+    share its scene (no disc perturbed, or a single repetition). Each run's scenario is its robot scene.
+    Robot i of the batch gives what it gives alone (docs/engine.md), so grouping changes no number."""
+    import dataclasses
+
+    from apfcli.engine.simulator import simulate_many
+
+    scene = repetitions[0].scene
+    if len(repetitions) > 1 and scenario.noise_model.moves_discs:
+        raise ValueError("repetitions with perturbed discs each run in their own scene")
+    noise = scenario.noise_model
+    runs = simulate_many(
+        scene,
+        np.array([r.start for r in repetitions]),
+        spec,
+        headings=np.array([r.heading for r in repetitions]),
+        record="full",
+        progress=progress,
+        actuation_noise=noise.actuation,
+        generators=[r.generator for r in repetitions] if noise.draws_during_run else None,
+        sensor_sigma=noise.sensor_sigma,
+        sensor_dropout=noise.sensor_dropout,
+    )
+    return [
+        dataclasses.replace(run, scenario=r.robot_scene) for run, r in zip(runs, repetitions, strict=True)
+    ]
