@@ -289,6 +289,27 @@ def test_perturbed_discs_make_each_repetition_its_own_group() -> None:
     assert [len(group) for group in lockstep_groups(jobs)] == [1, 1, 1]
 
 
+def test_repetitions_without_noise_are_flagged_as_the_same_run() -> None:
+    import warnings
+
+    import yaml
+
+    from apfcli.app.jobs import IdenticalRepetitionsWarning, jobs_for
+    from apfcli.scenario import scenario_from_dict
+
+    data = yaml.safe_load(NOISY)
+    noisy = scenario_from_dict(data)
+    del data["noise"]
+    plain = scenario_from_dict(data)
+    with pytest.warns(IdenticalRepetitionsWarning, match="its 4 repetitions are the same run"):
+        jobs = jobs_for(0, "plain", plain, plain.planner_spec, repeat=4, seed=0)
+    assert len(jobs) == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", IdenticalRepetitionsWarning)
+        jobs_for(0, "noisy", noisy, noisy.planner_spec, repeat=4, seed=0)
+        jobs_for(0, "plain", plain, plain.planner_spec, repeat=1, seed=0)
+
+
 # ---------------------------------------------------------------------------------------------------------
 # Sonar noise reaches the sonars (follow-wall)
 

@@ -163,6 +163,10 @@ def repetition_count(scenario: Scenario, repeat: int | None) -> int:
     return scenario.repetitions if repeat is None else repeat
 
 
+class IdenticalRepetitionsWarning(UserWarning):
+    """Repetitions of a scenario without noise: every one computes the same run."""
+
+
 def jobs_for(
     first_index: int,
     source: str,
@@ -181,6 +185,13 @@ def jobs_for(
     """The jobs of one scenario x planner: one, or one per repetition. Runs are repetitions (with a seed)
     when there are several or when the scenario has noise; else the one job is today's deterministic run."""
     count = repetition_count(scenario, repeat)
+    if count > 1 and not scenario.noise_model.any:
+        warnings.warn(
+            f"{scenario.name} has no noise: its {count} repetitions are the same run (add a noise: section "
+            "or e.g. --set noise.start=0.1; docs/scenario-format.md)",
+            IdenticalRepetitionsWarning,
+            stacklevel=2,
+        )
     if count == 1 and not scenario.noise_model.any:
         args = (plot, straighten, require, animate, figure_width, figure_formats)
         return [job_for(first_index, source, scenario, spec, *args)]
