@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from apfcli.engine.geometry import wrap_angle
+from apfcli.scenario.limits import MAX_COORDINATE
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.engine.world import World
@@ -45,8 +46,10 @@ class PlannerParams(BaseModel):
     safety_margin: float = Field(
         0.1,
         ge=0,
+        le=MAX_COORDINATE,
         description="Planning inflation beyond the robot radius (m): the planner keeps the robot centre "
-        "this much further from obstacles than contact (docs/algorithms.md §6.1).",
+        "this much further from obstacles than contact (docs/algorithms.md §6.1). At most 1e6 m, the "
+        "coordinate limit (docs/scenario-format.md, Limits).",
     )
     safety_filter: bool | None = Field(
         None,

@@ -65,6 +65,7 @@ from pydantic import Field, field_validator, model_validator
 
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
+from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN, MAX_WINDOW_CALLS
 from apfcli.world import segment_segment_distance
 
 _RHO_FLOOR = 1e-3  # clearance (m) below which the repulsion is evaluated as if at this clearance
@@ -82,24 +83,38 @@ class BootPointParams(PlannerParams):
         "trap_factor times the straight-line steps per leg), no stagnation trigger, no rollout: "
         "stagnation_window is null and rollout false.",
     )
-    k: float = Field(1.0, gt=0, description="Attractive gain ξ (1/s): F_att = -ξ (q - q_goal).")
+    k: float = Field(
+        1.0,
+        gt=0,
+        le=MAX_GAIN,
+        description="Attractive gain ξ (1/s): F_att = -ξ (q - q_goal). At most 1e6 /s.",
+    )
     eta: float = Field(
         1.0,
         gt=0,
-        description="Repulsive gain η (divided by rho_ref^n): scales U_rep = ½η(1/ρ - 1/ρ0)² ρ_g^n.",
+        le=MAX_GAIN,
+        description="Repulsive gain η (divided by rho_ref^n): scales U_rep = ½η(1/ρ - 1/ρ0)² ρ_g^n. At most 1e6.",
     )
     rho0: float = Field(
-        2.0, gt=0, description="Influence distance ρ0 (m): obstacles further away do not repel."
+        2.0,
+        gt=0,
+        le=MAX_COORDINATE,
+        description="Influence distance ρ0 (m): obstacles further away do not repel. At most 1e6 m.",
     )
     n: float = Field(
         2.0,
         gt=0,
-        description="Ge & Cui's exponent n on the goal distance; n > 1: the repulsion vanishes at the goal.",
+        le=10,
+        description="Ge & Cui's exponent n on the goal distance; n > 1: the repulsion vanishes at the goal. "
+        "At most 10: ρ_g^n and rho_ref^n then stay within floating point for every goal distance and "
+        "rho_ref the format allows (1e-3 to 1e6 m); the paper uses 2.",
     )
     rho_ref: float | None = Field(
         None,
-        gt=0,
-        description="Reference goal distance (m): η is divided by rho_ref^n, so the repulsion at this goal "
+        ge=1e-3,
+        le=MAX_COORDINATE,
+        description="Reference goal distance (m), from 1 mm to 1e6 m (the coordinate limit; below a "
+        "millimetre rho_ref^n underflows): η is divided by rho_ref^n, so the repulsion at this goal "
         "distance equals Khatib's (it grows like ρ_g^n further out). Default: each leg's length (from where "
         "the leg starts to its target) but at least rho0, so that along a leg it never exceeds Khatib's.",
     )
@@ -120,18 +135,22 @@ class BootPointParams(PlannerParams):
     boot_tolerance: float | None = Field(
         None,
         gt=0,
-        description="A boot point is reached within this distance (m); default max(2*s_max, robot radius).",
+        le=MAX_COORDINATE,
+        description="A boot point is reached within this distance (m); default max(2*s_max, robot radius). "
+        "At most 1e6 m.",
     )
     trap_factor: float = Field(
         3.0,
         gt=1,
+        le=100,
         description="A leg is trapped after more than this many times its straight-line step count (the "
-        "paper's 3).",
+        "paper's 3). At most 100: a rollout simulates up to this many times a leg's straight-line steps.",
     )
     stagnation_window: int | None = Field(
         40,
         ge=5,
-        description="Calls over which stagnation (net displacement and progress both under 30 % of the "
+        le=MAX_WINDOW_CALLS,
+        description="Calls (at most 100 000) over which stagnation (net displacement and progress both under 30 % of the "
         "distance travelled) also declares a trap, beyond the paper (docs/algorithms.md §4); null: the "
         "paper's count rule only. Default 40, null in variant `paper`.",
     )
@@ -144,9 +163,18 @@ class BootPointParams(PlannerParams):
         "passes, the first is used. Default true, false in variant `paper`.",
     )
     tabu_radius: float | None = Field(
-        None, gt=0, description="Radius (m) of the tabu disc left round each trap; default rho0."
+        None,
+        gt=0,
+        le=MAX_COORDINATE,
+        description="Radius (m) of the tabu disc left round each trap; default rho0. At most 1e6 m.",
     )
-    max_traps: int = Field(10, ge=1, description="After this many traps on one target the planner gives up.")
+    max_traps: int = Field(
+        10,
+        ge=1,
+        le=1000,
+        description="After this many traps on one target the planner gives up. At most 1 000 (each trap "
+        "searches boot points and tries up to 12 rollouts).",
+    )
 
     @model_validator(mode="before")
     @classmethod

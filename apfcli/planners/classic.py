@@ -24,16 +24,32 @@ from apfcli.planners.base import (
     Planner,
     PlannerParams,
 )
+from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN
 
 # Below this clearance (m) the repulsion is evaluated as if at this clearance, to keep it finite.
 _RHO_FLOOR = 1e-3
 
 
 class ClassicParams(PlannerParams):
-    k: float = Field(1.0, gt=0, description="Attractive gain k (1/s): F_a = -k (X - X_goal).")
-    eta: float = Field(1.0, gt=0, description="Repulsive gain η (m³/s): scales F_rep = η(1/ρ - 1/ρ0)/ρ² ∇ρ.")
+    k: float = Field(
+        1.0,
+        gt=0,
+        le=MAX_GAIN,
+        description="Attractive gain k (1/s): F_a = -k (X - X_goal). At most 1e6 /s: a metre from the goal "
+        "that already asks for 1e6 m/s, a hundred times the speed limit.",
+    )
+    eta: float = Field(
+        1.0,
+        gt=0,
+        le=MAX_GAIN,
+        description="Repulsive gain η (m³/s): scales F_rep = η(1/ρ - 1/ρ0)/ρ² ∇ρ. At most 1e6 m³/s (as k).",
+    )
     rho0: float = Field(
-        2.0, gt=0, description="Influence distance ρ0 (m): obstacles further away do not repel."
+        2.0,
+        gt=0,
+        le=MAX_COORDINATE,
+        description="Influence distance ρ0 (m): obstacles further away do not repel. At most 1e6 m, the "
+        "coordinate limit.",
     )
 
 

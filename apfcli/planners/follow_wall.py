@@ -56,6 +56,7 @@ from pydantic import Field, field_validator, model_validator
 
 from apfcli.planners.base import BatchPlanner, Command, Observation, PerRobotPlanners, wrap_angle
 from apfcli.planners.classic import ClassicParams, ClassicPlanner
+from apfcli.scenario.limits import MAX_COORDINATE, MAX_WINDOW_CALLS
 from apfcli.sensors import DEFAULT_BEARINGS_DEG, DEFAULT_HALF_WIDTH_DEG, SonarRing, SonarScan
 
 _TINY = 1e-9
@@ -70,20 +71,25 @@ class FollowWallParams(ClassicParams):
     min_distance: float = Field(
         0.1,
         gt=0,
+        le=MAX_COORDINATE,
         description="The paper's minimum distance l (m): a candidate step is feasible when its clearance "
-        "from every remembered hit point, beyond robot radius + safety margin, exceeds l.",
+        "from every remembered hit point, beyond robot radius + safety margin, exceeds l. At most 1e6 m, the "
+        "coordinate limit.",
     )
     step: float | None = Field(
         None,
         gt=0,
+        le=MAX_COORDINATE,
         description="The paper's step s (m per planner call); the robot asks for speed s/dt. Default "
-        "max_speed*dt (a larger value is capped there).",
+        "max_speed*dt (a larger value is capped there). At most 1e6 m.",
     )
     sonar_bearings_deg: list[float] = Field(
         default_factory=lambda: list(DEFAULT_BEARINGS_DEG),
         min_length=4,
+        max_length=360,
         description="Sonar bearings relative to the heading (deg, counter-clockwise), one per sonar; the "
-        "paper's ring is ten from -90 to +90 in 20 degree steps.",
+        "paper's ring is ten from -90 to +90 in 20 degree steps. At most 360 sonars (one per degree): each "
+        "is an exact cone against every obstacle at every step, and remembered hit points grow with them.",
     )
     sonar_half_width_deg: float = Field(
         DEFAULT_HALF_WIDTH_DEG, gt=0, lt=90, description="Half-width of each sonar's cone (deg)."
@@ -91,8 +97,10 @@ class FollowWallParams(ClassicParams):
     sonar_range: float = Field(
         5.0,
         gt=0,
+        le=MAX_COORDINATE,
         description="Maximum sonar range (m), measured from the robot's perimeter; beyond it a sonar reads "
-        "-1. 5 m is a common ultrasonic range for metre-scale scenes; the paper's scene uses 20.",
+        "-1. 5 m is a common ultrasonic range for metre-scale scenes; the paper's scene uses 20. At most "
+        "1e6 m, the coordinate limit.",
     )
     fan_half_angle_deg: float = Field(
         90.0,
@@ -101,24 +109,37 @@ class FollowWallParams(ClassicParams):
         description="Candidate directions span +-this angle around the heading (deg); the paper's 90 keeps "
         "the robot moving forwards.",
     )
-    fan_step_deg: float = Field(10.0, gt=0, le=90, description="Angle between candidate directions (deg).")
+    fan_step_deg: float = Field(
+        10.0,
+        ge=1,
+        le=90,
+        description="Angle between candidate directions (deg), at least 1: a finer fan (at most 361 "
+        "candidates) is below what ten sonars resolve, and each candidate is checked against every "
+        "remembered hit point at every step.",
+    )
     memory_scans: int | None = Field(
         None,
         ge=1,
+        le=10_000,
         description="How many past scans of hit points the clearance L is computed from. Default: 30 for "
-        "`paper`, 400 for `robust` (the front sonars cannot see flanks and corners the robot has passed).",
+        "`paper`, 400 for `robust` (the front sonars cannot see flanks and corners the robot has passed). At "
+        "most 10 000 (500 s of scans at dt 0.05; the memory is allocated at the start and every candidate is "
+        "checked against all of it at every step).",
     )
     follow_clearance: float | None = Field(
         None,
         gt=0,
+        le=MAX_COORDINATE,
         description="`robust`: the clearance (m, beyond radius + safety margin) kept from the followed "
-        "wall. Default min_distance + step.",
+        "wall. Default min_distance + step. At most 1e6 m.",
     )
     stagnation_window: int = Field(
         15,
         ge=2,
+        le=MAX_WINDOW_CALLS,
         description="`robust`: the stagnation test's window W (planner calls): stagnant when the robot moved "
-        "less than 0.3*W*s and got no closer to the goal than s over the last W calls.",
+        "less than 0.3*W*s and got no closer to the goal than s over the last W calls. At most 100 000 "
+        "calls (the window is kept per robot).",
     )
 
     @field_validator("sonar_bearings_deg")

@@ -91,7 +91,10 @@ class _Locator:
                 message = message.removeprefix("Value error, ")
             value = item.get("input")
             bound = item.get("ctx", {}).get("le", item.get("ctx", {}).get("ge"))
-            if kind in ("less_than_equal", "greater_than_equal") and bound in _STATED_LIMITS:
+            bounded = kind in ("less_than", "less_than_equal", "greater_than", "greater_than_equal")
+            if bounded and isinstance(value, float) and not math.isfinite(value):
+                message = "must be a finite number"
+            elif bounded and bound in _STATED_LIMITS and not prefix:  # the format's own limits
                 what, unit = _STATED_LIMITS[bound]
                 message = f"{what} beyond ±{abs(bound):g} {unit} (docs/scenario-format.md, Limits)"
             # Our own validators (value_error) already quote the value in their message.

@@ -29,3 +29,10 @@ MAX_REFERENCE_CORNERS = 400_000
 CORNERS_PER_CIRCLE = 32  # metrics.py approximates inflated arcs by 8 chords per quarter circle
 CORNERS_PER_POLYGON_VERTEX = 9  # the vertex and the chords of its rounded (inflated) corner
 CORNERS_PER_POLYGON = 32  # a full turn of rounded corners
+
+# Planner parameters (their Fields in apfcli/planners/ state each bound and why): a gain beyond 1e6 asks
+# for speeds far past every speed limit; windows, horizons and memories beyond these cost time or memory
+# for nothing a run of at most MAX_STEPS steps could use.
+MAX_GAIN = 1e6
+MAX_PLANNER_TIME = 1e3  # s: time windows and look-ahead horizons
+MAX_WINDOW_CALLS = 100_000  # planner calls in a window or a memory

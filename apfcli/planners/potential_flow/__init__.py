@@ -110,6 +110,7 @@ from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.planners.flow_guard import Guard, StaticQuery
 from apfcli.planners.potential_flow.ellipse_model import EllipseModel
 from apfcli.planners.potential_flow.panel_field import PanelField
+from apfcli.scenario.limits import MAX_COORDINATE, MAX_PLANNER_TIME, MAX_SPEED, MAX_WINDOW_CALLS
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.scenario import Scenario
@@ -147,17 +148,27 @@ class PotentialFlowParams(PlannerParams):
         "never merged), weighted superposition (§2.8); it can stall in rooms whose door faces away from the "
         "goal. `variant: paper` needs `ellipses`.",
     )
-    q_e: float = Field(1.0, gt=0, description="Sink strength Q_e at the active target (paper: Q_e = 1).")
+    q_e: float = Field(
+        1.0,
+        ge=1e-6,
+        le=1e6,
+        description="Sink strength Q_e at the active target (paper: Q_e = 1); from 1e-6 to 1e6, six orders "
+        "of magnitude either side of the paper's value (the flow's other terms are of order 1).",
+    )
     k1: float = Field(
         1.0,
-        gt=0,
+        ge=1e-6,
+        le=1e6,
         description="Braking coefficient k1 (1/m) of M_W = 1 - exp(-k1 d^(1+eps)) (docs/algorithms.md §2.3): the speed is "
-        "max_speed*M_W, so 1/k1 is the braking distance before each target.",
+        "max_speed*M_W, so 1/k1 is the braking distance before each target; from 1e-6 to 1e6 /m (braking "
+        "over 1e6 m, the coordinate limit, down to 1 µm).",
     )
     eps: float = Field(
         0.0,
         ge=0,
-        description="Exponent eps of M_W (docs/algorithms.md §2.3); shapes the final approach speed.",
+        le=10,
+        description="Exponent eps of M_W (docs/algorithms.md §2.3); shapes the final approach speed. At most "
+        "10: d^(1+eps) stays within floating point for every distance the format allows.",
     )
     vortex: Literal["auto", "always", "off"] = Field(
         "auto",
@@ -175,9 +186,10 @@ class PotentialFlowParams(PlannerParams):
     )
     vortex_length: float = Field(
         1.8,
-        gt=0,
+        ge=1e-3,
+        le=MAX_COORDINATE,
         description="The paper's L_j dividing explicit Gamma, for every obstacle not in vortex_lengths (paper, "
-        "Fig. 3: 1.8; docs/algorithms.md §2.7).",
+        "Fig. 3: 1.8; docs/algorithms.md §2.7). From 1 mm to 1e6 m, as every length in vortex_lengths.",
     )
     vortex_lengths: dict[int, float] = Field(
         default_factory=dict,
@@ -207,21 +219,24 @@ class PotentialFlowParams(PlannerParams):
     )
     chasing_taper: float = Field(
         90.0,
-        gt=0,
+        ge=1,
         le=90,
-        description="Taper width gamma of M_D (deg): M_D goes from 1 beside the obstacle to 0 behind it over "
+        description="Taper width gamma of M_D (deg, at least 1: pi/(2 gamma) scales an angle): M_D goes from 1 beside the obstacle to 0 behind it over "
         "this angle (continuous form of docs/algorithms.md §2.4; 90 is the paper's sin^2).",
     )
     look_ahead: float = Field(
         1.0,
         ge=0,
-        description="Look-ahead time T_h (s) of moving obstacles' Zhukovsky ellipses: A = B + speed*T_h (docs/algorithms.md §2.6).",
+        le=MAX_PLANNER_TIME,
+        description="Look-ahead time T_h (s) of moving obstacles' Zhukovsky ellipses: A = B + speed*T_h (docs/algorithms.md §2.6). "
+        "At most 1 000 s.",
     )
     weight_floor: float = Field(
         0.01,
-        gt=0,
+        ge=1e-6,
+        le=MAX_COORDINATE,
         description="Distance floor delta (m) of the weights lambda_j = (1/d_j)/sum(1/d_k) (docs/algorithms.md "
-        "§2.8).",
+        "§2.8); from 1 µm (1/delta stays finite in any sum) to 1e6 m.",
     )
     weighting: Literal["normalised", "nearest"] = Field(
         "normalised",
@@ -241,13 +256,15 @@ class PotentialFlowParams(PlannerParams):
     initial_speed: float | None = Field(
         None,
         gt=0,
-        description="speed_model flow: the paper's initial velocity V (m/s) that sets kappa = V/|c(start)| "
+        le=MAX_SPEED,
+        description="speed_model flow: the paper's initial velocity V (m/s, at most 1e4 as every speed) that sets kappa = V/|c(start)| "
         "(Fig. 3: 1.2, Fig. 5: 0.8; docs/algorithms.md §2.9). Default max_speed.",
     )
     accel_time: float = Field(
         0.0,
         ge=0,
-        description="tau_a (s) of the paper's du/dt term (docs/algorithms.md §2.6 eq 8, ambiguity #9): a moving "
+        le=MAX_PLANNER_TIME,
+        description="tau_a (s, at most 1 000) of the paper's du/dt term (docs/algorithms.md §2.6 eq 8, ambiguity #9): a moving "
         "disc's doublet moves at u~ = max(0, u + tau_a du/dt), du/dt its speed's change since the previous "
         "step, so the robot reacts to a disc that speeds up. 0 (default, both variants): off; the paper "
         "names the term but gives no coefficient.",
@@ -262,31 +279,41 @@ class PotentialFlowParams(PlannerParams):
     shadow_range: float = Field(
         3.0,
         gt=0,
-        description="`auto` with ellipses: the vortex switches on within this many body half-widths (docs/algorithms.md §2.7).",
+        le=1e6,
+        description="`auto` with ellipses: the vortex switches on within this many body half-widths (docs/algorithms.md §2.7); "
+        "at most 1e6.",
     )
     wall_range: float = Field(
         1.0,
         gt=0,
+        le=MAX_COORDINATE,
         description="`ellipses`: range (m) of the wall barrier, which removes the flow component into a wall "
-        "closer than this (docs/algorithms.md §6.2).",
+        "closer than this (docs/algorithms.md §6.2). At most 1e6 m.",
     )
     panel_length: float | None = Field(
         None,
-        gt=0,
-        description="`panels`: panel length h (m) at corners and on arcs; long straight edges are graded up "
+        ge=1e-3,
+        le=MAX_COORDINATE,
+        description="`panels`: panel length h (m), at least 1 mm and at most max(0.1 m, the inflated radius "
+        "robot.radius + safety_margin): longer chords cut across the arcs they stand for (checked against "
+        "the scenario); "
+        "at corners and on arcs; long straight edges are graded up "
         "to 8h. Default max(0.1, inflation/3): 0.1 m for the usual robot, the chord sag h^2/(8 rho) stays "
         "below 5 mm on the inflated corners (docs/algorithms.md §6.9).",
     )
     max_panels: int = Field(
         2000,
         ge=100,
+        le=10_000,
         description="`panels`: upper bound on the panel count; a larger scene gets proportionally longer "
-        "panels (the LU's set-up time grows like the cube of the count).",
+        "panels (the LU's set-up time grows like the cube of the count). At most 10 000: the influence "
+        "matrix then takes 800 MB.",
     )
     corner_radius: float | None = Field(
         None,
         ge=0,
-        description="`panels`: fillet radius (m) of the concave corners of the free space (a morphological "
+        le=MAX_COORDINATE,
+        description="`panels`: fillet radius (m, at most 1e6, the coordinate limit) of the concave corners of the free space (a morphological "
         "opening that keeps the topology; 0: none); constant panels misbehave at sharp inner corners (docs/algorithms.md §6.9). "
         "Default 4h (0.4 m), so that panels are at most a quarter of it.",
     )
@@ -300,26 +327,30 @@ class PotentialFlowParams(PlannerParams):
     stagnation_time: float = Field(
         2.0,
         gt=0,
-        description="Window (s) of the stagnation tests: an oscillation in place (net displacement below a "
+        le=60,
+        description="Window (s, at most 60: the window's states are kept and scanned at every step) of the stagnation tests: an oscillation in place (net displacement below a "
         "third of the distance travelled) or a robot pinned by the guard over it, or a slow flow for half of "
         "it, triggers an escape (panels: relaunch, then a vortex; ellipses: a vortex).",
     )
     moving_guard_time: float = Field(
         0.5,
         gt=0,
+        le=MAX_PLANNER_TIME,
         description="Guard against moving discs: the relative approach speed to a disc is capped at the gap "
-        "(beyond radius + inflation) over this time (s).",
+        "(beyond radius + inflation) over this time (s, at most 1 000).",
     )
     max_winding: float = Field(
         1.0,
         gt=0,
+        le=1e6,
         description="Turns round a body with an automatic vortex after which that vortex is dropped for the "
-        "leg (winding counter against orbits, docs/algorithms.md §6.9).",
+        "leg (winding counter against orbits, docs/algorithms.md §6.9); at most 1e6.",
     )
     shooting_directions: int = Field(
         36,
         ge=0,
-        description="`panels`: departure directions tried from the compensating source at the start of each "
+        le=360,
+        description="`panels`: departure directions (at most 360, one per degree; each integrates a streamline) tried from the compensating source at the start of each "
         "leg (streamlines integrated to the sink; the shortest clear one is taken, docs/algorithms.md §6.9 'shooting'); 0: depart "
         "along the field's regular part.",
     )
@@ -336,9 +367,24 @@ class PotentialFlowParams(PlannerParams):
     @classmethod
     def _positive_lengths(cls, lengths: dict[int, float]) -> dict[int, float]:
         for index, length in lengths.items():
+            if not math.isfinite(length):
+                raise ValueError(f"vortex length of obstacle {index} must be a finite number, got {length}")
             if not length > 0:
                 raise ValueError(f"vortex length of obstacle {index} must be > 0, got {length}")
+            if not 1e-3 <= length <= MAX_COORDINATE:
+                raise ValueError(f"vortex length of obstacle {index} must lie in [1e-3, 1e6] m, got {length}")
         return lengths
+
+    @field_validator("circulations")
+    @classmethod
+    def _bounded_circulations(cls, circulations: dict[int, float]) -> dict[int, float]:
+        # |Gamma| beyond 1e6 m^2/s swamps the sink (of order 1) by six orders of magnitude
+        for index, gamma in circulations.items():
+            if not math.isfinite(gamma):
+                raise ValueError(f"circulation of obstacle {index} must be a finite number, got {gamma}")
+            if not abs(gamma) <= 1e6:
+                raise ValueError(f"circulation of obstacle {index} must lie within ±1e6 m²/s, got {gamma}")
+        return circulations
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -492,6 +538,29 @@ class PotentialFlowPlanner(Planner):
                     problems.append(((name,), f"{name}: {value} needs obstacle_model: ellipses"))
         if params.initial_speed is not None and params.speed_model != "flow":
             problems.append((("initial_speed",), "initial_speed only applies with speed_model: flow"))
+        inflation = scenario.robot.radius + params.safety_margin
+        if params.obstacle_model == "panels" and params.panel_length is not None:
+            h, longest = params.panel_length, max(0.1, inflation)
+            if h > longest:
+                # arcs are drawn with chords about h long and their sag (2h)^2/(8 rho) is added to the
+                # inflation (docs/algorithms.md §6.9): beyond rho the chords cut across the arcs
+                problems.append(
+                    (
+                        ("panel_length",),
+                        f"{h:g} m is longer than the inflated radius {inflation:g} m (robot.radius + "
+                        f"safety_margin): its chords would add {(2 * h) ** 2 / (8 * inflation):.3g} m to the "
+                        f"inflation; at most {longest:g} m (the inflated radius, or 0.1 m)",
+                    )
+                )
+        window = params.stagnation_time / scenario.sim.dt
+        if window > MAX_WINDOW_CALLS:
+            problems.append(
+                (
+                    ("stagnation_time",),
+                    f"{params.stagnation_time:g} s at dt {scenario.sim.dt:g} s gives a window of {window:.1e} "
+                    f"steps, kept and scanned at every step; at most {MAX_WINDOW_CALLS:.0e}",
+                )
+            )
         return problems
 
     @classmethod
