@@ -6,6 +6,7 @@ from __future__ import annotations
 import sqlite3
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from apfcli.cli import app
@@ -95,3 +96,49 @@ def test_an_older_database_gains_the_new_columns(tmp_path: Path) -> None:
     args = ["batch", str(SCENARIOS / "u-cup.yaml"), "--out", str(tmp_path / "o"), "--db", str(db), "-j", "1"]
     assert runner.invoke(app, args).exit_code == 0
     assert rows(db, "SELECT planner_type, run_index FROM runs") == [("classic", 0)]
+
+
+@pytest.mark.parametrize("where", ["between metrics.json and the row", "at metrics.json"])
+def test_an_interrupt_between_a_runs_files_and_its_row_never_duplicates_the_row(tmp_path, monkeypatch, where):
+    """The row is written after metrics.json, keyed by the run on disk: an interrupt between the two leaves
+    the run finished and its row missing; --resume adds the row once, and a second --resume nothing. An
+    interrupt at metrics.json itself leaves neither; --resume runs it again and records it once."""
+    from apfcli import outputs
+    from apfcli.app import reports
+
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "circle.yaml").write_text(COLLIDING)
+    (tmp_path / "scenes" / "cup.yaml").write_text((SCENARIOS / "u-cup.yaml").read_text())
+    db, out = tmp_path / "results.sqlite", tmp_path / "out"
+    args = ["batch", str(tmp_path / "scenes"), "--planners", "classic,boot-point", "--out", str(out)]
+    args += ["--db", str(db), "-j", "1"]
+    real_add, real_write = reports.ResultsDatabase.add, outputs.atomic_write
+    seen = {"rows": 0, "metrics": 0}
+
+    def add(self, row, key=None):
+        seen["rows"] += 1
+        if where.startswith("between") and seen["rows"] == 2:
+            raise KeyboardInterrupt  # the second run: its metrics.json is on disk, its row not yet
+        return real_add(self, row, key)
+
+    def atomic_write(path, write, binary=False):
+        if where.startswith("at") and path.name == "metrics.json":
+            seen["metrics"] += 1
+            if seen["metrics"] == 2:
+                raise KeyboardInterrupt
+        return real_write(path, write, binary)
+
+    monkeypatch.setattr(reports.ResultsDatabase, "add", add)
+    monkeypatch.setattr(outputs, "atomic_write", atomic_write)
+    interrupted = runner.invoke(app, args)
+    monkeypatch.undo()
+    assert interrupted.exit_code != 0
+    finished = list(out.glob("*/*/metrics.json"))
+    assert len(finished) == (2 if where.startswith("between") else 1)
+    assert rows(db, "SELECT COUNT(*) FROM runs") == [(1,)]
+
+    for _ in range(2):  # resume, then resume again with nothing left to do
+        assert runner.invoke(app, [*args, "--resume"]).exit_code == 0
+        assert rows(db, "SELECT COUNT(*) FROM runs") == [(4,)]
+        assert rows(db, "SELECT COUNT(DISTINCT scenario || '/' || planner) FROM runs") == [(4,)]
+        assert rows(db, "SELECT COUNT(DISTINCT run_key) FROM runs") == [(4,)]

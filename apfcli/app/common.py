@@ -29,7 +29,7 @@ from apfcli.app.jobs import (
     run_jobs,
     write_result,
 )
-from apfcli.app.reports import ResultsDatabase, expectations_verdict, failure_text, summary_row
+from apfcli.app.reports import ResultsDatabase, expectations_verdict, failure_text, run_key, summary_row
 from apfcli.expectations import Failure
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -253,11 +253,17 @@ def execute_plan(
             )
         except sqlite3.DatabaseError as error:
             raise AppError(f"--db {execution.database}: {error}") from None
-    # Resumed runs are not added again: the database records runs when they are executed.
+    if database is not None:
+        # A run finished on disk whose row is missing (an interrupt between its metrics.json and its row)
+        # gains it now; a run already recorded is not added again (its run key is in the database).
+        for job in jobs:
+            if job.index in records:
+                database.add(records[job.index].summary_row(), run_key(out, records[job.index].folder))
 
     def on_result(job: Job, result: dict[str, Any]) -> None:
-        # One step per finished run (run_jobs defers Ctrl-C until it is done): its files, its database
-        # row just before metrics.json (the folder's commit record), then the record in memory.
+        # One step per finished run (run_jobs defers Ctrl-C until it is done): its files, metrics.json
+        # last (the folder's commit record), then its database row, keyed by the run so that a resume
+        # after an interrupt between the two adds it once, then the record in memory.
         folder = run_folder(out, job.scenario_name, job.planner_name)
         run = run_from_plain(_scenario_of(job), result["run"]) if keep_runs or animate_each else None
         record = RunRecord.from_result(job, result, folder, run if keep_runs else None)
@@ -266,8 +272,9 @@ def execute_plan(
             from apfcli.plotting import animate
 
             extra = {"run.gif": lambda path: animate(_scenario_of(job), [run], path)}
-        add_row = None if database is None else lambda: database.add(record.summary_row())
-        write_result(out, job, result, extra, before_commit=add_row)
+        write_result(out, job, result, extra)
+        if database is not None:
+            database.add(record.summary_row(), run_key(out, folder))
         records[job.index] = record
         if on_finished is not None:
             on_finished(record)

@@ -4,6 +4,7 @@ the per-planner aggregate that `apf compare` and `apf batch` print (success rate
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import platform
@@ -323,7 +324,8 @@ CREATE TABLE IF NOT EXISTS runs (
     collision_x REAL,
     collision_y REAL,
     seed INTEGER,                    -- the repetition's seed, when the run is a repetition
-    run_index INTEGER                -- the run's place in the batch: ORDER BY run_index is scenario order
+    run_index INTEGER,               -- the run's place in the batch: ORDER BY run_index is scenario order
+    run_key TEXT                     -- the run's identity on disk (run_key()): a run is recorded once
 );
 CREATE INDEX IF NOT EXISTS runs_by_planner ON runs (planner, scenario_hash);
 """
@@ -347,6 +349,7 @@ _DB_RUN_COLUMNS = (
     ("collision_y", "collision_y"),
     ("seed", "seed"),
     ("run_index", "run_index"),
+    ("run_key", "run_key"),
 )
 # Columns added after the first release, with their types: an older database gains them on opening.
 _ADDED_RUN_COLUMNS = {
@@ -359,7 +362,18 @@ _ADDED_RUN_COLUMNS = {
     "collision_y": "REAL",
     "seed": "INTEGER",
     "run_index": "INTEGER",
+    "run_key": "TEXT",
 }
+
+
+def run_key(out: Path, folder: Path) -> str:
+    """A finished run's identity: a digest of its folder (relative to OUT) and the bytes of its timing.json
+    and metrics.json, the last files it writes. Another execution of the same job differs in its measured
+    times, so only the same run on disk has the same key."""
+    digest = hashlib.sha256(folder.relative_to(out).as_posix().encode())
+    for name in ("timing.json", "metrics.json"):
+        digest.update(b"\0" + (folder / name).read_bytes())
+    return digest.hexdigest()
 
 
 class ResultsDatabase:
@@ -374,6 +388,9 @@ class ResultsDatabase:
         for name, kind in _ADDED_RUN_COLUMNS.items():
             if name not in present:
                 self.connection.execute(f"ALTER TABLE runs ADD COLUMN {name} {kind}")
+        # a run is recorded once: resuming after an interrupt between its files and its row adds the row,
+        # and never a second one (rows written before run_key existed have NULL keys, which never clash)
+        self.connection.execute("CREATE UNIQUE INDEX IF NOT EXISTS runs_by_key ON runs (run_key)")
         self.connection.commit()
         self._experiment = (command, backend, workers)
         self.experiment_id: int | None = (
@@ -398,7 +415,15 @@ class ResultsDatabase:
         self.connection.commit()
         return int(cursor.lastrowid)
 
-    def add(self, row: dict[str, Any]) -> None:
+    def has(self, key: str) -> bool:
+        return self.connection.execute("SELECT 1 FROM runs WHERE run_key = ?", (key,)).fetchone() is not None
+
+    def add(self, row: dict[str, Any], key: str | None = None) -> None:
+        """Record a run (``key``: its :func:`run_key`); a run already recorded is not added again."""
+        if key is not None:
+            if self.has(key):
+                return
+            row = {**row, "run_key": key}
         if self.experiment_id is None:
             self.experiment_id = self._start_experiment()
         values = []
