@@ -614,3 +614,36 @@ def test_a_double_ctrl_c_stops_cleanly_without_a_traceback(tmp_path: Path, numbe
     for metrics_file in out.glob("slow-*/classic/metrics.json"):  # every recorded run is complete
         assert {"trajectory.csv", "timing.json"} <= {p.name for p in metrics_file.parent.iterdir()}
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_one_worker_two_workers_and_dask_write_byte_identical_files(tmp_path: Path) -> None:
+    """The same small batch (potential-flow's LU included, whose BLAS threads are pinned) through -j 1, -j 2
+    and --backend dask: every summary and run file is the same bytes; only the wall-clock timings differ."""
+    pytest.importorskip("distributed")
+    folder = tmp_path / "scenes"
+    folder.mkdir()
+    for name in ("single-cylinder.yaml", "crossing-disc.yaml"):
+        (folder / name).write_text((ROOT / "scenarios" / name).read_text())
+    common = ["batch", str(folder), "--planners", "classic,potential-flow", "--no-plots"]
+    modes = {"j1": ["-j", "1"], "j2": ["-j", "2"], "dask": ["--backend", "dask", "-j", "2"]}
+    for mode, extra in modes.items():
+        result = runner.invoke(app, [*common, "--out", str(tmp_path / mode), *extra])
+        assert result.exit_code == 0, result.output
+
+    def files(mode: str) -> dict[str, bytes]:
+        root = tmp_path / mode
+        return {
+            p.relative_to(root).as_posix(): p.read_bytes()
+            for p in sorted(root.rglob("*"))
+            if p.is_file() and not p.name.startswith("timing.")
+        }
+
+    reference = files("j1")
+    assert {
+        "batch/summary.csv",
+        "batch/summary.json",
+        "single-cylinder/potential-flow/trajectory.csv",
+    } <= set(reference)
+    assert len(reference) == 2 + 2 * 2 * 2  # the summaries, and metrics + trajectory of 4 runs
+    for mode in ("j2", "dask"):
+        assert files(mode) == reference, mode
