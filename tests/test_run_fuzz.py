@@ -13,7 +13,7 @@ import pytest
 from fuzzing import mutants, run_mutant, validates
 
 FINDINGS = sorted((Path(__file__).resolve().parent / "fuzz_findings").glob("*.yaml"))
-VALID_MUTANTS = 6
+VALID_MUTANTS = 5
 
 
 def test_mutants_that_validate_run_to_an_ordinary_exit():
@@ -35,7 +35,22 @@ def test_mutants_that_validate_run_to_an_ordinary_exit():
 
 
 @pytest.mark.parametrize("finding", FINDINGS, ids=lambda p: p.stem)
-def test_a_kept_finding_stays_fixed(finding):
+def test_a_kept_finding_stays_fixed(finding, tmp_path):
     planner = finding.stem.rsplit("__", 1)[-1]  # NNN-SOURCE__PLANNER (own: the file's)
-    outcome = run_mutant(finding.read_text(encoding="utf-8"), finding.name, None if planner == "own" else planner)
-    assert outcome.ok, (outcome.what, outcome.stderr[-2000:])
+    planner = None if planner == "own" else planner
+    text = finding.read_text(encoding="utf-8")
+    if validates(text, finding.name):  # it runs: in a subprocess, with the time and memory bounds
+        outcome = run_mutant(text, finding.name, planner)
+        assert outcome.ok and outcome.returncode != 2, (outcome.what, outcome.stderr[-2000:])
+        return
+    # refused at validation, which is bounded: in process, through the command line
+    from typer.testing import CliRunner
+
+    from apfcli.cli import app
+
+    arguments = ["run", str(finding), "--no-plots", "--out", str(tmp_path)] + (
+        ["--planner", planner] if planner else []
+    )
+    result = CliRunner().invoke(app, arguments)
+    assert result.exit_code == 2 and isinstance(result.exception, SystemExit), result.output
+    assert f"{finding}:" in result.stderr and "Traceback" not in result.stderr

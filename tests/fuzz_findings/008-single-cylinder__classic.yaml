@@ -1,0 +1,22 @@
+# A kept finding: sim.dt 1e-6: 6e7 preallocated steps (issue 14). Must exit 2, located, through apf run.
+# yaml-language-server: $schema=scenario.schema.json
+version: 1
+name: single-cylinder
+description: >
+  One fixed cylinder between the start and the goal, the start slightly off the centre line. The
+  gradient of the classic field slides round it.
+workspace:
+  bounds: [0, 0, 20, 12]
+robot:
+  start: [1.5, 6.4]
+  max_speed: 1.2
+targets:
+  - [18.0, 6.0]
+obstacles:
+  - {type: circle, center: [10, 6], radius: 1.5}
+planner: {name: classic}
+sim: {max_time: 60, dt: 1.0e-6}
+expect:
+  all: {reached: true, collision_free: true}
+  classic: {max_path_length_ratio: 1.15, min_clearance: 0.05}
+  potential-flow: {reached: true, collision_free: true}

@@ -1,0 +1,22 @@
+# A kept finding: a vertex at -1e308: shapely warnings, then every planner failed (issue 14). Must exit 2, located, through apf run.
+# yaml-language-server: $schema=scenario.schema.json
+version: 1
+name: single-cylinder
+description: >
+  One fixed cylinder between the start and the goal, the start slightly off the centre line. The
+  gradient of the classic field slides round it.
+workspace:
+  bounds: [0, 0, 20, 12]
+robot:
+  start: [1.5, 6.4]
+  max_speed: 1.2
+targets:
+  - [18.0, 6.0]
+obstacles:
+  - {type: polygon, points: [[10, 6], [11, 6], [-1.0e+308, 7]]}
+planner: {name: classic}
+sim: {max_time: 60}
+expect:
+  all: {reached: true, collision_free: true}
+  classic: {max_path_length_ratio: 1.15, min_clearance: 0.05}
+  potential-flow: {reached: true, collision_free: true}
