@@ -112,3 +112,17 @@ def test_every_numeric_parameter_has_an_upper_bound():
 )
 def test_bundled_and_paper_scenarios_still_validate(source):
     load_scenario(source)
+
+
+def test_potential_flows_stagnation_window_is_bounded_in_steps(tmp_path):
+    # 60 s is within the field's range, but at dt 1e-4 s the window holds 6e5 states, scanned every step
+    path = tmp_path / "ranges.yaml"
+    text = SCENE.format(planner="potential-flow", key="stagnation_time", value="60") + "sim: {dt: 1.0e-4}\n"
+    path.write_text(text, encoding="utf-8")
+    with pytest.raises(ScenarioError) as caught:
+        load_scenario(path)
+    [problem] = caught.value.problems
+    assert problem.field == "planner.params.stagnation_time" and problem.line == PARAM_LINE
+    assert "gives a window of 6.0e+05 steps" in problem.message and "at most 1e+05" in problem.message
+    path.write_text(text.replace("dt: 1.0e-4", "dt: 1.0e-3"), encoding="utf-8")
+    load_scenario(path)  # 6e4 states: fine
