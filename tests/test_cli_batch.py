@@ -647,6 +647,9 @@ def test_one_worker_two_workers_and_dask_write_byte_identical_files(tmp_path: Pa
         "batch/summary.json",
         "single-cylinder/potential-flow/trajectory.csv",
     } <= set(reference)
-    assert len(reference) == 2 + 2 * 2 * 2  # the summaries, and metrics + trajectory of 4 runs
+    # the summaries and the aggregate, metrics + trajectory of 4 runs, and discs.csv of the 2 runs of the
+    # scene with a moving disc
+    assert len(reference) == 4 + 2 * 2 * 2 + 2
+    assert {"batch/aggregate.csv", "crossing-disc/classic/discs.csv"} <= set(reference)
     for mode in ("j2", "dask"):
         assert files(mode) == reference, mode
