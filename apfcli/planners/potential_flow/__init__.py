@@ -799,6 +799,14 @@ class PotentialFlowPlanner(Planner):
             velocity = flow / size * (self.max_speed * braking)
         return np.array([velocity.real, velocity.imag])
 
+    @classmethod
+    def for_batch(cls, world, scenario, params, starts, headings):
+        """The vectorized batch (:mod:`apfcli.planners.potential_flow.batch`) where it applies, else the
+        per-robot adapter."""
+        from apfcli.planners.potential_flow.batch import batch_planner
+
+        return batch_planner(cls, world, scenario, params, starts, headings)
+
     def command(self, obs: Observation) -> Command:
         position = np.asarray(obs.position, dtype=float)
         z = complex(position[0], position[1])
