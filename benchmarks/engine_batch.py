@@ -1,7 +1,7 @@
 """Cost per robot-step of the lockstep engine against a minimal numpy yardstick, measured in the same run.
 
     python benchmarks/engine_batch.py [--circles 10,100,1000] [--robots 1,100,10000] [--steps 200]
-                                      [--planners classic] [--repeats 3]
+                                      [--planners classic] [--repeats 3] [--adapter] [--params JSON]
 
 Scenes: N random circles (radius 0.3-1 m) on a 100 m square, start (3, 50), goal (97, 50): the same 94 m
 route at every N. Robots start on a jittered column of starts near x = 3. Each configuration runs a fixed
@@ -10,18 +10,27 @@ simulator time per robot-step (median over repeats). The yardstick is the least 
 step can do: attraction, repulsion from every circle within rho0, and the swept segment-versus-circles
 check, for the same robots, circles and steps. Figures are for reading and comparing within one run,
 never for asserting in tests. Peak memory (ru_maxrss) is printed at the end.
+
+``--adapter`` also times the per-robot adapter (:class:`apfcli.planners.base.PerRobotPlanners`, one planner
+per robot) for planners with a vectorized batch path; ``--params`` gives the planner's parameters as JSON
+(e.g. ``'{"shooting_directions": 0}'`` for potential-flow at 10 000 robots, whose per-robot shooting at each
+leg's start is set-up, not step cost, and takes about a second per robot). Set-up (``for_batch``) is not in
+the per-step figure; it is printed as ``setup s``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import resource
 import statistics
 import time
 
 import numpy as np
 
-from apfcli.scenario import scenario_from_dict
+from apfcli.planners import load_planner_class
+from apfcli.planners.base import PerRobotPlanners
+from apfcli.scenario import PlannerSpec, scenario_from_dict
 from apfcli.sim import simulate_many
 
 
@@ -80,11 +89,27 @@ def yardstick_us(scene: dict, starts: np.ndarray, steps: int) -> float:
     return (time.perf_counter() - clock) / (steps * len(starts)) * 1e6
 
 
-def apf_us(scene: dict, starts: np.ndarray, planner: str) -> tuple[float, int]:
+def apf_us(
+    scene: dict, starts: np.ndarray, planner: str, params: dict | None = None, adapter: bool = False
+) -> tuple[float, float]:
+    """(µs per robot-step of planner + simulator, set-up seconds outside the steps)."""
     scenario = scenario_from_dict(scene)
-    outcomes = simulate_many(scenario, starts, planner)
-    cost = (outcomes.planner_time + outcomes.sim_time) / max(outcomes.robot_steps, 1) * 1e6
-    return cost, outcomes.robot_steps
+    spec = PlannerSpec(name=planner, params=params or {})
+    cls = load_planner_class(planner)
+    original = cls.__dict__.get("for_batch")
+    if adapter:
+        cls.for_batch = classmethod(lambda c, *a: PerRobotPlanners(c, *a))
+    try:
+        outcomes = simulate_many(scenario, starts, spec)
+    finally:
+        if adapter:
+            if original is None:
+                del cls.for_batch
+            else:
+                cls.for_batch = original
+    steps = outcomes.planner_time + outcomes.sim_time
+    cost = steps / max(outcomes.robot_steps, 1) * 1e6
+    return cost, outcomes.wall_time - steps
 
 
 def main() -> None:
@@ -96,17 +121,26 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--planners", default="classic")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--adapter", action="store_true", help="also time the per-robot adapter")
+    parser.add_argument("--params", default="{}", help="planner parameters as JSON")
     args = parser.parse_args()
+    params = json.loads(args.params)
     print(f"µs per robot-step (planner + simulator), {args.steps} steps, median of {args.repeats}")
-    print(f"{'planner':>15} {'circles':>8} {'robots':>7} {'apf':>9} {'yardstick':>10} {'ratio':>7}")
+    header = f"{'planner':>15} {'circles':>8} {'robots':>7} {'apf':>9} {'yardstick':>10} {'ratio':>7} {'setup s':>8}"
+    print(header + (f" {'adapter':>9} {'setup s':>8}" if args.adapter else ""))
     for planner in args.planners.split(","):
         for n_circles in (int(v) for v in args.circles.split(",")):
             scene = circles_scene(n_circles, steps=args.steps)
             for n_robots in (int(v) for v in args.robots.split(",")):
                 starts = starts_for(n_robots)
-                apf = statistics.median(apf_us(scene, starts, planner)[0] for _ in range(args.repeats))
+                runs = [apf_us(scene, starts, planner, params) for _ in range(args.repeats)]
+                apf, setup = statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
                 yard = statistics.median(yardstick_us(scene, starts, args.steps) for _ in range(args.repeats))
-                print(f"{planner:>15} {n_circles:>8} {n_robots:>7} {apf:9.2f} {yard:10.2f} {apf / yard:7.2f}")
+                line = f"{planner:>15} {n_circles:>8} {n_robots:>7} {apf:9.2f} {yard:10.2f} {apf / yard:7.2f} {setup:8.1f}"
+                if args.adapter:
+                    runs = [apf_us(scene, starts, planner, params, adapter=True) for _ in range(args.repeats)]
+                    line += f" {statistics.median(r[0] for r in runs):9.2f} {statistics.median(r[1] for r in runs):8.1f}"
+                print(line, flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak memory of this process: {peak:.0f} MB")
 

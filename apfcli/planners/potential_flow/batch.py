@@ -14,11 +14,14 @@ module changes where the work is done and where the state lives.
   coefficients ``sigma_j e^{-i theta_j}`` (P, 2) and point singularities, rebuilt only when its leg changes.
 * **Vectorized step** for the robots whose leg has no vortex switched on (the common case): the field at R
   points against the P panels with each robot's own coefficients (a stacked matrix product, one slice per
-  robot), the moving discs' disturbances for every robot and disc at once (robots grouped by which discs
-  are near them, as the scalar planner selects them), the guard's constraint pieces, its cyclic
+  robot), the panel field at the centres of the moving discs near each robot (robots grouped by which
+  discs are near them, as the scalar planner selects them), the guard's constraint pieces, its cyclic
   projections masked over the robots for a fixed number of sweeps, the half-clearance cap, and the
   stagnation tests over the ring buffers.
-* **One by one, with the scalar code**: a new leg (the shooting), a stagnation escape, the robots with a
+* **One by one, with the scalar code**: the moving discs' disturbance terms (about 40 small numpy calls a
+  robot near a disc: numpy's complex product rounds differently when an operand is broadcast, as in the
+  scalar call, than on whole arrays, so a vectorized form changed the last bit), a new leg (the
+  shooting), a stagnation escape, the robots with a
   vortex on (the winding counter, releases), the guard's fan search (a disc pushing the robot against a
   wall) and its turn-rate/acceleration check. Those robots are stepped by the template planner itself with
   the robot's own leg swapped in, so they are exactly the scalar planner.
@@ -461,9 +464,13 @@ class PotentialFlowBatch(BatchPlanner):
                 if extra:
                     stream = np.conj(c[:, 1:])
                     stream = np.where(np.isfinite(stream), stream, 0.0)
-                    out[sl] = c[:, 0] + _moving_disturbance(
-                        zr[:, None], moving, stream, template.params, 0.5 * template.inflation
-                    )
+                    # robot by robot, with the scalar planner's shapes: numpy's complex product takes
+                    # another loop (and rounding) when an operand is broadcast, as the scalar call's are
+                    depth = 0.5 * template.inflation
+                    for i in range(len(zr)):
+                        out[lo + i] = c[i, 0] + _moving_disturbance(
+                            zr[i : i + 1, None], moving, stream[i], template.params, depth
+                        )[0]
                 else:
                     out[sl] = c[:, 0]
         return out

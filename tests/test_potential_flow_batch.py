@@ -1,0 +1,120 @@
+"""The batch potential-flow planner is the scalar planner for every robot: the same trajectories and modes as
+the per-robot adapter (one PotentialFlowPlanner per robot, each the planner of a run alone), to the last bit,
+on bundled scenes with moving discs, polygons, waypoints, stagnation escapes and kinematic limits."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+import pytest
+
+from apfcli.planners.base import PerRobotPlanners, robot_scenario
+from apfcli.planners.potential_flow import PotentialFlowPlanner
+from apfcli.planners.potential_flow.batch import PotentialFlowBatch
+from apfcli.scenario import PlannerSpec, load_scenario
+from apfcli.sim import simulate, simulate_many
+from tests.test_follow_wall_batch import capped, free_starts
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "scenarios"
+
+
+def per_robot(cls, world, scenario, params, starts, headings):
+    return PerRobotPlanners(cls, world, scenario, params, starts, headings)
+
+
+def assert_batch_equals_adapter(scenario, starts: np.ndarray, spec: PlannerSpec) -> list:
+    batch = simulate_many(scenario, starts, spec, record="full")
+    with mock.patch.object(PotentialFlowPlanner, "for_batch", classmethod(per_robot)):
+        alone = simulate_many(scenario, starts, spec, record="full")
+    for i in range(len(starts)):
+        b, a = batch[i], alone[i]
+        assert b.status == a.status, (i, starts[i])
+        assert b.steps == a.steps, (i, starts[i])
+        assert list(b.mode) == list(a.mode), (i, starts[i])
+        np.testing.assert_array_equal(b.positions, a.positions)
+        np.testing.assert_array_equal(b.commanded, a.commanded)
+        np.testing.assert_array_equal(b.heading, a.heading)
+    return batch
+
+
+@pytest.mark.parametrize(
+    ("name", "count", "max_time"),
+    [
+        ("single-cylinder", 5, 25.0),
+        ("u-cup", 6, 30.0),
+        ("crossing-disc", 5, 25.0),  # a moving disc: doublets and the guard's disc constraints
+        ("waypoint-disc", 5, 30.0),  # sub-targets (new legs mid-run) and a disc on waypoints
+        ("room-door-away", 4, 30.0),
+        ("benchmark/polygons-s1-000", 4, 25.0),
+    ],
+)
+def test_batch_equals_per_robot_planners(name, count, max_time):
+    scenario = capped(load_scenario(SCENARIOS / f"{name}.yaml"), max_time)
+    starts = free_starts(scenario, count, seed=3)
+    batch = assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
+    assert any(run.status == "reached" for run in batch)
+
+
+def test_the_vectorized_path_is_taken_and_escapes_are_covered():
+    """waypoint-disc from these starts has a stagnation escape (the `vortex` mode) in the batch; the batch
+    object is the vectorized one, not the adapter."""
+    scenario = capped(load_scenario(SCENARIOS / "waypoint-disc.yaml"), 30.0)
+    starts = free_starts(scenario, 5, seed=3)
+    batch = assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
+    assert sum(int(np.sum(np.asarray(run.mode) == "vortex")) for run in batch) > 0
+    from apfcli.engine.world import World
+
+    params = PotentialFlowPlanner.Params()
+    planner = PotentialFlowPlanner.for_batch(World(scenario), scenario, params, starts, np.zeros(len(starts)))
+    assert isinstance(planner, PotentialFlowBatch)
+    assert len(planner.templates) == 1  # one panel model for every start
+
+
+def test_vortices_switched_on_are_stepped_like_the_scalar_planner():
+    """`vortex: always` puts a vortex on every body: every robot takes the scalar route, the winding
+    counter included; explicit circulations likewise."""
+    scenario = capped(load_scenario(SCENARIOS / "single-cylinder.yaml"), 15.0)
+    starts = free_starts(scenario, 3, seed=5)
+    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow", params={"vortex": "always"}))
+
+
+def test_kinematic_limits_and_relaunches():
+    """Acceleration and turn-rate limits: the guard's kinematics check (by the scalar code) on top of the
+    masked projections."""
+    scenario = capped(load_scenario(SCENARIOS / "u-cup.yaml"), 25.0)
+    robot = scenario.robot.model_copy(update={"max_accel": 1.5, "max_turn_rate": 90.0})
+    scenario = scenario.model_copy(update={"robot": robot})
+    starts = free_starts(scenario, 4, seed=7)
+    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
+
+
+def test_robot_of_a_batch_equals_its_run_alone():
+    """The issue's bar against `simulate` of the robot's own scenario (the scalar planner): status, targets,
+    time and path length to 1e-9 (here they are equal)."""
+    scenario = capped(load_scenario(SCENARIOS / "crossing-disc.yaml"), 25.0)
+    starts = free_starts(scenario, 3, seed=11)
+    outcomes = simulate_many(scenario, starts, "potential-flow")
+    headings = np.arctan2(*(scenario.targets[0].position - starts).T[::-1])
+    for i, start in enumerate(starts):
+        run = simulate(robot_scenario(scenario, start, float(headings[i])), "potential-flow")
+        assert outcomes.status[i] == run.status
+        assert outcomes.targets_reached[i] == run.targets_reached
+        assert abs(outcomes.time[i] - run.t[-1]) <= 1e-9
+        assert abs(outcomes.path_length[i] - float(np.hypot(*np.diff(run.positions, axis=0).T).sum())) <= 1e-9
+
+
+def test_other_variants_and_a_batch_of_one_use_the_adapter():
+    from apfcli.engine.world import World
+
+    scenario = load_scenario(SCENARIOS / "single-cylinder.yaml")
+    world = World(scenario)
+    two = np.array([scenario.robot.start, [1.0, 1.0]], dtype=float)
+    for params in ({"variant": "paper"}, {"obstacle_model": "ellipses"}, {"safety_filter": True}):
+        validated = PotentialFlowPlanner.Params.model_validate(params)
+        planner = PotentialFlowPlanner.for_batch(world, scenario, validated, two, np.zeros(2))
+        assert isinstance(planner, PerRobotPlanners), params
+    one = PotentialFlowPlanner.for_batch(world, scenario, PotentialFlowPlanner.Params(), two[:1], np.zeros(1))
+    assert isinstance(one, PerRobotPlanners)  # `apf run` is the scalar planner itself
