@@ -185,6 +185,7 @@ class PotentialFlowBatch(BatchPlanner):
         self.count = count
         self.rate = _FixedRate()
         self._geometry_cache: dict = {}
+        self._buffers: dict[str, np.ndarray] = {}
 
         # one template planner per geometry key; robot r uses templates[group[r]]
         keys: dict = {}
@@ -435,6 +436,14 @@ class PotentialFlowBatch(BatchPlanner):
             return out
         return self._field_group(template, rows_r, z, moving)
 
+    def _work(self, name: str, shape: tuple, dtype) -> np.ndarray:
+        """A work array of ``shape``: a view of a flat buffer kept between calls, grown when needed."""
+        size = int(np.prod(shape))
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < size or buffer.dtype != np.dtype(dtype):
+            buffer = self._buffers[name] = np.empty(max(size, 1), dtype=dtype)
+        return buffer[:size].reshape(shape)
+
     def _field_group(self, template, robots: np.ndarray, z: np.ndarray, moving: MovingEllipses) -> np.ndarray:
         model = template.panels.model
         p = model.n_panels
@@ -450,13 +459,26 @@ class PotentialFlowBatch(BatchPlanner):
                     [zr[:, None], np.broadcast_to(moving.centre, (len(zr), extra))], axis=1
                 )
                 column = points[:, :, None]
-                ratio = column - model.z1
-                ratio /= column - model.z2
-                log_ratio = np.log(np.abs(ratio))
-                angle = np.arctan2(np.ascontiguousarray(ratio.imag), np.ascontiguousarray(ratio.real))
-                coefficients = self.coefficients[r, :p]
-                a = np.matmul(log_ratio, coefficients)
-                b = np.matmul(angle, coefficients)
+                shape = (len(zr), 1 + extra, p)
+                # the scalar kernel's operations (PanelModel._panel_terms), into work arrays kept between
+                # steps (fresh (block, P) temporaries cost a third of the time)
+                ratio = np.subtract(column, model.z1, out=self._work("ratio", shape, complex))
+                ratio /= np.subtract(column, model.z2, out=self._work("denominator", shape, complex))
+                log_ratio = np.log(
+                    np.abs(ratio, out=self._work("size", shape, float)), out=self._work("log", shape, float)
+                )
+                real, imag = self._work("real", shape, float), self._work("imag", shape, float)
+                np.copyto(real, ratio.real)
+                np.copyto(imag, ratio.imag)
+                angle = np.arctan2(imag, real, out=self._work("angle", shape, float))
+                coefficients = np.take(
+                    self.coefficients[:, :p] if self.coefficients.shape[1] != p else self.coefficients,
+                    r,
+                    axis=0,
+                    out=self._work("coefficients", (len(zr), p, 2), float),
+                )
+                a = np.matmul(log_ratio, coefficients, out=self._work("a", (len(zr), 1 + extra, 2), float))
+                b = np.matmul(angle, coefficients, out=self._work("b", (len(zr), 1 + extra, 2), float))
                 c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
                 c += np.matmul(1.0 / (column - self.singular_at[r][:, None, :]), self.singular_strength[r][:, :, None])[
                     :, :, 0
