@@ -118,3 +118,24 @@ def test_other_variants_and_a_batch_of_one_use_the_adapter():
         assert isinstance(planner, PerRobotPlanners), params
     one = PotentialFlowPlanner.for_batch(world, scenario, PotentialFlowPlanner.Params(), two[:1], np.zeros(1))
     assert isinstance(one, PerRobotPlanners)  # `apf run` is the scalar planner itself
+
+
+def test_starts_that_change_the_panel_model_get_their_own():
+    """A start in a corner of the box that the corner rounding would cut off makes the planner round that
+    corner less (PanelField): those robots get a model of their own, the one their run alone builds."""
+    from apfcli.engine.world import World
+
+    scenario = capped(load_scenario(SCENARIOS / "single-cylinder.yaml"), 12.0)
+    starts = np.array([[1.5, 6.4], [0.33, 0.33], [19.66, 11.66], [5.0, 5.0]])
+    world = World(scenario)
+    assert (world.clearance(starts, 0.0) > 0).all()
+    batch = PotentialFlowPlanner.for_batch(world, scenario, PotentialFlowPlanner.Params(), starts, np.zeros(4))
+    assert len(batch.templates) == 2
+    assert batch.group.tolist() == [0, 1, 1, 0]
+    for r in (0, 1):
+        alone = PotentialFlowPlanner(world, robot_scenario(scenario, starts[r], 0.0), PotentialFlowPlanner.Params())
+        shared = batch.templates[batch.group[r]].panels
+        assert shared.corner_radius == alone.panels.corner_radius
+        np.testing.assert_array_equal(shared.model.z1, alone.panels.model.z1)
+    assert batch.templates[0].panels.corner_radius > batch.templates[1].panels.corner_radius
+    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
