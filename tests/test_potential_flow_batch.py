@@ -1,6 +1,7 @@
 """The batch potential-flow planner is the scalar planner for every robot: the same trajectories and modes as
 the per-robot adapter (one PotentialFlowPlanner per robot, each the planner of a run alone), to the last bit,
-on bundled scenes with moving discs, polygons, waypoints, stagnation escapes and kinematic limits."""
+on bundled scenes with moving discs, polygons, waypoints, stagnation escapes and kinematic limits, for both
+variants (`apf` with panels, `paper`)."""
 
 from __future__ import annotations
 
@@ -112,7 +113,7 @@ def test_other_variants_and_a_batch_of_one_use_the_adapter():
     scenario = load_scenario(SCENARIOS / "single-cylinder.yaml")
     world = World(scenario)
     two = np.array([scenario.robot.start, [1.0, 1.0]], dtype=float)
-    for params in ({"variant": "paper"}, {"obstacle_model": "ellipses"}, {"safety_filter": True}):
+    for params in ({"obstacle_model": "ellipses"}, {"variant": "paper", "safety_filter": True}, {"safety_filter": True}):
         validated = PotentialFlowPlanner.Params.model_validate(params)
         planner = PotentialFlowPlanner.for_batch(world, scenario, validated, two, np.zeros(2))
         assert isinstance(planner, PerRobotPlanners), params
@@ -139,3 +140,25 @@ def test_starts_that_change_the_panel_model_get_their_own():
         np.testing.assert_array_equal(shared.model.z1, alone.panels.model.z1)
     assert batch.templates[0].panels.corner_radius > batch.templates[1].panels.corner_radius
     assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("papers/potential-flow-fig3-vortices", {"variant": "paper", "initial_speed": 1.2, "circulations": {0: 1.55, 1: 1.74}}),
+        ("papers/potential-flow-fig4-moving-obstacle", {"variant": "paper"}),  # doublets, chasing domain
+        ("papers/potential-flow-fig4a-chasing-domain", {"variant": "paper", "chasing_domain": False}),
+        ("papers/potential-flow-fig5-complex", {"variant": "paper", "initial_speed": 0.8}),  # many bodies
+        ("waypoint-disc", {"variant": "paper", "speed_model": "max_speed_mw"}),  # legs, braking M_W
+    ],
+)
+def test_paper_variant_batch_equals_per_robot_planners(name, params):
+    from apfcli.engine.world import World
+    from apfcli.planners.potential_flow.batch import PaperBatch
+
+    scenario = capped(load_scenario(SCENARIOS / f"{name}.yaml"), 25.0)
+    starts = free_starts(scenario, 5, seed=3)
+    validated = PotentialFlowPlanner.Params.model_validate(params)
+    batch = PotentialFlowPlanner.for_batch(World(scenario), scenario, validated, starts, np.zeros(len(starts)))
+    assert isinstance(batch, PaperBatch)
+    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow", params=params))

@@ -84,15 +84,94 @@ def batch_planner(
 
     supported = (
         len(starts) > 1
-        and params.variant == "apf"
-        and params.obstacle_model == "panels"
         and not params.safety_filter
         and getattr(params, "sensing_range", None) is None
         and cls.command is PotentialFlowPlanner.command
     )
-    if not supported:
-        return PerRobotPlanners(cls, world, scenario, params, starts, headings)
-    return PotentialFlowBatch(cls, world, scenario, params, starts, headings)
+    if supported and params.variant == "paper":
+        return PaperBatch(cls, world, scenario, params, starts, headings)
+    if supported and params.obstacle_model == "panels":
+        return PotentialFlowBatch(cls, world, scenario, params, starts, headings)
+    return PerRobotPlanners(cls, world, scenario, params, starts, headings)
+
+
+class PaperBatch(BatchPlanner):
+    """`variant: paper` for a batch: the paper's method has no per-robot state beyond the speed scale
+    kappa (its leg, the sink at the target with the explicit vortices, is the same for every robot on the
+    same target, and its ellipses do not depend on the start), so one evaluation of eq 12 at every robot on
+    a target commands them all (:meth:`PotentialFlowPlanner._paper_command`)."""
+
+    def __init__(self, cls, world, scenario, params, starts, headings):
+        self.params = params
+        self.escape_modes = cls.escape_modes
+        self.reading_names = ()
+        starts = np.asarray(starts, dtype=float)
+        template = cls(world, robot_scenario(scenario, starts[0], float(headings[0])), params)
+        self.template = template
+        self.legs = {}
+        self.kappa = np.ones(len(starts))
+        for r, start in enumerate(starts):
+            first = 0
+            while (
+                first < len(template.targets) - 1
+                and np.hypot(*(start - template.targets[first])) <= template.tolerances[first]
+            ):
+                first += 1
+            if params.speed_model == "flow":  # kappa from the robot's own start (PotentialFlowPlanner)
+                template.start = start
+                template.leg = self._leg(first)
+                self.kappa[r] = template._flow_scale()
+        self._speeds = SpeedHistory()
+
+    def _leg(self, index: int):
+        if index not in self.legs:
+            self.legs[index] = self.template._new_leg(index, self.template.targets[index])
+        return self.legs[index]
+
+    def _field(self, z: np.ndarray, leg, moving: MovingEllipses) -> np.ndarray:
+        """Eq 12 at every robot: in one call when there are at least two bodies (static and moving), else
+        robot by robot. With one body the scalar call's (1, 1) arrays meet (1,) ones, and numpy's complex
+        product then takes another loop than on a column of R robots, which rounds differently."""
+        ellipses = self.template.ellipses
+        if len(ellipses.centre) + len(moving) >= 2:
+            return ellipses.conjugate_velocity(z, leg.sink, leg.strengths, leg.usable, moving)
+        return np.array(
+            [ellipses.conjugate_velocity(z[i : i + 1], leg.sink, leg.strengths, leg.usable, moving)[0] for i in range(len(z))],
+            dtype=complex,
+        ).reshape(len(z))
+
+    def command_many(self, obs: BatchObservation) -> BatchCommand:
+        template, params = self.template, self.params
+        count = len(obs)
+        velocities = np.zeros((count, 2))
+        rate = self._speeds.rate(obs.t, np.asarray(obs.moving_velocities, dtype=float).reshape(-1, 2))
+        moving = template._moving(obs.moving_positions, obs.moving_velocities, rate)
+        positions = np.asarray(obs.positions, dtype=float)
+        for index in np.unique(obs.target_indices):
+            rows = np.flatnonzero(obs.target_indices == index)
+            leg = self._leg(int(index))
+            z = positions[rows, 0] + 1j * positions[rows, 1]
+            c = self._field(z, leg, moving)
+            size = np.hypot(c.real, c.imag)
+            ok = np.isfinite(size) & (size > fe.TINY)
+            re, im = np.where(ok, c.real, 0.0), np.where(ok, -c.imag, 0.0)
+            if params.speed_model == "flow":
+                kappa = self.kappa[obs.robots[rows]]
+                vx, vy = kappa * re, kappa * im
+            else:
+                gap = z - leg.target
+                distance = np.hypot(gap.real, gap.imag).tolist()
+                exponent = 1.0 + params.eps
+                scale = np.fromiter(
+                    (template.max_speed * -math.expm1(-params.k1 * d**exponent) for d in distance),
+                    dtype=float,
+                    count=len(rows),
+                )
+                safe = np.where(ok, size, 1.0)
+                vx, vy = re / safe * scale, im / safe * scale
+            velocities[rows, 0] = np.where(ok, vx, 0.0)
+            velocities[rows, 1] = np.where(ok, vy, 0.0)
+        return BatchCommand(velocities, ["attract"] * count)
 
 
 class _FixedRate:
