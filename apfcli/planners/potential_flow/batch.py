@@ -26,8 +26,10 @@ module changes where the work is done and where the state lives.
   wall) and its turn-rate/acceleration check. Those robots are stepped by the template planner itself with
   the robot's own leg swapped in, so they are exactly the scalar planner.
 
-Only ``variant: apf`` with ``obstacle_model: panels`` and no safety filter on top takes this path; the
-others (and a batch of one robot, so that `apf run` is the scalar planner) use the per-robot adapter.
+``variant: paper`` has its own small batch (:class:`PaperBatch`: no state but the speed scale kappa, one
+evaluation of eq 12 for every robot on the same target). ``variant: apf`` with ``obstacle_model:
+ellipses`` (the rear-shadow rule and its escapes are per robot and branchy), a safety filter on top, and a
+batch of one robot (so that `apf run` is the scalar planner itself) use the per-robot adapter.
 
 **The same numbers as one robot alone, to the last bit** (tests/test_potential_flow_batch.py). Every
 element-wise numpy operation gives the same bits for one element as for many; numpy's matrix products give
