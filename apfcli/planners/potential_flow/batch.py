@@ -69,8 +69,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.planners.potential_flow import Leg, PotentialFlowParams, PotentialFlowPlanner
     from apfcli.scenario import Scenario
 
-# Robots per block of the panel kernel: (block, P) complex temporaries stay a few megabytes.
-_BLOCK_ELEMENTS = 1 << 18
+# Points per block of the panel kernel, times the panels: (block, P) temporaries of half a megabyte stay in
+# the cache (a block of 2^18 elements was about 1.5 times slower).
+_BLOCK_ELEMENTS = 1 << 15
 
 
 def batch_planner(
