@@ -79,7 +79,9 @@ def test_vortices_switched_on_are_stepped_like_the_scalar_planner():
     counter included; explicit circulations likewise."""
     scenario = capped(load_scenario(SCENARIOS / "single-cylinder.yaml"), 15.0)
     starts = free_starts(scenario, 3, seed=5)
-    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow", params={"vortex": "always"}))
+    assert_batch_equals_adapter(
+        scenario, starts, PlannerSpec(name="potential-flow", params={"vortex": "always"})
+    )
 
 
 def test_kinematic_limits_and_relaunches():
@@ -113,7 +115,11 @@ def test_other_variants_and_a_batch_of_one_use_the_adapter():
     scenario = load_scenario(SCENARIOS / "single-cylinder.yaml")
     world = World(scenario)
     two = np.array([scenario.robot.start, [1.0, 1.0]], dtype=float)
-    for params in ({"obstacle_model": "ellipses"}, {"variant": "paper", "safety_filter": True}, {"safety_filter": True}):
+    for params in (
+        {"obstacle_model": "ellipses"},
+        {"variant": "paper", "safety_filter": True},
+        {"safety_filter": True},
+    ):
         validated = PotentialFlowPlanner.Params.model_validate(params)
         planner = PotentialFlowPlanner.for_batch(world, scenario, validated, two, np.zeros(2))
         assert isinstance(planner, PerRobotPlanners), params
@@ -130,11 +136,15 @@ def test_starts_that_change_the_panel_model_get_their_own():
     starts = np.array([[1.5, 6.4], [0.33, 0.33], [19.66, 11.66], [5.0, 5.0]])
     world = World(scenario)
     assert (world.clearance(starts, 0.0) > 0).all()
-    batch = PotentialFlowPlanner.for_batch(world, scenario, PotentialFlowPlanner.Params(), starts, np.zeros(4))
+    batch = PotentialFlowPlanner.for_batch(
+        world, scenario, PotentialFlowPlanner.Params(), starts, np.zeros(4)
+    )
     assert len(batch.templates) == 2
     assert batch.group.tolist() == [0, 1, 1, 0]
     for r in (0, 1):
-        alone = PotentialFlowPlanner(world, robot_scenario(scenario, starts[r], 0.0), PotentialFlowPlanner.Params())
+        alone = PotentialFlowPlanner(
+            world, robot_scenario(scenario, starts[r], 0.0), PotentialFlowPlanner.Params()
+        )
         shared = batch.templates[batch.group[r]].panels
         assert shared.corner_radius == alone.panels.corner_radius
         np.testing.assert_array_equal(shared.model.z1, alone.panels.model.z1)
@@ -145,7 +155,10 @@ def test_starts_that_change_the_panel_model_get_their_own():
 @pytest.mark.parametrize(
     ("name", "params"),
     [
-        ("papers/potential-flow-fig3-vortices", {"variant": "paper", "initial_speed": 1.2, "circulations": {0: 1.55, 1: 1.74}}),
+        (
+            "papers/potential-flow-fig3-vortices",
+            {"variant": "paper", "initial_speed": 1.2, "circulations": {0: 1.55, 1: 1.74}},
+        ),
         ("papers/potential-flow-fig4-moving-obstacle", {"variant": "paper"}),  # doublets, chasing domain
         ("papers/potential-flow-fig4a-chasing-domain", {"variant": "paper", "chasing_domain": False}),
         ("papers/potential-flow-fig5-complex", {"variant": "paper", "initial_speed": 0.8}),  # many bodies
@@ -159,6 +172,8 @@ def test_paper_variant_batch_equals_per_robot_planners(name, params):
     scenario = capped(load_scenario(SCENARIOS / f"{name}.yaml"), 25.0)
     starts = free_starts(scenario, 5, seed=3)
     validated = PotentialFlowPlanner.Params.model_validate(params)
-    batch = PotentialFlowPlanner.for_batch(World(scenario), scenario, validated, starts, np.zeros(len(starts)))
+    batch = PotentialFlowPlanner.for_batch(
+        World(scenario), scenario, validated, starts, np.zeros(len(starts))
+    )
     assert isinstance(batch, PaperBatch)
     assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow", params=params))

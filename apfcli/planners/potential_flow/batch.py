@@ -139,7 +139,10 @@ class PaperBatch(BatchPlanner):
         if len(ellipses.centre) + len(moving) >= 2:
             return ellipses.conjugate_velocity(z, leg.sink, leg.strengths, leg.usable, moving)
         return np.array(
-            [ellipses.conjugate_velocity(z[i : i + 1], leg.sink, leg.strengths, leg.usable, moving)[0] for i in range(len(z))],
+            [
+                ellipses.conjugate_velocity(z[i : i + 1], leg.sink, leg.strengths, leg.usable, moving)[0]
+                for i in range(len(z))
+            ],
             dtype=complex,
         ).reshape(len(z))
 
@@ -202,7 +205,13 @@ def _memoize_legs(panels, capacity: int) -> None:
         state = memo.get(key)
         if state is None:
             model.set_target(sink, q_e, source)
-            state = (model.target, model.sink_strength, model.source_point, model._target_rhs, model._target_solution)
+            state = (
+                model.target,
+                model.sink_strength,
+                model.source_point,
+                model._target_rhs,
+                model._target_solution,
+            )
             memo[key] = state
             if len(memo) > capacity:
                 memo.popitem(last=False)
@@ -221,7 +230,9 @@ def _hypots(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.fromiter(map(math.hypot, x.tolist(), y.tolist()), dtype=float, count=len(x))
 
 
-def _project_many(v: np.ndarray, normals: np.ndarray, bounds: np.ndarray, sweeps: int, hard: bool) -> np.ndarray:
+def _project_many(
+    v: np.ndarray, normals: np.ndarray, bounds: np.ndarray, sweeps: int, hard: bool
+) -> np.ndarray:
     """:func:`apfcli.planners.flow_guard._project` for R robots: v (R, 2), normals (R, K, 2), bounds (R, K),
     masked over the robots for ``sweeps`` sweeps (a robot stops where the scalar loop returns)."""
     v = v.copy()
@@ -472,7 +483,9 @@ class PotentialFlowBatch(BatchPlanner):
         for k in np.flatnonzero(self.leg_index[robots] != obs.target_indices):
             r = int(robots[k])
             template = self.templates[self.group[r]]
-            self.legs[r] = template._new_leg(int(obs.target_indices[k]), np.asarray(positions[k], dtype=float))
+            self.legs[r] = template._new_leg(
+                int(obs.target_indices[k]), np.asarray(positions[k], dtype=float)
+            )
             self._import(r)
         one_by_one = self.vortex_on[robots]
         for k in np.flatnonzero(one_by_one):
@@ -511,8 +524,12 @@ class PotentialFlowBatch(BatchPlanner):
             which = np.asarray(which).reshape(-1)
             for p, pattern in enumerate(patterns):
                 members = np.flatnonzero(which == p)
-                subset = moving if pattern.all() else MovingEllipses(
-                    *(a[pattern] for a in (moving.centre, moving.velocity, moving.r, moving.m, moving.b))
+                subset = (
+                    moving
+                    if pattern.all()
+                    else MovingEllipses(
+                        *(a[pattern] for a in (moving.centre, moving.velocity, moving.r, moving.m, moving.b))
+                    )
                 )
                 out[members] = self._field_group(template, rows_r[members], z[members], subset)
             return out
@@ -537,8 +554,12 @@ class PotentialFlowBatch(BatchPlanner):
                 sl = slice(lo, lo + block)
                 zr = z[sl]
                 r = robots[sl]
-                points = zr[:, None] if not extra else np.concatenate(
-                    [zr[:, None], np.broadcast_to(moving.centre, (len(zr), extra))], axis=1
+                points = (
+                    zr[:, None]
+                    if not extra
+                    else np.concatenate(
+                        [zr[:, None], np.broadcast_to(moving.centre, (len(zr), extra))], axis=1
+                    )
                 )
                 column = points[:, :, None]
                 shape = (len(zr), 1 + extra, p)
@@ -562,9 +583,9 @@ class PotentialFlowBatch(BatchPlanner):
                 a = np.matmul(log_ratio, coefficients, out=self._work("a", (len(zr), 1 + extra, 2), float))
                 b = np.matmul(angle, coefficients, out=self._work("b", (len(zr), 1 + extra, 2), float))
                 c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
-                c += np.matmul(1.0 / (column - self.singular_at[r][:, None, :]), self.singular_strength[r][:, :, None])[
-                    :, :, 0
-                ]
+                c += np.matmul(
+                    1.0 / (column - self.singular_at[r][:, None, :]), self.singular_strength[r][:, :, None]
+                )[:, :, 0]
                 if extra:
                     stream = np.conj(c[:, 1:])
                     stream = np.where(np.isfinite(stream), stream, 0.0)
@@ -572,9 +593,12 @@ class PotentialFlowBatch(BatchPlanner):
                     # another loop (and rounding) when an operand is broadcast, as the scalar call's are
                     depth = 0.5 * template.inflation
                     for i in range(len(zr)):
-                        out[lo + i] = c[i, 0] + _moving_disturbance(
-                            zr[i : i + 1, None], moving, stream[i], template.params, depth
-                        )[0]
+                        out[lo + i] = (
+                            c[i, 0]
+                            + _moving_disturbance(
+                                zr[i : i + 1, None], moving, stream[i], template.params, depth
+                            )[0]
+                        )
                 else:
                     out[sl] = c[:, 0]
         return out
@@ -626,7 +650,9 @@ class PotentialFlowBatch(BatchPlanner):
             left = np.max(all_b - np.matmul(all_n, projected[:, :, None])[:, :, 0], axis=1)
             speed = _hypots(projected[:, 0], projected[:, 1])
             for i in np.flatnonzero((left > 1e-9) | (speed > guard.max_speed)):
-                projected[i] = _fan_search(v[i], normal[i], bound[i], n_moving[i], b_moving[i], guard.max_speed)
+                projected[i] = _fan_search(
+                    v[i], normal[i], bound[i], n_moving[i], b_moving[i], guard.max_speed
+                )
             v = projected
         v = _project_many(v, normal, bound, 8, hard=True)
         cap = np.maximum(clearance, 0.0) / (2.0 * dt)
@@ -659,7 +685,9 @@ class PotentialFlowBatch(BatchPlanner):
         to_target = z - self.target[robots]
         target_distance = np.hypot(to_target.real, to_target.imag)
         exponent = 1.0 + params.eps
-        powered = target_distance.tolist() if exponent == 1.0 else [d**exponent for d in target_distance.tolist()]
+        powered = (
+            target_distance.tolist() if exponent == 1.0 else [d**exponent for d in target_distance.tolist()]
+        )
         k1, max_speed = params.k1, template.max_speed
         speed = np.fromiter((max_speed * -math.expm1(-k1 * d) for d in powered), dtype=float, count=len(rows))
         from_source = z - self.source[robots]
@@ -676,7 +704,9 @@ class PotentialFlowBatch(BatchPlanner):
             finite = np.isfinite(size)
             to_sink = z[flowing] - self.sink[robots[flowing]]
             with np.errstate(invalid="ignore"):
-                ratio[flowing] = np.where(finite, size * np.hypot(to_sink.real, to_sink.imag) / params.q_e, 0.0)
+                ratio[flowing] = np.where(
+                    finite, size * np.hypot(to_sink.real, to_sink.imag) / params.q_e, 0.0
+                )
                 usable = finite & (size > fe.TINY)
                 safe = np.where(usable, size, 1.0)
                 direction[flowing] = np.where(usable, (c.real / safe) + 1j * (-c.imag / safe), 0j)
@@ -720,7 +750,9 @@ class PotentialFlowBatch(BatchPlanner):
             stalled[full] = (total_commanded > 1e-6) & (oscillating | pinned)
         for i in np.flatnonzero(stalled & far):
             k, r = int(rows[i]), int(robots[i])
-            velocity[i] = self._escape(obs, k, r, template, moving, moving_positions, moving_velocities, velocity[i])
+            velocity[i] = self._escape(
+                obs, k, r, template, moving, moving_positions, moving_velocities, velocity[i]
+            )
         left = self.escape_steps[robots] > 0
         self.escape_steps[robots] = np.where(left, self.escape_steps[robots] - 1, 0)
         escaping = (self.escape_steps[robots] > 0) | self.fixed_on[robots]
@@ -742,7 +774,9 @@ class PotentialFlowBatch(BatchPlanner):
         leg.slow_steps = 0
         state = (np.asarray(obs.velocities[k], dtype=float), float(obs.headings[k]))
         desired, _ = template._desired(leg, z, moving)
-        velocity = template._guard(position, desired, (distance, normal), moving_positions, moving_velocities, state)
+        velocity = template._guard(
+            position, desired, (distance, normal), moving_positions, moving_velocities, state
+        )
         self._import(r)
         if np.any(leg.strengths != 0):
             self.vortex_on[r] = True
