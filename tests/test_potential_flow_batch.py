@@ -177,3 +177,36 @@ def test_paper_variant_batch_equals_per_robot_planners(name, params):
     )
     assert isinstance(batch, PaperBatch)
     assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow", params=params))
+
+
+def test_robots_in_another_free_space_component_get_its_model():
+    """A closed room: the robots inside plan in the room's free space (no body), those outside round the
+    room (one body); two models, different numbers of vortices, each robot equal to its run alone."""
+    from apfcli.engine.world import World
+    from apfcli.scenario import scenario_from_dict
+
+    walls = [
+        [[8, 3], [14, 3], [14, 3.4], [8, 3.4]],
+        [[8, 8.6], [14, 8.6], [14, 9], [8, 9]],
+        [[8, 3], [8.4, 3], [8.4, 9], [8, 9]],
+        [[13.6, 3], [14, 3], [14, 9], [13.6, 9]],
+    ]
+    scenario = scenario_from_dict(
+        {
+            "version": 1,
+            "name": "closed-room",
+            "workspace": {"bounds": [0, 0, 20, 12]},
+            "robot": {"start": [1.5, 6.0], "max_speed": 1.0, "radius": 0.2},
+            "targets": [[18.0, 6.0]],
+            "obstacles": [{"type": "polygon", "points": w} for w in walls],
+            "planner": {"name": "potential-flow"},
+            "sim": {"dt": 0.05, "max_time": 8.0},
+        }
+    )
+    starts = np.array([[1.5, 6.0], [11.0, 6.0], [2.0, 2.0], [11.5, 5.0]])
+    batch = PotentialFlowPlanner.for_batch(
+        World(scenario), scenario, PotentialFlowPlanner.Params(), starts, np.zeros(4)
+    )
+    assert batch.group.tolist() == [0, 1, 0, 1]
+    assert [len(t.bodies) for t in batch.templates] == [1, 0]
+    assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))

@@ -311,7 +311,8 @@ class PotentialFlowBatch(BatchPlanner):
         self.exact = t0.max_accel is not None or t0.max_turn is not None  # guard's kinematics check
         models = [t.panels.model for t in self.templates]
         self.n_panels = [m.n_panels for m in models]
-        singular = 2 + len(t0.bodies)
+        # sink, source and one vortex per body (templates of other free-space components may have other bodies)
+        singular = max(2 + len(t.bodies) for t in self.templates)
         width = max(self.n_panels)
         # per-robot arrays (module docstring)
         self.leg_index = np.full(count, -1)
@@ -461,8 +462,8 @@ class PotentialFlowBatch(BatchPlanner):
         template.panels.set_leg(leg.sink, leg.source)
         panel, positions, strengths = template.panels.model._coefficients(leg.strengths, True)
         self.coefficients[r, : len(panel)] = panel
-        self.singular_at[r] = positions
-        self.singular_strength[r] = strengths
+        self.singular_at[r, : len(positions)] = positions
+        self.singular_strength[r, : len(strengths)] = strengths
         self.dirty[r] = False
 
     # ------------------------------------------------------------------------------------------------------
@@ -583,8 +584,10 @@ class PotentialFlowBatch(BatchPlanner):
                 a = np.matmul(log_ratio, coefficients, out=self._work("a", (len(zr), 1 + extra, 2), float))
                 b = np.matmul(angle, coefficients, out=self._work("b", (len(zr), 1 + extra, 2), float))
                 c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
+                singular = 2 + len(template.bodies)
                 c += np.matmul(
-                    1.0 / (column - self.singular_at[r][:, None, :]), self.singular_strength[r][:, :, None]
+                    1.0 / (column - self.singular_at[r, :singular][:, None, :]),
+                    self.singular_strength[r, :singular][:, :, None],
                 )[:, :, 0]
                 if extra:
                     stream = np.conj(c[:, 1:])
