@@ -9,10 +9,10 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, SerializerFunctionWrapHandler, model_serializer
 
 from apfcli.engine.geometry import wrap_angle
 
@@ -57,6 +57,24 @@ class PlannerParams(BaseModel):
         "robust variants of follow-wall and boot-point; off for classic, the paper variants and "
         "potential-flow, which has its guard built in).",
     )
+    sensing_range: float | None = Field(
+        None,
+        gt=0,
+        allow_inf_nan=False,
+        description="How far the planner sees (m, from the robot centre to an obstacle's nearest point): "
+        "static obstacles and moving discs further away are invisible to it (the workspace walls, the map's "
+        "frame, are always known); the simulator still checks every collision. Default: unlimited. "
+        "potential-flow then models only what is within it (docs/algorithms.md §6.8).",
+    )
+
+    @model_serializer(mode="wrap")
+    def _added_fields_only_when_given(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        # Fields added after the first release are left out of a dump while unset, so that metrics.json's
+        # planner_params (and resuming against older results) stay as they were.
+        data = handler(self)
+        if isinstance(data, dict) and data.get("sensing_range", 0) is None:
+            del data["sensing_range"]
+        return data
 
 
 @dataclass(frozen=True)
@@ -164,6 +182,46 @@ class Planner(ABC):
         self.targets = np.array([t.position for t in scenario.targets], dtype=float)
         self.max_speed = scenario.robot.max_speed
 
+    def unseen_as_far(self, distance: np.ndarray) -> np.ndarray:
+        """A distance table (N, K) in the world's column order (:class:`apfcli.engine.world.World`) with
+        every obstacle beyond ``sensing_range`` of its row's point at +inf, so that nothing computed from
+        it (a repulsion, a nearest clearance) sees that obstacle; the walls are always seen. The table
+        itself when the range is unlimited (docs/algorithms.md §6.8)."""
+        reach = self.params.sensing_range
+        if reach is None:
+            return distance
+        static = self.world.static
+        hidden = distance > reach
+        hidden[:, static.n_circles + static.n_polygons : static.n_columns] = False
+        return np.where(hidden, np.inf, distance)
+
+    def seen_obstacles(self, position: np.ndarray) -> tuple[int, ...]:
+        """File indices (sorted) of the static obstacles within ``sensing_range`` of the robot centre at
+        ``position`` (2,): what the planner sees of the static world there."""
+        static = self.world.static
+        obstacles = static.n_circles + static.n_polygons
+        distance = static.column_distances(np.asarray(position, dtype=float).reshape(1, 2))[0, :obstacles]
+        reach = self.params.sensing_range
+        seen = np.arange(obstacles) if reach is None else np.flatnonzero(distance <= reach)
+        sources = np.concatenate([static.circle_sources, static.polygon_sources]).astype(int)
+        return tuple(sorted(int(i) for i in sources[seen]))
+
+    def seen_scenario(self, obstacles: Sequence[int]) -> Scenario:
+        """The scenario with only the static obstacles ``obstacles`` (file indices) and no moving disc: the
+        world as a planner that sees just those knows it (the indices of the copy are 0..len-1, in order)."""
+        kept = [self.scenario.obstacles[i] for i in obstacles]
+        return self.scenario.model_copy(update={"obstacles": kept})
+
+    def seen_moving(self, position: np.ndarray, moving_positions: np.ndarray) -> np.ndarray:
+        """(M,) whether each moving disc, centred at ``moving_positions`` (M, 2), is within
+        ``sensing_range`` of the robot at ``position`` (2,) (all of them when the range is unlimited)."""
+        reach = self.params.sensing_range
+        count = len(moving_positions)
+        if reach is None or not count:
+            return np.ones(count, dtype=bool)
+        gaps = np.hypot(*(np.asarray(moving_positions) - position).T) - self.world.moving.radii
+        return gaps <= reach
+
     @property
     def default_safety_filter(self) -> bool:
         """Whether the safety filter is on when ``safety_filter`` is not given (off unless a planner says)."""
@@ -179,7 +237,9 @@ class Planner(ABC):
         if safety is None:
             from apfcli.planners.flow_guard import SafetyFilter
 
-            safety = self._safety_filter = SafetyFilter(self.world, self.inflation)
+            safety = self._safety_filter = SafetyFilter(
+                self.world, self.inflation, sensing_range=self.params.sensing_range
+            )
         return safety
 
     def filtered(self, obs: Observation, velocity: np.ndarray) -> np.ndarray:

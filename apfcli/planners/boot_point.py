@@ -247,6 +247,7 @@ class BootPointPlanner(Planner):
         as the robot nears a target would let a fast disc run the robot down.
         """
         distance, gradient = self.world.distances(points, t, moving=moving)
+        distance = self.unseen_as_far(distance)  # beyond sensing_range: no repulsion, no clearance
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
         rho_goal = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), _TINY)
@@ -369,7 +370,7 @@ class BootPointPlanner(Planner):
             self.manual_used = True
             self.queue = deque(p.copy() for p in manual)
         elif self.params.auto_boot:
-            self.queue = deque(self.find_boot_points(position, goal))
+            self.queue = deque(self._seen_search(position).find_boot_points(position, goal))
             if not self.queue:
                 self.failed = True
         else:
@@ -422,6 +423,19 @@ class BootPointPlanner(Planner):
         return Command(direction * (step / self.dt), mode)
 
     # -- automatic boot points ----------------------------------------------------------------------------
+
+    def _seen_search(self, position: np.ndarray) -> BootPointPlanner:
+        """The planner that searches for boot points: this one, or with ``sensing_range`` one that knows
+        only the static obstacles within range of ``position`` (its clusters, doors and rollout see
+        nothing else; it shares the tabu discs)."""
+        if self.params.sensing_range is None:
+            return self
+        from apfcli.engine.world import World
+
+        seen = self.seen_scenario(self.seen_obstacles(position))
+        search = type(self)(World(seen), seen, self.params)
+        search.tabu = self.tabu
+        return search
 
     def _ensure_clusters(self) -> None:
         """Union the inflated static obstacles once (shapely, off the hot path: only at the first trap)."""

@@ -50,8 +50,9 @@ class ClassicPlanner(Planner, BatchPlanner):
         return self._repulsion(*self.world.distances(points, t))
 
     def _repulsion(self, distance: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """Khatib's repulsion (N, 2) from signed distances (N, K) and unit gradients (N, K, 2)."""
-        rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
+        """Khatib's repulsion (N, 2) from signed distances (N, K) and unit gradients (N, K, 2); obstacles
+        beyond ``sensing_range`` do not repel (:meth:`~apfcli.planners.base.Planner.unseen_as_far`)."""
+        rho = np.maximum(self.unseen_as_far(distance) - self.inflation, _RHO_FLOOR)
         rho0 = self.params.rho0
         magnitude = np.where(rho <= rho0, self.params.eta * (1.0 / rho - 1.0 / rho0) / rho**2, 0.0)
         return np.einsum("nk,nkj->nj", magnitude, gradient)

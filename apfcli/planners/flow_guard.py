@@ -15,7 +15,7 @@ constraints; there it is best effort (the robot cannot always brake or turn in t
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -248,11 +248,19 @@ class SafetyFilter:
     moving discs' present states: the filtered command never lets a step come closer to a static
     obstacle than half the clearance it had (a static collision is impossible without acceleration or
     turn-rate limits, best effort with them), and approaches moving discs no faster than the gap over
-    ``moving_guard_time``.
+    ``moving_guard_time``. With ``sensing_range`` it sees only the static pieces (circles, edges) and the
+    moving discs within that range of the robot centre, and the walls (docs/algorithms.md §6.8).
     """
 
-    def __init__(self, world: World, inflation: float, moving_guard_time: float = 0.5):
+    def __init__(
+        self,
+        world: World,
+        inflation: float,
+        moving_guard_time: float = 0.5,
+        sensing_range: float | None = None,
+    ):
         scenario = world.scenario
+        self.sensing_range = sensing_range
         robot = scenario.robot
         self.world = world
         self.query = StaticQuery(world)
@@ -277,7 +285,18 @@ class SafetyFilter:
         moving_velocities: np.ndarray,
     ) -> np.ndarray:
         distance, normal, _ = self.query.pieces(position)
-        return self.guard(
+        guard = self.guard
+        reach = self.sensing_range
+        if reach is not None:  # the pieces and discs beyond the range are not there for the filter
+            seen = distance <= reach
+            seen[-4:] = True  # the walls
+            distance, normal = distance[seen], normal[seen]
+            if len(moving_positions):
+                gaps = np.hypot(*(np.asarray(moving_positions) - position).T) - guard.moving_radii
+                near = gaps <= reach
+                moving_positions, moving_velocities = moving_positions[near], moving_velocities[near]
+                guard = replace(guard, moving_radii=guard.moving_radii[near])
+        return guard(
             position,
             np.asarray(desired, dtype=float),
             (distance, normal),

@@ -169,7 +169,7 @@ class FollowWallPlanner(ClassicPlanner):
             self.robot_radius,
             params.sonar_bearings_deg,
             params.sonar_half_width_deg,
-            params.sonar_range,
+            self.sonar_reach(params, self.robot_radius),
         )
         self.reading_names = self.sonar.names
         order = np.argsort(self.sonar.bearings)
@@ -198,6 +198,14 @@ class FollowWallPlanner(ClassicPlanner):
         self._heading: float | None = None
         self._gaps = np.empty(0)
         self._moving_hits = np.empty((0, 2))
+
+    @staticmethod
+    def sonar_reach(params: FollowWallParams, robot_radius: float) -> float:
+        """The sonars' maximum range (m, from the perimeter): ``sonar_range``, clipped so that nothing
+        beyond ``sensing_range`` of the robot centre echoes (a sonar sits ``robot_radius`` off the centre)."""
+        if params.sensing_range is None:
+            return params.sonar_range
+        return min(params.sonar_range, max(params.sensing_range - robot_radius, 0.0))
 
     @classmethod
     def for_batch(cls, world, scenario, params, starts, headings) -> BatchPlanner:
@@ -378,7 +386,7 @@ class FollowWallPlanner(ClassicPlanner):
         """
         if self.memory_used == 0:
             return True
-        length = min(goal_distance, self.params.sonar_range + self.robot_radius)
+        length = min(goal_distance, self.sonar.max_range + self.robot_radius)
         direction = (goal - position) / max(goal_distance, _TINY)
         relative = self.memory[: self.memory_used] - position
         along = np.clip(relative @ direction, 0.0, length)

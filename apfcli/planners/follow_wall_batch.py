@@ -359,7 +359,7 @@ class FollowWallBatch(BatchPlanner):
         used = int(self.memory_used[robot])
         if used == 0:
             return True
-        length = min(goal_distance, p.params.sonar_range + p.robot_radius)
+        length = min(goal_distance, p.sonar.max_range + p.robot_radius)
         direction = (goal - position) / max(goal_distance, _TINY)
         relative = self.memory[robot, :used] - position
         along = np.clip(relative @ direction, 0.0, length)

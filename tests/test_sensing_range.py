@@ -1,0 +1,134 @@
+"""`sensing_range` (docs/algorithms.md §6.8): every planner ignores the obstacles beyond it and reacts to those
+within it; the simulator still sees every collision; the batch paths equal the single runs."""
+
+from __future__ import annotations
+
+from unittest import mock
+
+import numpy as np
+import pytest
+
+from apfcli.engine.world import World
+from apfcli.planners import load_planner_class
+from apfcli.planners.base import Observation, PerRobotPlanners
+from apfcli.planners.classic import ClassicPlanner
+from apfcli.planners.follow_wall import FollowWallPlanner
+from apfcli.scenario import PlannerSpec
+from apfcli.sim import simulate_many
+from tests.conftest import make_scenario
+
+PLANNERS = ["classic", "follow-wall", "boot-point", "potential-flow"]
+ROBOT = np.array([5.0, 5.0])
+# A circle ahead of the robot, its surface 1.5 m from the robot centre: inside classic's rho0 (2 m beyond
+# the 0.3 m inflation) and the sonars' 5 m, so that every planner reacts to it when it sees it.
+CIRCLE = {"type": "circle", "center": [7.0, 5.2], "radius": 0.5}
+SURFACE = float(np.hypot(2.0, 0.2) - 0.5)
+
+
+def command(name: str, obstacles: list, sensing_range: float | None, t: float = 0.0):
+    """The first command of a fresh ``name`` planner at ROBOT heading for (19, 5), in a scene with
+    ``obstacles``."""
+    scenario = make_scenario(robot={"start": ROBOT.tolist()}, obstacles=obstacles, planner={"name": name})
+    world = World(scenario)
+    params = {} if sensing_range is None else {"sensing_range": sensing_range}
+    planner = load_planner_class(name).from_spec(world, scenario, params)
+    positions, velocities = world.moving.state(t)
+    obs = Observation(
+        t=t,
+        position=ROBOT.copy(),
+        velocity=np.zeros(2),
+        heading=0.0,
+        target_index=0,
+        target=planner.targets[0],
+        moving_positions=positions,
+        moving_velocities=velocities,
+    )
+    out = planner.command(obs)
+    return np.asarray(out.velocity, dtype=float), out.readings
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_an_obstacle_beyond_the_range_is_not_seen_and_one_within_it_is(name: str) -> None:
+    short, long = SURFACE - 0.2, SURFACE + 0.2
+    empty_short, _ = command(name, [], short)
+    unseen, readings = command(name, [CIRCLE], short)
+    np.testing.assert_array_equal(unseen, empty_short)  # exactly as if the circle were not there
+    if readings is not None:
+        assert (readings < 0).all()  # no sonar echoes off it
+    empty_long, _ = command(name, [], long)
+    seen, readings = command(name, [CIRCLE], long)
+    assert np.hypot(*(seen - empty_long)) > 1e-3, (seen, empty_long)  # it turns the robot
+    if readings is not None:
+        assert (readings > 0).any()
+
+
+@pytest.mark.parametrize("name", ["classic", "follow-wall", "boot-point"])
+def test_a_range_beyond_everything_changes_nothing(name: str) -> None:
+    np.testing.assert_array_equal(command(name, [CIRCLE], 50.0)[0], command(name, [CIRCLE], None)[0])
+
+
+@pytest.mark.parametrize("name", PLANNERS)
+def test_a_moving_disc_beyond_the_range_is_ignored(name: str) -> None:
+    # A disc coming at the robot from ahead and to the left, its surface 1.23 m away at t = 0.
+    disc = {"type": "moving_disc", "start": [6.6, 5.3], "radius": 0.4, "velocity": [-0.5, 0.0]}
+    short, long = 1.0, 1.4
+    np.testing.assert_array_equal(command(name, [disc], short)[0], command(name, [], short)[0])
+    assert np.hypot(*(command(name, [disc], long)[0] - command(name, [], long)[0])) > 1e-3
+
+
+@pytest.mark.parametrize("name", ["classic", "follow-wall"])
+def test_a_short_sighted_robot_runs_into_what_it_cannot_see_and_the_simulator_reports_it(name: str) -> None:
+    scenario = make_scenario(
+        obstacles=[{"type": "circle", "center": [8.0, 5.0], "radius": 1.0}],
+        planner={"name": name, "params": {"sensing_range": 0.05}},
+    )
+    run = simulate_many(scenario, None, None, record="full")[0]
+    assert run.status == "collision"
+    # where the robot touched the circle: its centre one robot radius (0.2 m) from the circle's surface
+    contact = run.positions[-1]
+    assert abs(np.hypot(*(contact - [8.0, 5.0])) - 1.2) < 0.06
+    seeing = make_scenario(
+        obstacles=[{"type": "circle", "center": [8.0, 5.0], "radius": 1.0}],
+        planner={"name": name, "params": {"sensing_range": 3.0}},
+    )
+    assert simulate_many(seeing, None, None, record="full")[0].status != "collision"
+
+
+def _per_robot(cls, world, scenario, params, starts, headings):
+    return PerRobotPlanners(cls, world, scenario, params, starts, headings)
+
+
+@pytest.mark.parametrize(("name", "cls"), [("classic", ClassicPlanner), ("follow-wall", FollowWallPlanner)])
+def test_the_batch_path_equals_single_runs_with_a_range(name: str, cls) -> None:
+    obstacles = [
+        {"type": "circle", "center": [6.0, 5.0], "radius": 1.0},
+        {"type": "circle", "center": [12.0, 3.5], "radius": 1.2},
+        {"type": "rectangle", "center": [14.5, 7.75], "size": [1.0, 3.5]},
+        {"type": "moving_disc", "start": [16.0, 2.0], "radius": 0.4, "velocity": [-0.4, 0.3], "bounce": True},
+    ]
+    scenario = make_scenario(obstacles=obstacles, sim={"max_time": 30.0})
+    spec = PlannerSpec(name=name, params={"sensing_range": 1.5})
+    starts = np.array([[1.0, 5.0], [1.0, 2.0], [2.0, 8.0], [9.0, 8.0]])
+    batch = simulate_many(scenario, starts, spec, record="full")
+    with mock.patch.object(cls, "for_batch", classmethod(_per_robot)):
+        alone = simulate_many(scenario, starts, spec, record="full")
+    unlimited = simulate_many(scenario, starts, PlannerSpec(name=name), record="full")
+    differs = False
+    for b, a, u in zip(batch, alone, unlimited, strict=True):
+        assert b.status == a.status
+        assert b.mode == a.mode
+        np.testing.assert_array_equal(b.positions, a.positions)
+        if b.readings is not None:
+            np.testing.assert_array_equal(b.readings, a.readings)
+        differs |= len(u.positions) != len(b.positions) or not np.array_equal(u.positions, b.positions)
+    assert differs  # the range changed what the robots did: the comparison is not of two unlimited runs
+
+
+def test_unset_range_leaves_the_parameters_dump_as_before() -> None:
+    from apfcli.planners.classic import ClassicParams
+
+    assert "sensing_range" not in ClassicParams().model_dump(mode="json")
+    assert ClassicParams(sensing_range=2.5).model_dump(mode="json")["sensing_range"] == 2.5
+    for bad in (0.0, -1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError):
+            ClassicParams(sensing_range=bad)
