@@ -378,9 +378,18 @@ class PotentialFlowPlanner(Planner):
     )
     Params = PotentialFlowParams
     params: PotentialFlowParams
+    panel_field_class: type[PanelField] = PanelField
 
     def __init__(self, world: World, scenario: Scenario, params: PotentialFlowParams):
         super().__init__(world, scenario, params)
+        self.local = None
+        if params.sensing_range is not None:  # the flow round what is near (docs/algorithms.md §6.8)
+            from apfcli.planners.potential_flow.local_field import LocalFlow
+
+            self._check_circulations(scenario, params)
+            self.start = np.array(scenario.robot.start, dtype=float)
+            self.local = LocalFlow(self)
+            return
         self._check_circulations(scenario, params)
         self.paper = params.variant == "paper"
         self.speeds = SpeedHistory()  # du/dt of the moving discs (accel_time)
@@ -408,7 +417,7 @@ class PotentialFlowPlanner(Planner):
             moving_guard_time=params.moving_guard_time,
         )
         if params.obstacle_model == "panels":
-            self.panels: PanelField | None = PanelField(self)
+            self.panels: PanelField | None = self.panel_field_class(self)
             self.ellipses: EllipseModel | None = None
             self.bodies = self.panels.bodies
         else:
@@ -611,6 +620,8 @@ class PotentialFlowPlanner(Planner):
     def flow_velocity(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
         """The fluid's velocity conj(c) (N, 2) itself, unsaturated: its speed spans decades (0 at the
         stagnation points, large near the sink), which is what `apf field` colours by."""
+        if self.local is not None:
+            return self.local.flow_velocity(points, t, target_index)
         _, _, c = self._field_conjugate(points, t, target_index)
         with np.errstate(invalid="ignore"):
             velocity = np.where(np.isfinite(c), np.conj(c), np.nan)
@@ -619,6 +630,8 @@ class PotentialFlowPlanner(Planner):
     def model_outlines(self) -> list[np.ndarray]:
         """The bodies the flow goes round: the panel rings (the fluid's boundary, walls included) or the
         circles and ellipses of the paper's model (merged bodies as one)."""
+        if self.local is not None:
+            return self.local.model_outlines()
         outlines = [np.asarray(ring, dtype=float) for ring in self.bodies.rings]
         if self.panels is not None:
             outlines.insert(0, np.asarray(self.panels.space.exterior.coords, dtype=float))
@@ -630,6 +643,8 @@ class PotentialFlowPlanner(Planner):
         Uses the planner's current leg (its vortices) when it is for ``target_index``; otherwise a fresh
         leg starting at the robot's start (first target) or at the previous target.
         """
+        if self.local is not None:
+            return self.local.field(points, t, target_index)
         z, leg, c = self._field_conjugate(points, t, target_index)
         if self.params.speed_model == "flow":
             with np.errstate(invalid="ignore"):
@@ -800,6 +815,8 @@ class PotentialFlowPlanner(Planner):
         return np.array([velocity.real, velocity.imag])
 
     def command(self, obs: Observation) -> Command:
+        if self.local is not None:
+            return self.local.command(obs)
         position = np.asarray(obs.position, dtype=float)
         z = complex(position[0], position[1])
         if self.leg is None or self.leg.index != obs.target_index:
