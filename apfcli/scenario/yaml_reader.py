@@ -168,7 +168,8 @@ class _Walker:
                     merged_keys.add(key)
                 else:
                     merged_keys.discard(key)
-                self._forget((*path, key))
+                if key in out:  # only a merged value being replaced has marks to drop (a scan per key
+                    self._forget((*path, key))  # would make reading quadratic in the file's size)
                 self.key_marks[(*path, key)] = _mark(key_node)
                 out[key] = self.walk(value_node, (*path, key))
             return out
