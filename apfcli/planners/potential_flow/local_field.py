@@ -110,6 +110,15 @@ class LocalPanelField(PanelField):
         self.sinks = [self.fluid_point(complex(*t)) for t in planner.targets]
         self._leg_key = None
 
+    def shoot_horizon(self, source: complex) -> float | None:
+        """Past the farthest panel (plus a metre) from ``source`` the open fluid holds only the sink: a shot
+        streamline that gets there is through (in a pocket, only the sink counts)."""
+        if self.pocket:
+            return None
+        if not self.model.n_panels:
+            return 0.0
+        return float(np.abs(self.model.z1 - source).max()) + 1.0
+
 
 class _OpenFluid:
     """The model when nothing is seen: the sink and the compensating source in open fluid, no panels (the
@@ -179,6 +188,7 @@ class LocalFlow:
         self.reach = float(planner.params.sensing_range)
         self.cache: OrderedDict[tuple, PotentialFlowPlanner] = OrderedDict()
         self.active: tuple | None = None
+        self.built = False  # whether the last ``inner`` call built its planner
         # (seconds of the inner planner's construction, of which the panel model's set-up, panel count)
         self.rebuilds: list[tuple[float, float, int]] = []
         self.switches = 0
@@ -196,6 +206,7 @@ class LocalFlow:
         """The inner planner of what is seen from ``position`` (built, or from the cache)."""
         key = self.seen_set(position)
         inner = self.cache.get(key)
+        self.built = inner is None
         if inner is not None:
             self.cache.move_to_end(key)
         else:
@@ -237,7 +248,8 @@ class LocalFlow:
         inner = self.inner(position, float(obs.heading))
         if self.active != before and inner.leg is not None and inner.leg.index == obs.target_index:
             previous = self.cache.get(before) if before is not None else None
-            fresh = inner._new_leg(obs.target_index, position)  # a new source here and a new shot
+            # a model met before: a new source here and a new shot (a new one has just launched from here)
+            fresh = inner.leg if self.built else inner._new_leg(obs.target_index, position)
             if previous is not None and previous.leg is not None and previous.leg.index == obs.target_index:
                 # the stagnation detectors follow the robot from model to model
                 old = previous.leg

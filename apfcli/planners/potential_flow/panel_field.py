@@ -190,6 +190,10 @@ class PanelField:
             )
         return c.reshape(z.shape)
 
+    def shoot_horizon(self, source: complex) -> float | None:
+        """How far from ``source`` a shot streamline counts as through (None: only at the sink)."""
+        return None
+
     def shoot(self, source: complex, sink: complex, gammas: np.ndarray, tolerance: float) -> complex | None:
         """§6.9 "shooting": the departure direction from the compensating source whose streamline reaches
         the sink soonest, or None when none does.
@@ -225,6 +229,7 @@ class PanelField:
         limit = 3.0 * (xmax - xmin + ymax - ymin)
         best = np.inf
         model = self.model
+        horizon = self.shoot_horizon(source)
         for _ in range(800):
             index = np.flatnonzero(alive)
             if not len(index):
@@ -253,6 +258,11 @@ class PanelField:
                 | (length[index] > min(limit, best))
             )
             result[index[reached]] = length[index[reached]]
+            if horizon is not None:
+                # past every panel the rest of the way to the sink is taken as straight
+                through = ~reached & ~failed & (np.abs(new - source) > horizon)
+                result[index[through]] = length[index[through]] + np.abs(new[through] - sink)
+                reached |= through
             if reached.any():
                 best = min(best, float(result.min()))
             alive[index[reached | failed]] = False
