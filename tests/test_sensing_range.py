@@ -3,6 +3,9 @@ within it; the simulator still sees every collision; the batch paths equal the s
 
 from __future__ import annotations
 
+import math
+import subprocess
+import sys
 from unittest import mock
 
 import numpy as np
@@ -139,3 +142,41 @@ def test_unset_range_leaves_the_parameters_dump_as_before() -> None:
     for bad in (0.0, -1.0, float("inf"), float("nan")):
         with pytest.raises(ValueError):
             ClassicParams(sensing_range=bad)
+
+
+def test_a_scene_too_large_for_the_machine_is_refused_up_front_and_nothing_is_written(tmp_path) -> None:
+    from apfcli.planners.potential_flow.panel_field import machine_memory_bytes
+
+    memory = machine_memory_bytes()
+    if memory is None:  # pragma: no cover - not POSIX
+        pytest.skip("the system does not say how much memory it has")
+    # A 900 m circle in a 2 km box: some 137 000 panels at 0.1 m, a 150 GB system (8 P² bytes).
+    scene = tmp_path / "huge.yaml"
+    scene.write_text(
+        "version: 1\nname: huge\nworkspace: {bounds: [0, 0, 2000, 2000]}\n"
+        "robot: {start: [1, 1], radius: 0.2, max_speed: 1}\ntargets: [[1999, 1999]]\n"
+        "obstacles:\n  - {type: circle, center: [1000, 1000], radius: 900}\n"
+        "planner: {name: potential-flow, params: {max_panels: 1000000}}\n"
+    )
+    panels = math.ceil((8000 + 2 * math.pi * 900.3) / 0.1)
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "apfcli", "run", str(scene), "-o", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 2
+    assert "planner.params.max_panels" in result.stderr and f"about {panels} panels" in result.stderr
+    fits = int(math.sqrt(0.5 * memory / 8)) - 1
+    assert f"max_panels to at most {fits}" in result.stderr and "sensing_range" in result.stderr
+    assert "Traceback" not in result.stderr and result.stdout == ""
+    assert not out.exists()
+    # what it proposes fits: the same scene with sensing_range, or with that many panels, validates
+    for params in ("{sensing_range: 5}", f"{{max_panels: {fits}}}"):
+        scene.write_text(scene.read_text().replace("{max_panels: 1000000}", params))
+        checked = subprocess.run(
+            [sys.executable, "-m", "apfcli", "validate", str(scene)], capture_output=True, text=True, timeout=120
+        )
+        assert checked.returncode == 0, checked.stderr
+        scene.write_text(scene.read_text().replace(params, "{max_panels: 1000000}"))

@@ -501,6 +501,10 @@ class PotentialFlowPlanner(Planner):
                     problems.append(((name,), f"{name}: {value} needs obstacle_model: ellipses"))
         if params.initial_speed is not None and params.speed_model != "flow":
             problems.append((("initial_speed",), "initial_speed only applies with speed_model: flow"))
+        from apfcli.planners.potential_flow.panel_field import panel_memory_problem
+
+        if (too_large := panel_memory_problem(scenario, params)) is not None:
+            problems.append((("max_panels",), too_large))
         return problems
 
     @classmethod

@@ -275,3 +275,49 @@ class PanelField:
         pool = safe if safe.any() else ok
         choice = int(np.argmin(np.where(pool, result, np.inf)))
         return complex(departure[choice])
+
+
+def panel_count_bound(scenario, params: PotentialFlowParams) -> int:
+    """An upper estimate of the `panels` model's panel count for the whole scene, before any geometry:
+    every inflated boundary (circles, polygons, the shrunk box) cut at the corner panel length h, as if
+    nothing merged and nothing were graded, capped at ``max_panels``."""
+    inflation = scenario.robot.radius + params.safety_margin
+    h = params.panel_length if params.panel_length is not None else max(0.1, inflation / 3.0)
+    xmin, ymin, xmax, ymax = scenario.workspace.bounds
+    perimeter = 2.0 * (xmax - xmin + ymax - ymin)
+    perimeter += sum(2.0 * math.pi * (c.radius + inflation) for _, c in scenario.static_circles())
+    for _, points in scenario.static_polygons():
+        ring = np.asarray(points, dtype=float)
+        perimeter += float(np.hypot(*(np.roll(ring, -1, axis=0) - ring).T).sum()) + 2.0 * math.pi * inflation
+    return min(params.max_panels, math.ceil(perimeter / h))
+
+
+def machine_memory_bytes() -> int | None:
+    """The machine's physical memory (bytes), None where the system does not say."""
+    import os
+
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - not POSIX
+        return None
+
+
+def panel_memory_problem(scenario, params: PotentialFlowParams) -> str | None:
+    """Why the whole-scene `panels` model would not fit in this machine's memory, or None: its system is
+    one dense (P+1) x (P+1) matrix of doubles, factorized in place (:class:`apfcli.flow.panels.PanelModel`),
+    so it needs about 8 P² bytes, and may take half the machine's memory (the rest is the process's and
+    the machine's); the message names the estimate and the settings that fit."""
+    memory = machine_memory_bytes()
+    if memory is None or params.sensing_range is not None or params.obstacle_model != "panels":
+        return None
+    panels = panel_count_bound(scenario, params)
+    need = 8.0 * (panels + 1) ** 2
+    budget = 0.5 * memory
+    if need <= budget:
+        return None
+    fits = int(math.sqrt(budget / 8.0)) - 1
+    return (
+        f"the panel model may need about {panels} panels, a {need / 1e9:.3g} GB linear system, more than "
+        f"half of this machine's {memory / 1e9:.3g} GB of memory; set max_panels to at most {fits}, or "
+        "sensing_range (e.g. 5) to model only the obstacles near the robot (docs/algorithms.md §6.8)"
+    )
