@@ -176,7 +176,10 @@ def test_a_scene_too_large_for_the_machine_is_refused_up_front_and_nothing_is_wr
     for params in ("{sensing_range: 5}", f"{{max_panels: {fits}}}"):
         scene.write_text(scene.read_text().replace("{max_panels: 1000000}", params))
         checked = subprocess.run(
-            [sys.executable, "-m", "apfcli", "validate", str(scene)], capture_output=True, text=True, timeout=120
+            [sys.executable, "-m", "apfcli", "validate", str(scene)],
+            capture_output=True,
+            text=True,
+            timeout=120,
         )
         assert checked.returncode == 0, checked.stderr
         scene.write_text(scene.read_text().replace(params, "{max_panels: 1000000}"))

@@ -27,6 +27,7 @@ import math
 import time
 from collections import OrderedDict
 from dataclasses import replace
+
 import numpy as np
 
 from apfcli.planners.base import Command, Observation, robot_scenario
@@ -75,7 +76,11 @@ class LocalPanelField(PanelField):
         frame = box(*window).buffer(-inflation)
         while True:
             space = free_space(window, polygons + slabs, inflation, circles, panel_length=h)
-            keep = [p for p in [start] + [complex(*t) for t in planner.targets] if space.covers(Point(p.real, p.imag))]
+            keep = [
+                p
+                for p in [start] + [complex(*t) for t in planner.targets]
+                if space.covers(Point(p.real, p.imag))
+            ]
             radius = 4.0 * h if params.corner_radius is None else params.corner_radius
             rounded, self.corner_radius = round_concave_corners(space, radius, keep, panel_length=h)
             component = self._component(rounded, start)
@@ -189,8 +194,9 @@ class LocalFlow:
         self.cache: OrderedDict[tuple, PotentialFlowPlanner] = OrderedDict()
         self.active: tuple | None = None
         self.built = False  # whether the last ``inner`` call built its planner
-        # (seconds of the inner planner's construction, of which the panel model's set-up, panel count)
-        self.rebuilds: list[tuple[float, float, int]] = []
+        # per rebuild: seconds of the inner planner's construction (wall clock, then process CPU), of which
+        # the panel model's set-up (wall clock), and its panel count
+        self.rebuilds: list[tuple[float, float, float, int]] = []
         self.switches = 0
 
     def seen_set(self, position: np.ndarray) -> tuple:
@@ -230,15 +236,19 @@ class LocalFlow:
             update={
                 "sensing_range": None,
                 "circulations": {local[i]: g for i, g in planner.params.circulations.items() if i in local},
-                "vortex_lengths": {local[i]: v for i, v in planner.params.vortex_lengths.items() if i in local},
+                "vortex_lengths": {
+                    local[i]: v for i, v in planner.params.vortex_lengths.items() if i in local
+                },
             }
         )
-        began = time.perf_counter()
-        inner = _SeenPotentialFlow(World(seen), seen, params, slab_polygons(planner.world.bounds, walls, self.reach))
-        elapsed = time.perf_counter() - began
+        began, cpu = time.perf_counter(), time.process_time()
+        inner = _SeenPotentialFlow(
+            World(seen), seen, params, slab_polygons(planner.world.bounds, walls, self.reach)
+        )
+        elapsed, cpu = time.perf_counter() - began, time.process_time() - cpu
         panels = inner.panels
         setup = sum(panels.model.setup_seconds.values()) if panels is not None else 0.0
-        self.rebuilds.append((elapsed, setup, panels.model.n_panels if panels is not None else 0))
+        self.rebuilds.append((elapsed, cpu, setup, panels.model.n_panels if panels is not None else 0))
         return inner
 
     def command(self, obs: Observation) -> Command:
@@ -258,7 +268,11 @@ class LocalFlow:
             inner.leg = fresh
         seen = planner.seen_moving(position, obs.moving_positions)
         if not seen.all():
-            obs = replace(obs, moving_positions=obs.moving_positions[seen], moving_velocities=obs.moving_velocities[seen])
+            obs = replace(
+                obs,
+                moving_positions=obs.moving_positions[seen],
+                moving_velocities=obs.moving_velocities[seen],
+            )
         radii = planner.world.moving.radii[seen]
         if len(inner._radii) != len(radii) or not np.array_equal(inner._radii, radii):
             inner._radii = radii
