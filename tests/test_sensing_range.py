@@ -183,3 +183,54 @@ def test_a_scene_too_large_for_the_machine_is_refused_up_front_and_nothing_is_wr
         )
         assert checked.returncode == 0, checked.stderr
         scene.write_text(scene.read_text().replace(params, "{max_panels: 1000000}"))
+
+
+def test_boot_points_are_searched_among_the_seen_obstacles_only() -> None:
+    near = {"type": "circle", "center": [6.5, 5.0], "radius": 0.5}
+    far = {"type": "rectangle", "center": [15.0, 5.0], "size": [1.0, 4.0]}
+    for reach, expected in ((2.0, (1, 0)), (None, (1, 1))):
+        scenario = make_scenario(robot={"start": ROBOT.tolist()}, obstacles=[near, far])
+        world = World(scenario)
+        params = {} if reach is None else {"sensing_range": reach}
+        planner = load_planner_class("boot-point").from_spec(world, scenario, params)
+        search = planner._seen_search(ROBOT)
+        assert (search.world.static.n_circles, search.world.static.n_polygons) == expected
+        assert (search is planner) == (reach is None)
+
+
+def _local_flow(obstacles: list, params: dict):
+    scenario = make_scenario(
+        robot={"start": [1.0, 5.0]}, obstacles=obstacles, planner={"name": "potential-flow"}
+    )
+    world = World(scenario)
+    planner = load_planner_class("potential-flow").from_spec(world, scenario, params)
+    return planner, planner.local
+
+
+def test_potential_flow_rebuilds_when_the_seen_set_changes_and_reuses_a_cached_model() -> None:
+    obstacles = [
+        {"type": "circle", "center": [5.0, 5.0], "radius": 0.5},
+        {"type": "circle", "center": [9.0, 5.0], "radius": 0.5},
+    ]
+    planner, flow = _local_flow(obstacles, {"sensing_range": 1.5})
+    assert flow is not None and flow.seen_set(np.array([1.0, 5.0])) == ((), ((0, round(5.0 / 1.5)),))
+    # From x = 1 nothing (the xmin wall only), at 3.5 the first circle, at 7.0 both, then back.
+    for x, seen in ((1.0, ()), (3.5, (0,)), (7.0, (0, 1)), (3.5, (0,))):
+        inner = flow.inner(np.array([x, 5.0]), 0.0)
+        assert flow.active[0] == seen
+        assert inner.world.static.n_circles == len(seen)
+    assert len(flow.rebuilds) == 3  # the way back found its model in the cache
+    assert flow.switches == 4
+
+
+def test_panels_are_never_coarsened_past_the_stated_bound() -> None:
+    from apfcli.planners.potential_flow.local_field import MAX_COARSENING
+
+    ring = [
+        {"type": "circle", "center": [3.0 + 0.9 * k, 5.0 + (k % 2) * 0.5], "radius": 0.4} for k in range(4)
+    ]
+    planner, flow = _local_flow(ring, {"sensing_range": 6.0, "max_panels": 100})
+    inner = flow.inner(np.array([1.0, 5.0]), 0.0)
+    small = max(0.1, planner.inflation / 3.0)
+    assert inner.panels.panel_length == pytest.approx(MAX_COARSENING * small)
+    assert inner.panels.model.n_panels > 100  # more panels than the cap rather than coarser ones
