@@ -382,15 +382,14 @@ class PotentialFlowPlanner(Planner):
 
     def __init__(self, world: World, scenario: Scenario, params: PotentialFlowParams):
         super().__init__(world, scenario, params)
+        self._check_circulations(scenario, params)
         self.local = None
         if params.sensing_range is not None:  # the flow round what is near (docs/algorithms.md §6.8)
             from apfcli.planners.potential_flow.local_field import LocalFlow
 
-            self._check_circulations(scenario, params)
             self.start = np.array(scenario.robot.start, dtype=float)
             self.local = LocalFlow(self)
             return
-        self._check_circulations(scenario, params)
         self.paper = params.variant == "paper"
         self.speeds = SpeedHistory()  # du/dt of the moving discs (accel_time)
         self.start = np.array(scenario.robot.start, dtype=float)
