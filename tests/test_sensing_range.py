@@ -4,8 +4,6 @@ within it; the simulator still sees every collision; the batch paths equal the s
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from unittest import mock
 
 import numpy as np
@@ -144,45 +142,44 @@ def test_unset_range_leaves_the_parameters_dump_as_before() -> None:
             ClassicParams(sensing_range=bad)
 
 
-def test_a_scene_too_large_for_the_machine_is_refused_up_front_and_nothing_is_written(tmp_path) -> None:
-    from apfcli.planners.potential_flow.panel_field import machine_memory_bytes
+def test_a_scene_too_large_for_the_machine_is_refused_up_front_and_nothing_is_written(
+    tmp_path, monkeypatch
+) -> None:
+    """max_panels is at most 10 000 (an 0.8 GB system), so on this machine every panel model fits; on a
+    machine of 1 GB it would not: the refusal is tested there (the machine's memory patched)."""
+    from typer.testing import CliRunner
 
-    memory = machine_memory_bytes()
-    if memory is None:  # pragma: no cover - not POSIX
-        pytest.skip("the system does not say how much memory it has")
-    # A 900 m circle in a 2 km box: some 137 000 panels at 0.1 m, a 150 GB system (8 P² bytes).
+    from apfcli.cli import app
+    from apfcli.planners.potential_flow import panel_field
+
+    memory = 1_000_000_000
+    monkeypatch.setattr(panel_field, "machine_memory_bytes", lambda: memory)
+    # A 900 m circle in a 2 km box: some 137 000 panels at 0.1 m, capped at max_panels = 10 000, a 0.8 GB
+    # system (8 P^2 bytes), more than half of 1 GB.
     scene = tmp_path / "huge.yaml"
     scene.write_text(
         "version: 1\nname: huge\nworkspace: {bounds: [0, 0, 2000, 2000]}\n"
         "robot: {start: [1, 1], radius: 0.2, max_speed: 1}\ntargets: [[1999, 1999]]\n"
         "obstacles:\n  - {type: circle, center: [1000, 1000], radius: 900}\n"
-        "planner: {name: potential-flow, params: {max_panels: 1000000}}\n"
+        "planner: {name: potential-flow, params: {max_panels: 10000}}\n"
     )
-    panels = math.ceil((8000 + 2 * math.pi * 900.3) / 0.1)
+    assert math.ceil((8000 + 2 * math.pi * 900.3) / 0.1) > 10000
     out = tmp_path / "out"
-    result = subprocess.run(
-        [sys.executable, "-m", "apfcli", "run", str(scene), "-o", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert result.returncode == 2
-    assert "planner.params.max_panels" in result.stderr and f"about {panels} panels" in result.stderr
+    runner = CliRunner()
+    result = runner.invoke(app, ["run", str(scene), "-o", str(out)])
+    assert result.exit_code == 2
+    assert "planner.params.max_panels" in result.stderr and "about 10000 panels" in result.stderr
     fits = int(math.sqrt(0.5 * memory / 8)) - 1
+    assert fits == 7904
     assert f"max_panels to at most {fits}" in result.stderr and "sensing_range" in result.stderr
     assert "Traceback" not in result.stderr and result.stdout == ""
     assert not out.exists()
     # what it proposes fits: the same scene with sensing_range, or with that many panels, validates
     for params in ("{sensing_range: 5}", f"{{max_panels: {fits}}}"):
-        scene.write_text(scene.read_text().replace("{max_panels: 1000000}", params))
-        checked = subprocess.run(
-            [sys.executable, "-m", "apfcli", "validate", str(scene)],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert checked.returncode == 0, checked.stderr
-        scene.write_text(scene.read_text().replace(params, "{max_panels: 1000000}"))
+        scene.write_text(scene.read_text().replace("{max_panels: 10000}", params))
+        checked = runner.invoke(app, ["validate", str(scene)])
+        assert checked.exit_code == 0, checked.stderr
+        scene.write_text(scene.read_text().replace(params, "{max_panels: 10000}"))
 
 
 def test_boot_points_are_searched_among_the_seen_obstacles_only() -> None:
