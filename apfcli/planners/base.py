@@ -64,8 +64,10 @@ class PlannerParams(BaseModel):
     sensing_range: float | None = Field(
         None,
         gt=0,
+        le=MAX_COORDINATE,
         allow_inf_nan=False,
-        description="How far the planner sees (m, from the robot centre to an obstacle's nearest point): "
+        description="How far the planner sees (m, from the robot centre to an obstacle's nearest point; at "
+        "most 1e6 m): "
         "static obstacles and moving discs further away are invisible to it (the workspace walls, the map's "
         "frame, are always known); the simulator still checks every collision. Default: unlimited. "
         "potential-flow then models only what is within it (docs/algorithms.md §6.8).",
