@@ -229,10 +229,13 @@ def test_compare_repeat_50_writes_an_aggregate_with_intervals_and_box_plots(tmp_
 
 
 def test_compare_of_several_scenarios_names_its_per_run_rows_runs_csv(tmp_path) -> None:
+    from apfcli.app.jobs import IdenticalRepetitionsWarning
+
     first, second = write(tmp_path, NOISY), write(tmp_path, PLAIN, "plain.yaml")
-    result = invoke(
-        "compare", first, second, "--planners", "classic", "--repeat", 2, "-o", tmp_path / "out", "-j", 1
-    )
+    with pytest.warns(IdenticalRepetitionsWarning, match="plain has no noise"):
+        result = invoke(
+            "compare", first, second, "--planners", "classic", "--repeat", 2, "-o", tmp_path / "out", "-j", 1
+        )
     assert result.exit_code == 0, result.output
     folder = tmp_path / "out" / "compare"
     assert len(csv_rows(folder / "runs.csv")) == 4
