@@ -641,25 +641,45 @@ class PotentialFlowPlanner(Planner):
     def _launch(self, leg: Leg, z: complex) -> None:
         """Panels: the compensating source at the robot and the departure by shooting (§6.9); if no
         streamline reaches the target, `auto` adds §6.9's circulations on the blocking bodies and retries."""
-        leg.source = self.panels.fluid_point(z)
-        self.panels.set_leg(leg.sink, leg.source)
-        tolerance = self.tolerances[leg.index]
-        leg.departure = self.panels.shoot(leg.source, leg.sink, leg.strengths, tolerance)
-        if leg.departure is None and self.params.vortex == "auto" and len(self.bodies):
+        self._launch_many([leg], [z])
+
+    def _launch_many(self, legs: list[Leg], positions: list[complex]) -> None:
+        """:meth:`_launch` for several legs (robots of a batch at ``positions``), their shots taken together
+        (:meth:`PanelField.shoot_many`: each leg gets the departure it gets alone)."""
+        panels = self.panels
+        for leg, z in zip(legs, positions, strict=True):
+            leg.source = panels.fluid_point(z)
+        shots = [(leg.source, leg.sink, leg.strengths, self.tolerances[leg.index]) for leg in legs]
+        for leg, departure in zip(legs, panels.shoot_many(shots), strict=True):
+            leg.departure = departure
+        retry = []
+        if self.params.vortex == "auto" and len(self.bodies):
             from apfcli.flow.panels import suggest_circulations
 
-            suggested = suggest_circulations(
-                self.panels.model, leg.source, leg.sink, self.params.q_e, self.params.circulation_fraction
-            )
-            free = ~leg.fixed & ~leg.banned & (suggested != 0) & (leg.strengths == 0)
-            if free.any():
-                leg.strengths[free] = suggested[free]
-                leg.departure = self.panels.shoot(leg.source, leg.sink, leg.strengths, tolerance)
-        radius = max(self.panels.panel_length, 0.05)
-        leg.departure_radius = radius
-        if leg.departure is not None and abs(z - leg.source) > 1e-9:
-            start = leg.source + radius * leg.departure
-            leg.departure = (start - z) / abs(start - z)
+            for k, leg in enumerate(legs):
+                if leg.departure is not None:
+                    continue
+                suggested = suggest_circulations(
+                    panels.model, leg.source, leg.sink, self.params.q_e, self.params.circulation_fraction
+                )
+                free = ~leg.fixed & ~leg.banned & (suggested != 0) & (leg.strengths == 0)
+                if free.any():
+                    leg.strengths[free] = suggested[free]
+                    retry.append(k)
+        if retry:
+            shots = [
+                (legs[k].source, legs[k].sink, legs[k].strengths, self.tolerances[legs[k].index])
+                for k in retry
+            ]
+            for k, departure in zip(retry, panels.shoot_many(shots), strict=True):
+                legs[k].departure = departure
+        panels.set_leg(legs[-1].sink, legs[-1].source)  # as one launch after another leaves the model
+        radius = max(panels.panel_length, 0.05)
+        for leg, z in zip(legs, positions, strict=True):
+            leg.departure_radius = radius
+            if leg.departure is not None and abs(z - leg.source) > 1e-9:
+                start = leg.source + radius * leg.departure
+                leg.departure = (start - z) / abs(start - z)
 
     def _conjugate(self, z: np.ndarray, leg: Leg, moving: MovingEllipses) -> np.ndarray:
         if self.panels is not None:

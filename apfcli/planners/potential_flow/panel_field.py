@@ -206,75 +206,15 @@ class PanelField:
         grows longer than the best so far.  Among the successes, those whose two neighbours also succeed are
         preferred, so that the robot is not sent along a streamline next to a dividing one.
         """
-        planner = self.planner
-        count = planner.params.shooting_directions
-        if count <= 0:
-            return None
-        angles = 2.0 * np.pi * np.arange(count) / count
-        radius = max(self.panel_length, 0.05)
-        departure = np.exp(1j * angles)
-        z = source + radius * departure
-        inflation = planner.inflation
+        return self.shoot_many([(source, sink, gammas, tolerance)])[0]
 
-        def gap(points: np.ndarray) -> np.ndarray:
-            return planner.world.static.min_distance(np.column_stack([points.real, points.imag])) - inflation
+    def shoot_many(self, requests: list[tuple]) -> list[complex | None]:
+        """:meth:`shoot` for several legs ``(source, sink, gammas, tolerance)`` of this model at once (robots
+        of a batch): their streamlines are stepped in lockstep, each leg getting the departure it gets alone
+        (:mod:`apfcli.planners.potential_flow.shooting`).  The model is left set to the last leg."""
+        from apfcli.planners.potential_flow.shooting import shoot_many
 
-        h_min, h_max = max(0.1, inflation / 3.0), max(1.0, 4.0 * inflation)
-
-        alive = gap(z) > -1e-9
-        length = np.full(count, radius)
-        result = np.full(count, np.inf)
-        previous = departure.copy()
-        xmin, ymin, xmax, ymax = planner.world.bounds
-        limit = 3.0 * (xmax - xmin + ymax - ymin)
-        best = np.inf
-        model = self.model
-        horizon = self.shoot_horizon(source)
-        for _ in range(800):
-            index = np.flatnonzero(alive)
-            if not len(index):
-                break
-            zi = z[index]
-            clearance = gap(zi)
-            to_sink = np.abs(zi - sink)
-            h = np.clip(0.5 * clearance, h_min, h_max)
-            h = np.minimum(h, np.maximum(0.5 * to_sink, 0.02))
-            d1 = fe.unit_velocity(model.conjugate_velocity(zi, gammas))
-            d2 = fe.unit_velocity(model.conjugate_velocity(zi + 0.5 * h * d1, gammas))
-            step = h * d2
-            new = zi + step
-            length[index] += h
-            # success: the step passes within the tolerance of the sink
-            along = np.clip(
-                np.real((sink - zi) * np.conj(step)) / np.maximum(np.abs(step) ** 2, fe.TINY), 0.0, 1.0
-            )
-            reached = np.abs(zi + along * step - sink) <= tolerance
-            turned = np.real(d2 * np.conj(previous[index])) < -0.2
-            failed = (
-                ~np.isfinite(new)
-                | (np.abs(d2) < 0.5)
-                | turned
-                | (gap(new) < -0.02)
-                | (length[index] > min(limit, best))
-            )
-            result[index[reached]] = length[index[reached]]
-            if horizon is not None:
-                # past every panel the rest of the way to the sink is taken as straight
-                through = ~reached & ~failed & (np.abs(new - source) > horizon)
-                result[index[through]] = length[index[through]] + np.abs(new[through] - sink)
-                reached |= through
-            if reached.any():
-                best = min(best, float(result.min()))
-            alive[index[reached | failed]] = False
-            z[index] = new
-            previous[index] = d2
-        ok = np.isfinite(result)
-        if not ok.any():
-            return None
-        safe = ok & np.roll(ok, 1) & np.roll(ok, -1)
-        pool = safe if safe.any() else ok
-        choice = int(np.argmin(np.where(pool, result, np.inf)))
-        return complex(departure[choice])
+        return shoot_many(self, requests)
 
 
 def panel_count_bound(scenario, params: PotentialFlowParams) -> int:
