@@ -210,3 +210,34 @@ def test_robots_in_another_free_space_component_get_its_model():
     assert batch.group.tolist() == [0, 1, 0, 1]
     assert [len(t.bodies) for t in batch.templates] == [1, 0]
     assert_batch_equals_adapter(scenario, starts, PlannerSpec(name="potential-flow"))
+
+
+@pytest.mark.parametrize("chunk_rows", [None, 5])
+def test_shots_stepped_together_equal_each_shot_alone(chunk_rows):
+    """The lockstep shooting (apfcli.planners.potential_flow.shooting) gives every leg the streamline lengths
+    of its shot alone, to the last bit, with and without circulations, several targets, and the kernel's
+    rows cut into chunks (a small CHUNK_ELEMENTS stands in for a large scene)."""
+    from apfcli.flow import panels as flow_panels
+    from apfcli.planners.potential_flow.shooting import _lockstep
+    from apfcli.world import World
+
+    scenario = load_scenario(SCENARIOS / "u-cup.yaml")
+    planner = PotentialFlowPlanner(World(scenario), scenario, PotentialFlowPlanner.Params())
+    field = planner.panels
+    requests = []
+    for start in free_starts(scenario, 5, seed=7):
+        source = field.fluid_point(complex(*start))
+        for gamma in (0.0, 0.4):
+            requests.append((source, field.sinks[0], np.full(len(planner.bodies), gamma), 0.2))
+    patch = (
+        mock.patch.object(flow_panels, "CHUNK_ELEMENTS", chunk_rows * field.model.n_panels)
+        if chunk_rows
+        else mock.patch.object(flow_panels, "CHUNK_ELEMENTS", flow_panels.CHUNK_ELEMENTS)
+    )
+    with patch:
+        departures, together = _lockstep(field, requests)
+        alone = np.concatenate([_lockstep(field, [request])[1] for request in requests])
+    np.testing.assert_array_equal(together, alone)
+    assert np.isfinite(together).any(axis=1).all()  # every leg has a streamline that reaches the goal
+    assert departures == [field.shoot(*request) for request in requests]
+    assert all(d is not None and abs(abs(d) - 1.0) < 1e-12 for d in departures)

@@ -18,11 +18,13 @@ module changes where the work is done and where the state lives.
   discs are near them, as the scalar planner selects them), the guard's constraint pieces, its cyclic
   projections masked over the robots for a fixed number of sweeps, the half-clearance cap, and the
   stagnation tests over the ring buffers.
+* **New legs together**: the shooting (§6.9) of every robot that starts a leg in the same step (all of
+  them at set-up) is one lockstep integration (:mod:`apfcli.planners.potential_flow.shooting`), each
+  robot getting the departure it gets alone.
 * **One by one, with the scalar code**: the moving discs' disturbance terms (about 40 small numpy calls a
   robot near a disc: numpy's complex product rounds differently when an operand is broadcast, as in the
-  scalar call, than on whole arrays, so a vectorized form changed the last bit), a new leg (the
-  shooting), a stagnation escape, the robots with a
-  vortex on (the winding counter, releases), the guard's fan search (a disc pushing the robot against a
+  scalar call, than on whole arrays, so a vectorized form changed the last bit), a stagnation escape
+  (its relaunch included), the robots with a vortex on (the winding counter, releases), the guard's fan search (a disc pushing the robot against a
   wall) and its turn-rate/acceleration check. Those robots are stepped by the template planner itself with
   the robot's own leg swapped in, so they are exactly the scalar planner.
 
@@ -285,6 +287,7 @@ class PotentialFlowBatch(BatchPlanner):
         self.templates: list[PotentialFlowPlanner] = []
         self.group = np.zeros(count, dtype=int)
         self.legs: list[Leg] = [None] * count  # type: ignore[list-item]
+        launches: dict[int, list[int]] = {}  # per template, the robots whose first leg is still to shoot
         for r in range(count):
             key = self._geometry_key(starts[r], params, scenario)
             if key not in keys:
@@ -302,8 +305,13 @@ class PotentialFlowBatch(BatchPlanner):
                     and np.hypot(*(starts[r] - template.targets[first])) <= template.tolerances[first]
                 ):
                     first += 1
-                self.legs[r] = template._new_leg(first, starts[r])
+                self.legs[r] = template._new_leg(first, starts[r], shoot=False)
+                launches.setdefault(keys[key], []).append(r)
             self.group[r] = keys[key]
+        for g, robots in launches.items():  # the shots of a template's robots stepped together
+            self.templates[g]._launch_many(
+                [self.legs[r] for r in robots], [complex(starts[r][0], starts[r][1]) for r in robots]
+            )
         self._speeds = SpeedHistory()  # du/dt of the discs, once per step for every robot
         t0 = self.templates[0]
         self.dt = t0.dt
@@ -480,14 +488,19 @@ class PotentialFlowBatch(BatchPlanner):
         self.rate.value = self._speeds.rate(obs.t, moving_velocities)
         robots = obs.robots
         positions = obs.positions
-        # new legs (scalar: the shooting)
+        # new legs, their shots stepped together per template
+        launches: dict[int, list[tuple[int, complex]]] = {}
         for k in np.flatnonzero(self.leg_index[robots] != obs.target_indices):
             r = int(robots[k])
-            template = self.templates[self.group[r]]
-            self.legs[r] = template._new_leg(
-                int(obs.target_indices[k]), np.asarray(positions[k], dtype=float)
+            position = np.asarray(positions[k], dtype=float)
+            self.legs[r] = self.templates[self.group[r]]._new_leg(
+                int(obs.target_indices[k]), position, shoot=False
             )
-            self._import(r)
+            launches.setdefault(int(self.group[r]), []).append((r, complex(position[0], position[1])))
+        for g, pending in launches.items():
+            self.templates[g]._launch_many([self.legs[r] for r, _ in pending], [z for _, z in pending])
+            for r, _ in pending:
+                self._import(r)
         one_by_one = self.vortex_on[robots]
         for k in np.flatnonzero(one_by_one):
             velocities[k], modes[k] = self._scalar_command(obs, k)
