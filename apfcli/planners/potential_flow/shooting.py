@@ -93,6 +93,15 @@ class _Kernel:
         from apfcli.flow.panels import CHUNK_ELEMENTS
 
         self.chunk_rows = max(1, CHUNK_ELEMENTS // max(model.n_panels, 1))
+        self._buffers: dict[str, np.ndarray] = {}
+
+    def _work(self, name: str, rows: int, dtype: type = np.float64) -> np.ndarray:
+        """A (rows, P) work array: a view of a buffer kept between calls, grown when needed."""
+        panels = self.model.n_panels
+        buffer = self._buffers.get(name)
+        if buffer is None or buffer.size < rows * panels:
+            buffer = self._buffers[name] = np.empty(rows * panels, dtype=dtype)
+        return buffer[: rows * panels].reshape(rows, panels)
 
     def __call__(self, z: np.ndarray, leg: np.ndarray) -> np.ndarray:
         """c at points ``z`` (N,), row i belonging to leg ``leg[i]`` (rows of a leg contiguous, in order)."""
@@ -118,15 +127,18 @@ class _Kernel:
                 points = z[index]
                 legs = leg[firsts]
                 column = points[:, None]
-                # PanelModel._panel_terms, the same operations
-                ratio = np.subtract(column, model.z1)
-                ratio /= np.subtract(column, model.z2)
-                log_ratio = np.log(np.abs(ratio))
-                real = np.empty(ratio.shape)
-                imag = np.empty(ratio.shape)
+                # PanelModel._panel_terms, the same operations, into work arrays kept between calls
+                # (fresh (rows, P) temporaries cost about a third of the time)
+                work = len(index)
+                ratio = np.subtract(column, model.z1, out=self._work("ratio", work, np.complex128))
+                ratio /= np.subtract(column, model.z2, out=self._work("denominator", work, np.complex128))
+                log_ratio = np.log(
+                    np.abs(ratio, out=self._work("size", work)), out=self._work("log_ratio", work)
+                )
+                real, imag = self._work("real", work), self._work("imag", work)
                 np.copyto(real, ratio.real)
                 np.copyto(imag, ratio.imag)
-                angle = np.arctan2(imag, real)
+                angle = np.arctan2(imag, real, out=self._work("angle", work))
                 shape = (len(firsts), int(rows), model.n_panels)
                 coefficients = self.coefficients[legs]
                 a = np.matmul(log_ratio.reshape(shape), coefficients)
