@@ -215,9 +215,11 @@ def test_robots_in_another_free_space_component_get_its_model():
 @pytest.mark.parametrize("chunk_rows", [None, 5])
 def test_shots_stepped_together_equal_each_shot_alone(chunk_rows):
     """The lockstep shooting (apfcli.planners.potential_flow.shooting) gives every leg the streamline lengths
-    of its shot alone, to the last bit, with and without circulations, several targets, and the kernel's
-    rows cut into chunks (a small CHUNK_ELEMENTS stands in for a large scene)."""
+    of its shot alone, to the last bit, with and without circulations and with the kernel's rows cut into
+    chunks (a small CHUNK_ELEMENTS stands in for a large scene); stopping a shot once no live streamline
+    can succeed changes none of them."""
     from apfcli.flow import panels as flow_panels
+    from apfcli.planners.potential_flow import shooting
     from apfcli.planners.potential_flow.shooting import _lockstep
     from apfcli.world import World
 
@@ -237,7 +239,10 @@ def test_shots_stepped_together_equal_each_shot_alone(chunk_rows):
     with patch:
         departures, together = _lockstep(field, requests)
         alone = np.concatenate([_lockstep(field, [request])[1] for request in requests])
+        with mock.patch.object(shooting, "EARLY_STOP", False):  # every streamline stepped to its end
+            every_step = np.concatenate([_lockstep(field, [request])[1] for request in requests])
     np.testing.assert_array_equal(together, alone)
+    np.testing.assert_array_equal(together, every_step)
     assert np.isfinite(together).any(axis=1).all()  # every leg has a streamline that reaches the goal
     assert departures == [field.shoot(*request) for request in requests]
     assert all(d is not None and abs(abs(d) - 1.0) < 1e-12 for d in departures)

@@ -38,6 +38,8 @@ if TYPE_CHECKING:  # pragma: no cover
 LOCKSTEP_ELEMENTS = 1 << 19
 # Streamline steps before a shot gives up (§6.9: a few dozen are usual).
 MAX_STEPS = 800
+# Stop a leg's shot once no live streamline can still succeed (:func:`_settled`); False only for tests.
+EARLY_STOP = True
 
 
 def shoot_many(field: PanelField, requests: list[tuple]) -> list[complex | None]:
@@ -226,8 +228,28 @@ def _lockstep(field: PanelField, requests: list[tuple]) -> tuple[list[complex | 
         z[index] = new
         clearance[index] = new_clearance
         previous[index] = d2
+        if EARLY_STOP and not through_possible and np.isfinite(best).any():
+            alive &= ~np.repeat(_settled(alive, z, length, sink, tolerance, best, count), count)
     lengths = result.reshape(legs, count)
     return [_choose(row, departure) for row in lengths], lengths
+
+
+def _settled(alive, z, length, sink, tolerance, best, count) -> np.ndarray:
+    """The legs (L,) whose shot is decided: every live streamline is *hopeless*, so stepping them further
+    changes nothing (their rows' products only ever met each other's).
+
+    A live streamline at z with length L can reach the sink in the next step only from within
+    ``u = max(2 tolerance, 0.04)`` of it (a step is at most ``max(|z - sink|/2, 0.02)`` long), and later
+    only if its length stays at most ``best`` until the step before; that length is at least
+    ``L + |z - sink| - u`` (steps are unit directions times their length).  So it is hopeless when
+    ``|z - sink| > u`` and ``L + |z - sink| - u > best``, with margins far above the rounding of the sums."""
+    legs = len(best)
+    reach = np.abs(z - np.repeat(sink, count))
+    near = np.maximum(2.0 * np.repeat(tolerance, count), 0.04) * (1.0 + 1e-6) + 1e-9
+    floor = length + (reach - near) / (1.0 + 1e-9)
+    bound = np.repeat(best, count)
+    hopeless = (reach > near) & (floor > bound + 1e-9 * (np.abs(bound) + 1.0))
+    return (~alive | hopeless).reshape(legs, count).all(axis=1) & np.isfinite(best)
 
 
 def _choose(result: np.ndarray, departure: np.ndarray) -> complex | None:
