@@ -36,6 +36,9 @@ if TYPE_CHECKING:  # pragma: no cover
 # Legs stepped together: at most this many (legs x directions x panels) kernel elements per evaluation,
 # so that the (rows, P) work arrays stay a few megabytes.
 LOCKSTEP_ELEMENTS = 1 << 19
+# Kernel elements (rows x panels) per block of whole chunks: the block's work arrays (about 70 bytes an
+# element) stay in the cache.
+BLOCK_ELEMENTS = 1 << 15
 # Streamline steps before a shot gives up (§6.9: a few dozen are usual).
 MAX_STEPS = 800
 # Stop a leg's shot once no live streamline can still succeed (:func:`_settled`); False only for tests.
@@ -124,32 +127,37 @@ class _Kernel:
         chunk_sizes = np.diff(np.r_[first_of_chunk, n])
         with np.errstate(divide="ignore", invalid="ignore"):
             for rows in np.unique(chunk_sizes):
-                firsts = first_of_chunk[chunk_sizes == rows]
-                index = (firsts[:, None] + np.arange(rows)[None, :]).reshape(-1)
-                points = z[index]
-                legs = leg[firsts]
-                column = points[:, None]
-                # PanelModel._panel_terms, the same operations, into work arrays kept between calls
-                # (fresh (rows, P) temporaries cost about a third of the time)
-                work = len(index)
-                ratio = np.subtract(column, model.z1, out=self._work("ratio", work, np.complex128))
-                ratio /= np.subtract(column, model.z2, out=self._work("denominator", work, np.complex128))
-                log_ratio = np.log(
-                    np.abs(ratio, out=self._work("size", work)), out=self._work("log_ratio", work)
-                )
-                real, imag = self._work("real", work), self._work("imag", work)
-                np.copyto(real, ratio.real)
-                np.copyto(imag, ratio.imag)
-                angle = np.arctan2(imag, real, out=self._work("angle", work))
-                shape = (len(firsts), int(rows), model.n_panels)
-                coefficients = self.coefficients[legs]
-                a = np.matmul(log_ratio.reshape(shape), coefficients)
-                b = np.matmul(angle.reshape(shape), coefficients)
-                c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
-                near = 1.0 / (points.reshape(shape[:2])[:, :, None] - self.positions[legs][:, None, :])
-                c += np.matmul(near, self.strengths[legs][:, :, None])[:, :, 0]
-                out[index] = c.reshape(-1)
+                firsts_all = first_of_chunk[chunk_sizes == rows]
+                # whole chunks per block, about BLOCK_ELEMENTS kernel elements: the work arrays stay in cache
+                per_block = max(1, BLOCK_ELEMENTS // (int(rows) * model.n_panels))
+                for lo in range(0, len(firsts_all), per_block):
+                    firsts = firsts_all[lo : lo + per_block]
+                    index = (firsts[:, None] + np.arange(rows)[None, :]).reshape(-1)
+                    out[index] = self._block(z[index], leg[firsts], int(rows))
         return out
+
+    def _block(self, points: np.ndarray, legs: np.ndarray, rows: int) -> np.ndarray:
+        """c at ``points``: ``len(legs)`` chunks of ``rows`` rows each, chunk k of leg ``legs[k]``."""
+        model = self.model
+        column = points[:, None]
+        # PanelModel._panel_terms, the same operations, into work arrays kept between calls (fresh (rows, P)
+        # temporaries cost about a third of the time)
+        work = len(points)
+        ratio = np.subtract(column, model.z1, out=self._work("ratio", work, np.complex128))
+        ratio /= np.subtract(column, model.z2, out=self._work("denominator", work, np.complex128))
+        log_ratio = np.log(np.abs(ratio, out=self._work("size", work)), out=self._work("log_ratio", work))
+        real, imag = self._work("real", work), self._work("imag", work)
+        np.copyto(real, ratio.real)
+        np.copyto(imag, ratio.imag)
+        angle = np.arctan2(imag, real, out=self._work("angle", work))
+        shape = (len(legs), rows, model.n_panels)
+        coefficients = self.coefficients[legs]
+        a = np.matmul(log_ratio.reshape(shape), coefficients)
+        b = np.matmul(angle.reshape(shape), coefficients)
+        c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
+        near = 1.0 / (points.reshape(shape[:2])[:, :, None] - self.positions[legs][:, None, :])
+        c += np.matmul(near, self.strengths[legs][:, :, None])[:, :, 0]
+        return c.reshape(-1)
 
 
 def _lockstep(field: PanelField, requests: list[tuple]) -> tuple[list[complex | None], np.ndarray]:
