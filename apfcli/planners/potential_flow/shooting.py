@@ -17,6 +17,10 @@ What makes that hold (checked by tests/test_potential_flow_batch.py):
 * the static distance query (``World.static.min_distance``) is row by row, so the distance of a step's end
   point, needed to reject the step, is kept as the next step's clearance rather than computed again.
 
+Because a row's bits depend on its leg's live row count, a streamline that can no longer win cannot be
+dropped early on its own (the others' products would change); a leg's whole shot stops as soon as none of
+its live streamlines can still succeed (:func:`_settled`), which halves the steps of a typical shot.
+
 Legs whose streamlines cannot be stepped together (a model other than
 :class:`apfcli.flow.panels.PanelModel`, e.g. the open fluid of a local model with nothing seen) are shot
 one at a time with the model's own ``conjugate_velocity``, as is a single leg.
@@ -33,8 +37,8 @@ from apfcli.flow import elements as fe
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.planners.potential_flow.panel_field import PanelField
 
-# Legs stepped together: at most this many (legs x directions x panels) kernel elements per evaluation,
-# so that the (rows, P) work arrays stay a few megabytes.
+# Legs stepped together: about this many (legs x directions x panels) kernel elements per step, so that the
+# per-step Python work is shared by many legs while the per-leg state stays small.
 LOCKSTEP_ELEMENTS = 1 << 19
 # Kernel elements (rows x panels) per block of whole chunks: the block's work arrays (about 70 bytes an
 # element) stay in the cache.
