@@ -453,6 +453,205 @@ def test_blocked_assembly_equals_the_direct_formulas_to_the_last_bit(
         assert np.array_equal(np.signbit(matrix), np.signbit(reference))
 
 
+# ----------------------------------------------------------------------------------------------------------
+# the flux assembly as it was before it computed in planes (commit b0fe790), kept to check bit-identity
+# ----------------------------------------------------------------------------------------------------------
+
+near, wrap = panels._near, panels._wrap  # unchanged helpers
+_LEGACY_CARRIED = ("dx", "dy", "log_size", "angle", "theta_mid", "across_re", "across_im")
+
+
+class LegacyWorkspace:
+    def __init__(self, max_rows: int, columns: int, geometry: tuple, coincident_vertices: bool) -> None:
+        self.max_rows, self.columns = max_rows, columns
+        self.geometry = geometry
+        self.coincident_vertices = coincident_vertices
+        self.carried_vertex: int | None = None
+        self._arrays: dict[str, np.ndarray] = {}
+
+    def array(self, name: str, rows: int, dtype: type = np.float64) -> np.ndarray:
+        if name not in self._arrays:
+            self._arrays[name] = np.empty((self.max_rows, self.columns), dtype=dtype)
+        return self._arrays[name][:rows]
+
+
+def legacy_flux_matrix(model: PanelModel, chunk_elements: int = 1 << 15) -> np.ndarray:
+    """The ``(P, P)`` panel block of the flux system by the b0fe790 assembly (one thread, its default
+    blocks), the diagonal included."""
+    n = model.n_panels
+    matrix = np.empty((n, n), order="F")
+    width = max(1, chunk_elements // n)
+    chord = model.z2 - model.z1
+    geometry = tuple(
+        np.ascontiguousarray(a)
+        for a in (model.z1.real, model.z1.imag, model.control_points.real, model.control_points.imag)
+    ) + (np.ascontiguousarray(chord.real), np.ascontiguousarray(chord.imag))
+    tiny = [(np.abs(c) < 1e-140) & (c != 0.0) for c in (model.z1.real, model.z1.imag)]
+    coincident = len(np.unique(model.z1)) < n or bool(np.any(tiny[0] | tiny[1]))
+    work = LegacyWorkspace(2 * width, n, geometry, coincident)
+    for lo in range(0, n, width):
+        hi = min(n, lo + width)
+        legacy_flux_columns(model, lo, hi, matrix.T[lo:hi], work)
+    matrix[np.arange(n), np.arange(n)] = np.pi * model.lengths
+    return matrix
+
+
+def legacy_flux_columns(self: PanelModel, lo: int, hi: int, out: np.ndarray, work: LegacyWorkspace) -> None:
+    """`PanelModel._flux_columns` as of commit b0fe790 (before the assembly computed in planes)."""
+    width = hi - lo
+    # source vertices: the block's start vertices lo..hi-1, then the end vertices outside the block
+    # (usually just hi); `second` is the row of each panel's end vertex
+    ends = self._next[lo:hi]
+    outside = (ends < lo) | (ends >= hi)
+    extra = np.unique(ends[outside])
+    vertices = np.concatenate([np.arange(lo, hi), extra])
+    second = ends - lo
+    second[outside] = width + np.searchsorted(extra, ends[outside])
+    count = len(vertices)
+    x1, y1, x_mid, y_mid, chord_re, chord_im = work.geometry
+
+    def array(name: str, rows: int = count, dtype: type = np.float64) -> np.ndarray:
+        return work.array(name, rows, dtype)
+
+    def ahead(values: np.ndarray) -> np.ndarray:
+        """Rows of the panels' end vertices: a view when they follow the start vertices (no ring ends)."""
+        if second[0] == 1 and second[-1] == width and (width < 2 or np.all(np.diff(second) == 1)):
+            return values[1 : width + 1]
+        return values[second]
+
+    # (source vertex, receiving vertex or panel) arrays; a buffer is reused once its content is used up.
+    # Vertex lo's rows are the previous block's end-vertex rows when this thread did that block: they
+    # were kept in row 0 (the same numbers), and only the other rows are computed.
+    fresh = slice(1 if work.carried_vertex == lo else 0, None)
+    computed = vertices[fresh]
+    dx, dy, log_size, angle, theta_mid, across_re, across_im = (array(name) for name in _LEGACY_CARRIED)
+    scratch = array("scratch")
+    np.subtract(x1[None, :], x1[computed, None], out=dx[fresh])
+    np.subtract(y1[None, :], y1[computed, None], out=dy[fresh])
+    square = np.multiply(dx[fresh], dx[fresh], out=log_size[fresh])
+    square += np.multiply(dy[fresh], dy[fresh], out=scratch[fresh])
+    # u ln u -> 0 at a shared vertex: a finite log there makes A(0) = 0 without a mask
+    square[np.arange(len(computed)), computed] = 1.0  # a vertex against itself
+    if work.coincident_vertices:  # rings that touch: other zero distances (rare)
+        square[square == 0.0] = 1.0
+    np.log(square, out=square)
+    square *= 0.5
+    square -= 1.0
+    np.arctan2(dy[fresh], dx[fresh], out=angle[fresh])
+    mid_dx = np.subtract(x_mid[None, :], x1[computed, None], out=across_re[fresh])
+    mid_dy = np.subtract(y_mid[None, :], y1[computed, None], out=across_im[fresh])
+    np.arctan2(mid_dy, mid_dx, out=theta_mid[fresh])
+
+    # A(u) with the principal angle, u = receiving vertex minus source vertex
+    a_re = np.multiply(dx[fresh], log_size[fresh], out=array("a_re")[fresh])
+    a_re -= np.multiply(dy[fresh], angle[fresh], out=scratch[fresh])
+    a_im = np.multiply(dy[fresh], log_size[fresh], out=array("a_im")[fresh])
+    a_im += np.multiply(dx[fresh], angle[fresh], out=scratch[fresh])
+    # across panel i: A(vertex next(i)) - A(vertex i), with the branches of i's midpoint
+    legacy_along_next(self, np.subtract, a_re, a_re, across_re[fresh])
+    legacy_along_next(self, np.subtract, a_im, a_im, across_im[fresh])
+    # Where a branch differs from the principal angle (`_near` shifts it: |angle - theta_mid| > pi, or
+    # = pi after rounding), recompute exactly.  Seen from the source vertex, panel i subtends less than
+    # pi, so a shift at either end means that its two ends' principal angles differ by more than pi (the
+    # cut runs between them), or by about pi if the vertex is on the panel's line (where rounding can
+    # shift): |angle(end) - angle(start)| >= pi - 1e-6 is a superset of both ends' shifts, in one test.
+    shifted = array("shifted", dtype=np.bool_)
+    np.abs(legacy_along_next(self, np.subtract, angle, angle, scratch), out=scratch)
+    np.greater_equal(scratch, np.pi - 1e-6, out=shifted)
+    rows, panels = np.divmod(np.flatnonzero(shifted), self.n_panels)  # (np.nonzero is slower in 2-D)
+    if rows.size:
+        reference = theta_mid[rows, panels]
+
+        def exact(index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            branch = near(angle[rows, index], reference)
+            x, y, log = dx[rows, index], dy[rows, index], log_size[rows, index]
+            return x * log - y * branch, y * log + x * branch
+
+        end_re, end_im = exact(self._next[panels])
+        start_re, start_im = exact(panels)
+        across_re[rows, panels] = end_re - start_re
+        across_im[rows, panels] = end_im - start_im
+
+    # (source panel, receiving panel) arrays
+    scratch = array("a_re", width)
+    gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=array("a_im", width))
+    # wrap(gap) - gap: 0 (to round-off) or ±2 pi.  For gap + pi in [0, 2 pi), which |gap| < 3 ensures,
+    # np.mod returns gap + pi itself; the others are recomputed with _wrap
+    correction = np.add(gap, np.pi, out=dx[:width])
+    correction -= np.pi
+    correction -= gap
+    np.abs(gap, out=scratch)
+    wrapped = np.greater_equal(scratch, 3.0, out=shifted[:width])
+    wrapped_rows, wrapped_panels = np.divmod(np.flatnonzero(wrapped), self.n_panels)
+    if wrapped_rows.size:
+        wrapped = gap[wrapped_rows, wrapped_panels]
+        correction[wrapped_rows, wrapped_panels] = wrap(wrapped) - wrapped
+    integral_re = np.subtract(across_re[:width], ahead(across_re), out=dy[:width])
+    integral_re -= np.multiply(correction, chord_im, out=scratch)
+    integral_im = np.subtract(across_im[:width], ahead(across_im), out=angle[:width])
+    integral_im += np.multiply(correction, chord_re, out=scratch)
+    # -Im(conj(t_j) * integral)
+    np.multiply(self.tangents.imag[lo:hi, None], integral_re, out=out)
+    out -= np.multiply(self.tangents.real[lo:hi, None], integral_im, out=scratch)
+    # keep the end vertex's rows (untouched by the (source panel, ...) part above) for the next block
+    work.carried_vertex = None
+    if count == width + 1 and vertices[-1] == hi:
+        for name in _LEGACY_CARRIED:
+            rows_of_vertices = array(name)
+            rows_of_vertices[0] = rows_of_vertices[-1]
+        work.carried_vertex = hi
+
+
+def legacy_along_next(self: PanelModel, op: np.ufunc, ahead: np.ndarray, here: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``op(ahead[:, next(i)], here[:, i])`` for every column ``i`` into ``out``: a shifted slice, the ends
+    of the rings (whose next vertex is their ring's first) fixed after."""
+    op(ahead[:, 1:], here[:, :-1], out=out[:, :-1])
+    ends = self._ring_ends
+    out[:, ends] = op(ahead[:, self._next[ends]], here[:, ends])
+    return out
+
+
+def many_discs() -> list[Boundary]:
+    """The box and 40 discs of 7 to 40 panels: many rings, so many blocks contain ring ends."""
+    rng = np.random.default_rng(11)
+    boundaries = [Boundary(BOX_RING, outer=True)]
+    for k in range(40):
+        centre = complex(1.2 + 2.2 * (k % 8), 1.5 + 2.2 * (k // 8)) + complex(*rng.uniform(-0.2, 0.2, 2))
+        boundaries.append(Boundary(disc_ring(centre, rng.uniform(0.3, 0.7), int(rng.integers(7, 41)))))
+    return boundaries
+
+
+LEGACY_SCENES = {
+    # (boundaries, panel length): from about 100 to 3 000 panels
+    "small-rings-140": (small_rings, 2.0),
+    "three-bodies-600": (SCENES["three-bodies"][0], 1.0),
+    "cup-1000": (SCENES["cup"][0], 0.1),
+    "many-discs-1800": (many_discs, 0.12),
+    "square-hole-3000": (SCENES["square-hole"][0], 0.026),
+}
+
+
+@pytest.mark.parametrize("name", sorted(LEGACY_SCENES))
+def test_flux_assembly_equals_the_previous_implementation_bit_for_bit(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The flux matrix of the current assembly (threaded, default blocks, and single-column blocks) is the
+    b0fe790 assembly's (kept above), bit for bit: the planner's outputs did not change with the speed-up."""
+    make, h = LEGACY_SCENES[name]
+    model = PanelModel(make(), h)
+    n = model.n_panels
+    assert abs(n / int(name.rsplit("-", 1)[1]) - 1.0) < 0.1  # the size in the name
+    expected = legacy_flux_matrix(model)
+    monkeypatch.setattr(panels, "THREADED_ASSEMBLY_PANELS", 1)
+    monkeypatch.setattr(panels, "_cpu_count", lambda: 4)
+    for chunk, threads in ((panels.ASSEMBLY_CHUNK_ELEMENTS, 2), (3 * n, 4), (1, 1)):
+        monkeypatch.setattr(panels, "ASSEMBLY_CHUNK_ELEMENTS", chunk)
+        monkeypatch.setattr(panels, "ASSEMBLY_THREADS", threads)
+        matrix = model.influence_matrix()[:n, :n]
+        assert np.array_equal(matrix, expected), np.max(np.abs(matrix - expected))
+        assert np.array_equal(np.signbit(matrix), np.signbit(expected))
+
+
 def test_angle_of_contiguous_parts_is_numpys_angle_bit_for_bit() -> None:
     """The velocity kernel's `_angle` (arctan2 of contiguous copies, faster) returns ``np.angle``'s numbers."""
     rng = np.random.default_rng(8)

@@ -82,14 +82,12 @@ ASSEMBLY_THREADS = 4
 THREADED_ASSEMBLY_PANELS = 1000
 
 
-#: Work arrays of the flux assembly that hold (source vertex, receiving vertex or panel) rows.
-_CARRIED = ("dx", "dy", "log_size", "angle", "theta_mid", "across_re", "across_im")
-
-
 class _Workspace:
     """Work arrays reused from block to block of an assembly thread, or from call to call of the velocity
     kernel: ``array(name, rows)`` is the first ``rows`` rows (contiguous) of a ``(max_rows, columns)`` array
-    allocated on first use.  ``geometry`` and ``coincident_vertices`` are the assembly's shared inputs."""
+    allocated on first use, ``planes(name, planes)`` a ``(planes, max_rows, columns)`` array.  ``geometry``,
+    ``coincident_vertices`` and ``ring_ends_before`` (the number of ring ends below each panel index) are the
+    assembly's shared inputs."""
 
     def __init__(
         self,
@@ -97,10 +95,12 @@ class _Workspace:
         columns: int,
         geometry: tuple[FloatArray, ...] = (),
         coincident_vertices: bool = False,
+        ring_ends_before: NDArray[np.intp] | None = None,
     ) -> None:
         self.max_rows, self.columns = max_rows, columns
         self.geometry = geometry
         self.coincident_vertices = coincident_vertices
+        self.ring_ends_before = ring_ends_before
         self.carried_vertex: int | None = None  # flux assembly: the vertex whose rows are in row 0
         self._arrays: dict[str, NDArray[Any]] = {}
 
@@ -108,6 +108,11 @@ class _Workspace:
         if name not in self._arrays:
             self._arrays[name] = np.empty((self.max_rows, self.columns), dtype=dtype)
         return self._arrays[name][:rows]
+
+    def planes(self, name: str, planes: int, dtype: type = np.float64) -> NDArray[Any]:
+        if name not in self._arrays:
+            self._arrays[name] = np.empty((planes, self.max_rows, self.columns), dtype=dtype)
+        return self._arrays[name]
 
 
 @dataclass(frozen=True)
@@ -382,11 +387,19 @@ class PanelModel:
         columns = self._flux_columns if self.collocation == "flux" else self._midpoint_columns
 
         chord = self.z2 - self.z1
-        # contiguous copies (the real and imaginary parts of complex arrays are strided views)
-        geometry = tuple(
-            np.ascontiguousarray(a)
-            for a in (self.z1.real, self.z1.imag, self.control_points.real, self.control_points.imag)
-        ) + (np.ascontiguousarray(chord.real), np.ascontiguousarray(chord.imag))
+        # contiguous copies (the real and imaginary parts of complex arrays are strided views), stacked as the
+        # planes that `_flux_columns` computes with: receiving points (vertices, midpoints), source vertices,
+        # the chords as (im, -re) and the tangents as (im, re)
+        x1, y1 = np.ascontiguousarray(self.z1.real), np.ascontiguousarray(self.z1.imag)
+        x_mid, y_mid = self.control_points.real, self.control_points.imag
+        geometry = (
+            np.stack([x1, y1, x_mid, y_mid]),
+            np.stack([x1, y1, x1, y1]),
+            np.stack([chord.imag, -chord.real])[:, None, :],
+            np.stack([self.tangents.imag, self.tangents.real]),
+        )
+        ring_ends_before = np.zeros(n + 1, dtype=np.intp)
+        np.cumsum(np.isin(np.arange(n), self._ring_ends), out=ring_ends_before[1:])
 
         # distinct vertices at the same place (rings that touch), or so close that their squared distance
         # underflows: their logs need the guard that A(0) = 0 needs at a vertex against itself
@@ -394,7 +407,7 @@ class PanelModel:
         coincident = len(np.unique(self.z1)) < n or bool(np.any(tiny[0] | tiny[1]))
 
         def fill(group: Sequence[tuple[int, int]]) -> None:
-            work = _Workspace(2 * width, n, geometry, coincident)
+            work = _Workspace(2 * width, n, geometry, coincident, ring_ends_before)
             for lo, hi in group:
                 columns(lo, hi, by_column[lo:hi, :n], work)
 
@@ -442,43 +455,56 @@ class PanelModel:
 
         Cost: ``A`` is evaluated once per pair of vertices with the principal angle (a block's end vertex is
         the next block's first: its rows are kept in ``work``), and the difference across panel ``i`` is a
-        shift along the receiving vertices (the next vertex is the next one but at the ends of the rings).  The few pairs where a branch differs from the principal angle (panel ``i`` crosses
-        the cut, the horizontal ray left of the vertex) or where the ends of panel ``j`` straddle the cut
-        seen from ``i``'s midpoint are found by a superset test and recomputed as the direct formula does,
-        so that every entry equals the direct formula's to the last bit (tested).
+        shift along the receiving vertices (the next vertex is the next one but at the ends of the rings).  The
+        few pairs where a branch differs from the principal angle (panel ``i`` crosses the cut, the horizontal
+        ray left of the vertex) or where the ends of panel ``j`` straddle the cut seen from ``i``'s midpoint
+        are found by a superset test and recomputed as the direct formula does, so that every entry equals
+        the direct formula's to the last bit (tested).
+
+        Pairs of arrays that take the same operation (x and y, real and imaginary parts, the two angles) are
+        planes of one work array, so that one numpy call does both: the same operations on the same numbers,
+        in half the calls (the calls' overhead and their hand-overs of the GIL between the assembly threads
+        cost more than a third of the time otherwise).
         """
         width = hi - lo
-        # source vertices: the block's start vertices lo..hi-1, then the end vertices outside the block
-        # (usually just hi); `second` is the row of each panel's end vertex
-        ends = self._next[lo:hi]
-        outside = (ends < lo) | (ends >= hi)
-        extra = np.unique(ends[outside])
-        vertices = np.concatenate([np.arange(lo, hi), extra])
-        second = ends - lo
-        second[outside] = width + np.searchsorted(extra, ends[outside])
+        assert work.ring_ends_before is not None
+        second: NDArray[np.intp] | None = None
+        if work.ring_ends_before[hi] == work.ring_ends_before[lo]:
+            # no ring ends inside: the source vertices are lo..hi and panel j's end vertex is the row after j
+            vertices = np.arange(lo, hi + 1)
+        else:
+            # the block's start vertices lo..hi-1, then the end vertices outside the block; `second` is the
+            # row of each panel's end vertex
+            ends = self._next[lo:hi]
+            outside = (ends < lo) | (ends >= hi)
+            extra = np.unique(ends[outside])
+            vertices = np.concatenate([np.arange(lo, hi), extra])
+            second = ends - lo
+            second[outside] = width + np.searchsorted(extra, ends[outside])
         count = len(vertices)
-        x1, y1, x_mid, y_mid, chord_re, chord_im = work.geometry
-
-        def array(name: str, rows: int = count, dtype: type = np.float64) -> NDArray[Any]:
-            return work.array(name, rows, dtype)
+        receiving, source, chord_planes, tangent_planes = work.geometry
 
         def ahead(values: FloatArray) -> FloatArray:
-            """Rows of the panels' end vertices: a view when they follow the start vertices (no ring ends)."""
-            if second[0] == 1 and second[-1] == width and (width < 2 or np.all(np.diff(second) == 1)):
-                return values[1 : width + 1]
-            return values[second]
+            """Rows (last axis but one) of the panels' end vertices: a view when they follow the start
+            vertices."""
+            if second is None:
+                return values[..., 1 : width + 1, :]
+            return values[..., second, :]
 
-        # (source vertex, receiving vertex or panel) arrays; a buffer is reused once its content is used up.
         # Vertex lo's rows are the previous block's end-vertex rows when this thread did that block: they
         # were kept in row 0 (the same numbers), and only the other rows are computed.
-        fresh = slice(1 if work.carried_vertex == lo else 0, None)
-        computed = vertices[fresh]
-        dx, dy, log_size, angle, theta_mid, across_re, across_im = (array(name) for name in _CARRIED)
-        scratch = array("scratch")
-        np.subtract(x1[None, :], x1[computed, None], out=dx[fresh])
-        np.subtract(y1[None, :], y1[computed, None], out=dy[fresh])
-        square = np.multiply(dx[fresh], dx[fresh], out=log_size[fresh])
-        square += np.multiply(dy[fresh], dy[fresh], out=scratch[fresh])
+        first = 1 if work.carried_vertex == lo else 0
+        fresh = slice(first, count)
+        computed = vertices[first:]
+        # (source vertex, receiving vertex or panel) arrays, planes [dx, dy, mid_dx, mid_dy]: receiving vertex
+        # (x1, y1) or receiving panel's midpoint (x_mid, y_mid) minus the source vertex (x1, y1)
+        offsets = work.planes("offsets", 4)[:, :count]
+        np.subtract(receiving[:, None, :], source[:, computed, None], out=offsets[:, fresh])
+        dx_dy = offsets[:2]
+        squares = work.planes("squares", 2)[:, :count]
+        np.multiply(dx_dy[:, fresh], dx_dy[:, fresh], out=squares[:, fresh])
+        log_size = work.planes("log_size", 1)[0, :count]
+        square = np.add(squares[0, fresh], squares[1, fresh], out=log_size[fresh])
         # u ln u -> 0 at a shared vertex: a finite log there makes A(0) = 0 without a mask
         square[np.arange(len(computed)), computed] = 1.0  # a vertex against itself
         if work.coincident_vertices:  # rings that touch: other zero distances (rare)
@@ -486,30 +512,35 @@ class PanelModel:
         np.log(square, out=square)
         square *= 0.5
         square -= 1.0
-        np.arctan2(dy[fresh], dx[fresh], out=angle[fresh])
-        mid_dx = np.subtract(x_mid[None, :], x1[computed, None], out=across_re[fresh])
-        mid_dy = np.subtract(y_mid[None, :], y1[computed, None], out=across_im[fresh])
-        np.arctan2(mid_dy, mid_dx, out=theta_mid[fresh])
+        # planes [angle, theta_mid]: arctan2 of (dy, mid_dy) over (dx, mid_dx)
+        angles = work.planes("angles", 2)[:, :count]
+        np.arctan2(offsets[1::2, fresh], offsets[0::2, fresh], out=angles[:, fresh])
+        angle, theta_mid = angles[0], angles[1]
 
-        # A(u) with the principal angle, u = receiving vertex minus source vertex
-        a_re = np.multiply(dx[fresh], log_size[fresh], out=array("a_re")[fresh])
-        a_re -= np.multiply(dy[fresh], angle[fresh], out=scratch[fresh])
-        a_im = np.multiply(dy[fresh], log_size[fresh], out=array("a_im")[fresh])
-        a_im += np.multiply(dx[fresh], angle[fresh], out=scratch[fresh])
+        # A(u) with the principal angle, u = receiving vertex minus source vertex: planes [re, im]
+        a = work.planes("a", 2)[:, :count]
+        products = squares  # used up
+        np.multiply(dx_dy[:, fresh], log_size[fresh], out=a[:, fresh])  # [dx ln, dy ln]
+        np.multiply(dx_dy[:, fresh], angle[fresh], out=products[:, fresh])  # [dx angle, dy angle]
+        a[0, fresh] -= products[1, fresh]
+        a[1, fresh] += products[0, fresh]
         # across panel i: A(vertex next(i)) - A(vertex i), with the branches of i's midpoint
-        self._along_next(np.subtract, a_re, a_re, across_re[fresh])
-        self._along_next(np.subtract, a_im, a_im, across_im[fresh])
+        across = work.planes("across", 2)[:, :count]
+        self._along_next(np.subtract, a[:, fresh], a[:, fresh], across[:, fresh])
         # Where a branch differs from the principal angle (`_near` shifts it: |angle - theta_mid| > pi, or
         # = pi after rounding), recompute exactly.  Seen from the source vertex, panel i subtends less than
         # pi, so a shift at either end means that its two ends' principal angles differ by more than pi (the
         # cut runs between them), or by about pi if the vertex is on the panel's line (where rounding can
         # shift): |angle(end) - angle(start)| >= pi - 1e-6 is a superset of both ends' shifts, in one test.
-        shifted = array("shifted", dtype=np.bool_)
-        np.abs(self._along_next(np.subtract, angle, angle, scratch), out=scratch)
+        scratch = products[0, fresh]
+        shifted = work.planes("shifted", 1, np.bool_)[0, fresh]
+        np.abs(self._along_next(np.subtract, angle[fresh], angle[fresh], scratch), out=scratch)
         np.greater_equal(scratch, np.pi - 1e-6, out=shifted)
         rows, panels = np.divmod(np.flatnonzero(shifted), self.n_panels)  # (np.nonzero is slower in 2-D)
         if rows.size:
+            rows += first
             reference = theta_mid[rows, panels]
+            dx, dy = dx_dy[0], dx_dy[1]
 
             def exact(index: NDArray[np.intp]) -> tuple[FloatArray, FloatArray]:
                 branch = _near(angle[rows, index], reference)
@@ -518,44 +549,43 @@ class PanelModel:
 
             end_re, end_im = exact(self._next[panels])
             start_re, start_im = exact(panels)
-            across_re[rows, panels] = end_re - start_re
-            across_im[rows, panels] = end_im - start_im
+            across[0, rows, panels] = end_re - start_re
+            across[1, rows, panels] = end_im - start_im
 
         # (source panel, receiving panel) arrays
-        scratch = array("a_re", width)
-        gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=array("a_im", width))
+        gap = np.subtract(theta_mid[:width], ahead(theta_mid), out=offsets[0, :width])
         # _wrap(gap) - gap: 0 (to round-off) or ±2 pi.  For gap + pi in [0, 2 pi), which |gap| < 3 ensures,
         # np.mod returns gap + pi itself; the others are recomputed with _wrap
-        correction = np.add(gap, np.pi, out=dx[:width])
+        correction = np.add(gap, np.pi, out=offsets[1, :width])
         correction -= np.pi
         correction -= gap
-        np.abs(gap, out=scratch)
-        wrapped = np.greater_equal(scratch, 3.0, out=shifted[:width])
+        scratch = np.abs(gap, out=offsets[2, :width])
+        wrapped = np.greater_equal(scratch, 3.0, out=work.planes("shifted", 1, np.bool_)[0, :width])
         wrapped_rows, wrapped_panels = np.divmod(np.flatnonzero(wrapped), self.n_panels)
         if wrapped_rows.size:
             wrapped = gap[wrapped_rows, wrapped_panels]
             correction[wrapped_rows, wrapped_panels] = _wrap(wrapped) - wrapped
-        integral_re = np.subtract(across_re[:width], ahead(across_re), out=dy[:width])
-        integral_re -= np.multiply(correction, chord_im, out=scratch)
-        integral_im = np.subtract(across_im[:width], ahead(across_im), out=angle[:width])
-        integral_im += np.multiply(correction, chord_re, out=scratch)
-        # -Im(conj(t_j) * integral)
-        np.multiply(self.tangents.imag[lo:hi, None], integral_re, out=out)
-        out -= np.multiply(self.tangents.real[lo:hi, None], integral_im, out=scratch)
-        # keep the end vertex's rows (untouched by the (source panel, ...) part above) for the next block
+        # planes [re, im]: across[j] - across[next(j)] - correction * (chord_im, -chord_re); subtracting
+        # the product with -chord_re is adding the product with chord_re, bit for bit
+        integral = np.subtract(across[:, :width], ahead(across), out=a[:, :width])
+        integral -= np.multiply(correction, chord_planes, out=squares[:, :width])
+        # -Im(conj(t_j) * integral) = t_im integral_re - t_re integral_im
+        terms = np.multiply(tangent_planes[:, lo:hi, None], integral, out=squares[:, :width])
+        np.subtract(terms[0], terms[1], out=out)
+        # keep the end vertex's rows (untouched by the (source panel, ...) part above) for the next block:
+        # those that the next block reads (theta_mid and across; its shift test covers only its fresh rows)
         work.carried_vertex = None
         if count == width + 1 and vertices[-1] == hi:
-            for name in _CARRIED:
-                rows_of_vertices = array(name)
-                rows_of_vertices[0] = rows_of_vertices[-1]
+            angles[1, 0] = angles[1, -1]
+            across[:, 0] = across[:, -1]
             work.carried_vertex = hi
 
     def _along_next(self, op: np.ufunc, ahead: FloatArray, here: FloatArray, out: FloatArray) -> FloatArray:
-        """``op(ahead[:, next(i)], here[:, i])`` for every column ``i`` into ``out``: a shifted slice, the ends
-        of the rings (whose next vertex is their ring's first) fixed after."""
-        op(ahead[:, 1:], here[:, :-1], out=out[:, :-1])
+        """``op(ahead[..., next(i)], here[..., i])`` for every column ``i`` (last axis) into ``out``: a shifted
+        slice, the ends of the rings (whose next vertex is their ring's first) fixed after."""
+        op(ahead[..., 1:], here[..., :-1], out=out[..., :-1])
         ends = self._ring_ends
-        out[:, ends] = op(ahead[:, self._next[ends]], here[:, ends])
+        out[..., ends] = op(ahead[..., self._next[ends]], here[..., ends])
         return out
 
     def _factorize(self) -> Any:
