@@ -518,7 +518,7 @@ class PanelModel:
         angle, theta_mid = angles[0], angles[1]
 
         # A(u) with the principal angle, u = receiving vertex minus source vertex: planes [re, im]
-        a = work.planes("a", 2)[:, :count]
+        a = offsets[2:]  # mid_dx and mid_dy are used up: fewer work arrays stay in cache
         products = squares  # used up
         np.multiply(dx_dy[:, fresh], log_size[fresh], out=a[:, fresh])  # [dx ln, dy ln]
         np.multiply(dx_dy[:, fresh], angle[fresh], out=products[:, fresh])  # [dx angle, dy angle]
