@@ -602,7 +602,9 @@ def legacy_flux_columns(self: PanelModel, lo: int, hi: int, out: np.ndarray, wor
         work.carried_vertex = hi
 
 
-def legacy_along_next(self: PanelModel, op: np.ufunc, ahead: np.ndarray, here: np.ndarray, out: np.ndarray) -> np.ndarray:
+def legacy_along_next(
+    self: PanelModel, op: np.ufunc, ahead: np.ndarray, here: np.ndarray, out: np.ndarray
+) -> np.ndarray:
     """``op(ahead[:, next(i)], here[:, i])`` for every column ``i`` into ``out``: a shifted slice, the ends
     of the rings (whose next vertex is their ring's first) fixed after."""
     op(ahead[:, 1:], here[:, :-1], out=out[:, :-1])
