@@ -463,8 +463,8 @@ class PanelModel:
 
         Pairs of arrays that take the same operation (x and y, real and imaginary parts, the two angles) are
         planes of one work array, so that one numpy call does both: the same operations on the same numbers,
-        in half the calls (the calls' overhead and their hand-overs of the GIL between the assembly threads
-        cost more than a third of the time otherwise).
+        in about half the calls (each call costs Python overhead and, with several assembly threads, a
+        hand-over of the GIL).
         """
         width = hi - lo
         assert work.ring_ends_before is not None
