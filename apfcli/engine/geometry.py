@@ -65,16 +65,20 @@ def segment_point_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray) -
 
 def segments_points_distance(p0: np.ndarray, p1: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Distances (R, C) from each of R segments p0-p1 (R, 2) to each of C points (C, 2)."""
+    # Both coordinates in one array operation each (fewer numpy calls: the per-call cost dominates for
+    # one robot); the arithmetic per element is the textbook one, dx*dx + dy*dy and so on.
     direction = p1 - p0  # (R, 2)
-    dx, dy = direction[:, 0:1], direction[:, 1:2]
-    length2 = dx * dx + dy * dy  # (R, 1); the same bits as einsum("ij,ij->i"), with fewer calls
-    rel_x = points[None, :, 0] - p0[:, 0:1]  # (R, C)
-    rel_y = points[None, :, 1] - p0[:, 1:2]
-    degenerate = length2 < EPS
-    s = np.minimum(np.maximum((rel_x * dx + rel_y * dy) / np.where(degenerate, 1.0, length2), 0.0), 1.0)
-    if degenerate.any():
-        s = np.where(degenerate, 0.0, s)
-    return np.hypot(rel_x - s * dx, rel_y - s * dy)
+    squares = direction * direction
+    length2 = squares[:, 0:1] + squares[:, 1:2]  # (R, 1)
+    rel = points[None] - p0[:, None, :]  # (R, C, 2)
+    products = rel * direction[:, None, :]
+    # A degenerate segment (a robot at rest) is its start point: s = 0. Dividing by max(length2, EPS)
+    # instead keeps s finite there; those rows are set to 0 below.
+    s = np.minimum(np.maximum((products[..., 0] + products[..., 1]) / np.maximum(length2, EPS), 0.0), 1.0)
+    if length2.min(initial=np.inf) < EPS:
+        s = np.where(length2 < EPS, 0.0, s)
+    closest = rel - s[..., None] * direction[:, None, :]
+    return np.hypot(closest[..., 0], closest[..., 1])
 
 
 def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -81,10 +81,26 @@ def apply_limits_many(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The module's law for R robots at once: velocities (R, 2) and headings (R,) from desired velocities
     (R, 2), previous velocities (R, 2) and headings (R,). Each row depends on its own inputs only."""
+    velocity, new_heading, _ = limit_velocities(desired, previous, heading, limits)
+    return velocity, new_heading
+
+
+def limit_velocities(
+    desired: np.ndarray, previous: np.ndarray, heading: np.ndarray, limits: Limits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`apply_limits_many` and, computed on the way, the speeds (R,) of the velocities it returns
+    (``np.hypot`` of them: the simulator needs them for the step's length and its record)."""
     dt = limits.dt
     vx, vy = desired[:, 0], desired[:, 1]
     speed = np.hypot(vx, vy)
-    scale = np.where(speed > limits.max_speed, limits.max_speed / np.where(speed > 0, speed, 1.0), 1.0)
+    # max_speed / speed where the speed is over the limit, else max_speed / max_speed = 1 exactly
+    scale = limits.max_speed / np.maximum(speed, limits.max_speed)
+    if limits.max_turn is None and limits.max_accel is None:
+        # the common case: the clipped command is the velocity (desired * 1.0 is desired to the bit)
+        velocity = desired * scale[:, None]
+        vx, vy = velocity[:, 0], velocity[:, 1]
+        speed = np.hypot(vx, vy)
+        return velocity, np.where(speed > REST_SPEED, np.arctan2(vy, vx), heading), speed
     vx, vy = vx * scale, vy * scale
     speed = np.minimum(speed, limits.max_speed)
     new_heading = heading
@@ -110,4 +126,4 @@ def apply_limits_many(
     new_heading = np.where(speed > REST_SPEED, np.arctan2(vy, vx), new_heading)
     velocity = np.empty((len(vx), 2))
     velocity[:, 0], velocity[:, 1] = vx, vy
-    return velocity, new_heading
+    return velocity, new_heading, speed

@@ -144,22 +144,24 @@ class TrajectoryRecorder:
         if self._size == self._capacity:
             self._grow()
         a, k, rows = self._arrays, self._size, step.rows
-        a["t"][k, rows] = step.t
-        a["xy"][k, rows] = step.positions
-        a["heading"][k, rows] = step.headings
-        a["speed"][k, rows] = step.speeds
-        a["commanded"][k, rows] = step.commanded
-        a["target"][k, rows] = step.targets
-        a["clearance"][k, rows] = step.clearances
-        a["swept_static"][k - 1, rows] = step.swept_static
-        a["swept_moving"][k - 1, rows] = step.swept_moving
+        # every robot active (rows is 0..count-1, sorted): whole rows, without a gather per array
+        where = slice(None) if len(rows) == self.count else rows
+        a["t"][k, where] = step.t
+        a["xy"][k, where] = step.positions
+        a["heading"][k, where] = step.headings
+        a["speed"][k, where] = step.speeds
+        a["commanded"][k, where] = step.commanded
+        a["target"][k, where] = step.targets
+        a["clearance"][k, where] = step.clearances
+        a["swept_static"][k - 1, where] = step.swept_static
+        a["swept_moving"][k - 1, where] = step.swept_moving
         if step.discs_at_start is not None and len(self._disc_rows) < k:
             self._disc_rows.append(step.discs_at_start)
-        for j, robot in enumerate(rows):
+        for j, robot in enumerate(rows.tolist()):
             self.modes[robot].append(step.modes[j])
             if step.readings is not None:
                 self.readings[robot].append(step.readings[j])
-        self.length[rows] = k + 1
+        self.length[where] = k + 1
         self._size = k + 1
 
     def robot_arrays(self, robot: int) -> dict:
@@ -257,6 +259,7 @@ class OutcomeRecorder:
     """Each robot's outcome only: running sums and minima, updated per step."""
 
     def __init__(self, count: int, escape_modes: frozenset[str]):
+        self.count = count
         self.escape_modes = escape_modes
         self.path_length = np.zeros(count)
         self.min_static = np.full(count, np.inf)
@@ -274,11 +277,20 @@ class OutcomeRecorder:
 
     def record(self, step: StepRecord) -> None:
         rows = step.rows
-        moved = step.positions - self._last[rows]
-        self.path_length[rows] += np.hypot(moved[:, 0], moved[:, 1])
-        self._last[rows] = step.positions
-        self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
-        self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
+        if len(rows) == self.count:  # every robot active (rows is 0..count-1): in place, no gathers
+            moved = step.positions - self._last
+            self.path_length += np.hypot(moved[:, 0], moved[:, 1])
+            self._last[:] = step.positions
+            np.minimum(self.min_static, step.swept_static, out=self.min_static)
+            np.minimum(self.min_moving, step.swept_moving, out=self.min_moving)
+            self.steps += 1
+        else:
+            moved = step.positions - self._last[rows]
+            self.path_length[rows] += np.hypot(moved[:, 0], moved[:, 1])
+            self._last[rows] = step.positions
+            self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
+            self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
+            self.steps[rows] += 1
         if self.escape_modes.isdisjoint(step.modes):  # the common case, at C speed
             if self._any_escaping:
                 self.escaping[rows] = False
@@ -288,7 +300,6 @@ class OutcomeRecorder:
             self.escapes[rows] += inside & ~self.escaping[rows]
             self.escaping[rows] = inside
             self._any_escaping = bool(self.escaping.any())
-        self.steps[rows] += 1
 
     def min_clearance_static(self) -> np.ndarray:
         # A robot that made no step has only its start.

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from apfcli.engine.kinematics import Limits, apply_limits_many
+from apfcli.engine.kinematics import Limits, limit_velocities
 from apfcli.engine.recorders import (
     Collision,
     OutcomeRecorder,
@@ -39,6 +39,8 @@ from apfcli.planners import load_planner_class
 from apfcli.planners.base import BatchObservation, BatchPlanner, Planner
 from apfcli.scenario import PlannerSpec, Scenario
 
+# Slack (m) of the filter that picks the robots which may reach their target in a step (see step()).
+REACH_MARGIN = 1e-6
 STUCK_CHECK_EVERY = 5  # steps between stuck checks (the window moves by this much between checks)
 # How a robot's run stands, as small integers in the engine's arrays; the names are the statuses.
 RUNNING, REACHED, COLLISION, STUCK, TIMEOUT = range(5)
@@ -174,6 +176,14 @@ class Lockstep:
         self._history = np.zeros((self.count, 2, window + 1)) if window else None
         if self._history is not None:
             self._history[:, :, 0] = self.position
+        # The active robots' rows (None: not yet known); recomputed only when some robot's run ended.
+        self._rows: np.ndarray | None = None
+        # The rows' active targets (R, 2) and tolerances plus the reach check's margin (R,), kept until a
+        # target or the rows change (they are handed to the planners, and never written into).
+        self._goals: tuple[np.ndarray, np.ndarray] | None = None
+        # Whether the state arrays (position, velocity, heading, target) were handed out whole, as a step's
+        # observation of every robot: then they must be copied before any row of them is written.
+        self._state_shared = False
 
     # ------------------------------------------------------------------------------------------------------
     # running
@@ -187,17 +197,34 @@ class Lockstep:
         )
         report_every = max(1, int(round(1.0 / self.dt)))
         while True:
-            active = np.flatnonzero(self.status == RUNNING)
-            if not len(active):
+            if self._rows is None:
+                self._rows = np.flatnonzero(self.status == RUNNING)
+                self._goals = None
+            if not len(self._rows):
                 break
-            self.step(active, recorder)
+            if self.step(self._rows, recorder):  # some robot's run ended: the rows change
+                self._rows = None
             if progress is not None and self.n % report_every == 0:
                 progress(self.t, self.scenario.sim.max_time)
 
-    def step(self, rows: np.ndarray, recorder) -> None:
-        """One step of the robots ``rows``: the phases of the module docstring."""
+    def _goals_for(self, rows: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self._goals is None:
+            # reach margin: see the targets phase of step()
+            self._goals = (self.targets[target], self.tolerances[target] + REACH_MARGIN)
+        return self._goals
+
+    def step(self, rows: np.ndarray, recorder) -> bool:
+        """One step of the robots ``rows`` (sorted, all RUNNING): the phases of the module docstring.
+        Returns whether some robot's run ended in it."""
         world, dt, t = self.world, self.dt, self.t
-        p0 = self.position[rows]
+        n_targets = len(self.targets)
+        every = len(rows) == self.count  # every robot active: the state arrays themselves, no gathers
+        if every:
+            p0, velocity0, heading0, target = self.position, self.velocity, self.heading, self.target
+            self._state_shared = True
+        else:
+            p0, velocity0 = self.position[rows], self.velocity[rows]
+            heading0, target = self.heading[rows], self.target[rows]
         moving_positions, moving_velocities = world.moving.state(t)
         table: list[tuple[np.ndarray, np.ndarray]] = []
 
@@ -207,15 +234,15 @@ class Lockstep:
             return table[0]
 
         # observe, command
-        target = self.target[rows]
+        goals, reach_tolerance = self._goals_for(rows, target)
         obs = BatchObservation(
             t=t,
             robots=rows,
             positions=p0,
-            velocities=self.velocity[rows],
-            headings=self.heading[rows],
+            velocities=velocity0,
+            headings=heading0,
             target_indices=target,
-            targets=self.targets[target],
+            targets=goals,
             moving_positions=moving_positions,
             moving_velocities=moving_velocities,
             _static_distances=static_distances,
@@ -235,65 +262,78 @@ class Lockstep:
             executed = desired + error
 
         # limits
-        velocity, heading = apply_limits_many(executed, self.velocity[rows], self.heading[rows], self.limits)
+        velocity, heading, speed = limit_velocities(executed, velocity0, heading0, self.limits)
         p1 = p0 + velocity * dt
 
-        # sweep: only obstacles that can be nearest to some point of the step matter (module docstring of
-        # apfcli.engine.world: distances are 1-Lipschitz, so an obstacle further than the nearest one plus
-        # twice the step at the start is neither the nearest on the step nor at its end)
+        # sweep: only obstacles that can be nearest to some point of the step matter
+        # (World.near_columns); the walls' distances at the start come from the same table
         start_distances = table[0][0] if table else world.static.column_distances(p0)
-        step_length = np.hypot(velocity[:, 0], velocity[:, 1]) * dt
-        reach = start_distances.min(axis=1) + 2.0 * step_length + 1e-9
-        near = (start_distances <= reach[:, None]).any(axis=0)
-        sweep = world.sweep_many(p0, p1, t, t + dt, near)
+        step_length = speed * dt
+        near = world.near_columns(start_distances, step_length)
+        sweep = world.sweep_many(p0, p1, t, t + dt, near, start_distances, with_column=False)
         clearance = sweep.end_clearance
         swept_static, swept_moving = sweep.static_clearance, sweep.moving_clearance
 
         # contact: where the step first touches something (bisection, only for the robots that touch)
-        contact = np.ones(len(rows))
-        touching = np.flatnonzero(sweep.clearance < 0) if (sweep.clearance < 0).any() else ()
-        for k in touching:
-            contact[k] = world.first_contact(p0[k], p1[k], t, t + dt)
+        contact = None
+        touching = ()
+        least = swept_static if not world.moving.count else np.minimum(swept_static, swept_moving)
+        if (least < 0).any():
+            touching = np.flatnonzero(least < 0)
+            contact = np.ones(len(rows))
+            for k in touching:
+                contact[k] = world.first_contact(p0[k], p1[k], t, t + dt)
 
         # targets: reached when the centre comes within tolerance during the step, in order, several in
-        # one step if need be, and only before a contact
-        fraction = np.zeros(len(rows))
-        direction = p1 - p0
-        # only robots whose active target is within reach of this step can reach it (most steps: none)
-        open_target = np.minimum(target, len(self.targets) - 1)
-        gap = p0 - self.targets[open_target]
-        advancing = (target < len(self.targets)) & (
-            np.hypot(gap[:, 0], gap[:, 1]) <= self.tolerances[open_target] + step_length + 1e-9
-        )
+        # one step if need be, and only before a contact. Only robots whose active target is within
+        # reach of this step can reach it (most steps: none); every row's target is open (< n_targets).
+        # A conservative filter, |p0 - goal| <= tolerance + REACH_MARGIN + step length: the margin covers
+        # |p1 - p0| against the step's length and the rounding (every robot it passes is checked exactly,
+        # so a looser filter changes no result).
+        gap = p0 - goals
+        advancing = np.hypot(gap[:, 0], gap[:, 1]) <= reach_tolerance + step_length
         advanced = False
-        while advancing.any():
-            candidates = np.flatnonzero(advancing & (target < len(self.targets)))
-            if not len(candidates):
-                break
-            advanced = True
-            goal = target[candidates]
-            reached_at = _first_within_many(
-                p0[candidates] - self.targets[goal],
-                direction[candidates],
-                self.tolerances[goal],
-                fraction[candidates],
-                contact[candidates],
-            )
-            hit = ~np.isnan(reached_at)
-            advancing[candidates[~hit]] = False
-            fraction[candidates[hit]] = reached_at[hit]
-            self.arrivals[rows[candidates[hit]], target[candidates[hit]]] = t + reached_at[hit] * dt
-            target[candidates[hit]] += 1
+        if advancing.any():
+            fraction = np.zeros(len(rows))
+            direction = p1 - p0
+            if contact is None:
+                contact = np.ones(len(rows))
+            target = target.copy()  # the observation's array stays as the planner saw it
+            self._goals = None
+            while True:
+                candidates = np.flatnonzero(advancing & (target < n_targets))
+                if not len(candidates):
+                    break
+                advanced = True
+                goal = target[candidates]
+                reached_at = _first_within_many(
+                    p0[candidates] - self.targets[goal],
+                    direction[candidates],
+                    self.tolerances[goal],
+                    fraction[candidates],
+                    contact[candidates],
+                )
+                hit = ~np.isnan(reached_at)
+                advancing[candidates[~hit]] = False
+                fraction[candidates[hit]] = reached_at[hit]
+                self.arrivals[rows[candidates[hit]], target[candidates[hit]]] = t + reached_at[hit] * dt
+                target[candidates[hit]] += 1
+                if not advancing.any():
+                    break
 
-        step_t = np.empty(len(rows))
-        step_t.fill(dt)
-        status = np.zeros(len(rows), dtype=np.int8)
-        finished_goal = np.flatnonzero(target >= len(self.targets)) if advanced else ()
+        # the steps cut short: the goal reached, a contact (written into copies of the step's arrays)
+        status = None
+        end_t = np.full(len(rows), t + dt)
+        finished_goal = np.flatnonzero(target >= n_targets) if advanced else ()
+        if len(finished_goal) or len(touching):
+            status = np.zeros(len(rows), dtype=np.int8)
+            clearance, swept_static, swept_moving = clearance.copy(), swept_static.copy(), swept_moving.copy()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact
             status[k] = REACHED
             p1[k] = p0[k] + fraction[k] * (p1[k] - p0[k])
-            step_t[k] = fraction[k] * dt
-            part = world.sweep(p0[k], p1[k], t, t + step_t[k])
+            step_t = fraction[k] * dt
+            end_t[k] = t + step_t
+            part = world.sweep(p0[k], p1[k], t, t + step_t)
             clearance[k], swept_static[k], swept_moving[k] = (
                 part.end_clearance,
                 part.static_clearance,
@@ -303,8 +343,9 @@ class Lockstep:
             if status[k]:
                 continue
             p1[k] = p0[k] + contact[k] * (p1[k] - p0[k])
-            step_t[k] = contact[k] * dt
-            part = world.sweep(p0[k], p1[k], t, t + step_t[k])
+            step_t = contact[k] * dt
+            end_t[k] = t + step_t
+            part = world.sweep(p0[k], p1[k], t, t + step_t)
             # Name what was touched first: the obstacle nearest along the step up to the contact, not the
             # one the full planned step would have gone deepest into.
             column = (
@@ -314,31 +355,37 @@ class Lockstep:
             )
             robot = int(rows[k])
             self.collisions[robot] = Collision(
-                t + step_t[k], (float(p1[k][0]), float(p1[k][1])), world.column_label(column)
+                t + step_t, (float(p1[k][0]), float(p1[k][1])), world.column_label(column)
             )
             status[k] = COLLISION
             # the run ends at the contact: record what happened, not the planned step, and the end point's
             # clearance measured properly (it may be inside)
             swept_static[k], swept_moving[k] = part.static_clearance, part.moving_clearance
-            clearance[k] = world.clearance(p1[k][None], t + step_t[k])[0]
+            clearance[k] = world.clearance(p1[k][None], t + step_t)[0]
 
         # record
         self.n += 1
         self.t = t + dt
-        end_t = t + step_t
-        self.position[rows] = p1
-        self.velocity[rows] = velocity
-        self.heading[rows] = heading
-        self.target[rows] = target
+        if every:
+            self.position, self.velocity, self.heading, self.target = p1, velocity, heading, target
+        else:
+            if self._state_shared:  # a planner may keep the arrays it observed: write into new ones
+                self.position, self.velocity = self.position.copy(), self.velocity.copy()
+                self.heading, self.target = self.heading.copy(), self.target.copy()
+                self._state_shared = False
+            self.position[rows] = p1
+            self.velocity[rows] = velocity
+            self.heading[rows] = heading
+            self.target[rows] = target
         recorder.record(
             StepRecord(
                 rows=rows,
                 t=end_t,
                 positions=p1,
                 headings=heading,
-                speeds=np.hypot(velocity[:, 0], velocity[:, 1]),
+                speeds=speed,
                 commanded=desired,
-                targets=np.minimum(target, len(self.targets) - 1),
+                targets=np.minimum(target, n_targets - 1) if advanced else target,
                 clearances=clearance,
                 swept_static=swept_static,
                 swept_moving=swept_moving,
@@ -354,18 +401,31 @@ class Lockstep:
         n = self.n
         if self._history is not None:
             window = self.stuck_window
-            self._history[rows, :, n % (window + 1)] = p1
+            self._history[slice(None) if every else rows, :, n % (window + 1)] = p1
             if n >= window and n % STUCK_CHECK_EVERY == 0:
-                open_rows = np.flatnonzero(status == RUNNING)
-                if len(open_rows):
-                    stuck = _within_circles(self._history[rows[open_rows]], self.stuck_radius)
-                    status[open_rows[stuck]] = STUCK
+                if status is None:  # no run ended yet in this step: every row is open
+                    history = self._history if every else self._history[rows]
+                    stuck = _within_circles(history, self.stuck_radius)
+                    if stuck.any():
+                        status = np.where(stuck, STUCK, RUNNING).astype(np.int8)
+                else:
+                    open_rows = np.flatnonzero(status == RUNNING)
+                    if len(open_rows):
+                        stuck = _within_circles(self._history[rows[open_rows]], self.stuck_radius)
+                        status[open_rows[stuck]] = STUCK
         if n >= self.max_steps:
+            if status is None:
+                status = np.zeros(len(rows), dtype=np.int8)
             status[status == RUNNING] = TIMEOUT
-        ended = status != RUNNING
-        self.status[rows[ended]] = status[ended]
-        self.end_time[rows[ended]] = end_t[ended]
+        ended = False
+        if status is not None:
+            finished = status != RUNNING
+            if finished.any():
+                ended = True
+                self.status[rows[finished]] = status[finished]
+                self.end_time[rows[finished]] = end_t[finished]
         self.timers.sim += time.perf_counter() - clock
+        return ended
 
     def _check_command(self, desired: np.ndarray, rows: np.ndarray, positions: np.ndarray) -> None:
         if desired.shape != (len(rows), 2) or not np.isfinite(desired).all():

@@ -37,8 +37,12 @@ __all__ = [
     "World",
     "point_segment_distance",
 ]
+# Below this many circles plus polygon edges a step's sweep looks at every obstacle: selecting the near
+# ones (World.near_columns) costs more numpy calls than it saves (the result is the same either way).
+_ALL_COLUMNS_BELOW = 16
 WALL_NAMES = ("wall xmin", "wall xmax", "wall ymin", "wall ymax")
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
+_WALL_SIGNS = np.array([1.0, -1.0])  # x - xmin = x + (-xmin), xmax - x = -x + xmax (StaticGeometry.wall_distances)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -76,6 +80,8 @@ class StaticGeometry:
         self.bounds = np.array(scenario.workspace.bounds, dtype=float)
         # the same numbers as Python floats: unpacking them costs less per step than the array's
         self._bounds = tuple(float(b) for b in self.bounds)
+        xmin, ymin, xmax, ymax = self._bounds
+        self._wall_offsets = np.array([[-xmin, xmax], [-ymin, ymax]])  # see wall_distances
         self.n_circles = len(self.circle_radii)
         self.n_polygons = len(self.polygons)
         self.n_columns = self.n_circles + self.n_polygons + 4
@@ -93,20 +99,24 @@ class StaticGeometry:
         starts = self.polygon_edges[:, 0]
         return (np.add.reduceat(crossings, starts, axis=1) % 2).astype(bool)
 
+    def wall_distances(self, points: np.ndarray) -> np.ndarray:
+        """Signed distances (N, 4) from points (N, 2) to the walls xmin, xmax, ymin, ymax (x - xmin, xmax - x,
+        y - ymin, ymax - y: multiplying by +-1 and adding the signed bound is exact, so these are the bits
+        of the four subtractions, in two numpy calls)."""
+        return (points[:, :, None] * _WALL_SIGNS + self._wall_offsets).reshape(len(points), 4)
+
     def distances(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (N, S) to every static obstacle and wall, and unit gradients (N, S, 2)."""
         n = len(points)
         distance = np.empty((n, self.n_columns))
         gradient = np.empty((n, self.n_columns, 2))
-        x, y = points[:, 0:1], points[:, 1:2]
         c, p = self.n_circles, self.n_polygons
         if c:
-            dx, dy = x - self.circle_centers[:, 0], y - self.circle_centers[:, 1]
-            norm = np.sqrt(dx * dx + dy * dy)
-            distance[:, :c] = norm - self.circle_radii
-            safe = np.maximum(norm, EPS)
-            gradient[:, :c, 0] = dx / safe
-            gradient[:, :c, 1] = dy / safe
+            diff = points[:, None, :] - self.circle_centers  # (N, C, 2): dx, dy
+            squares = diff * diff
+            norm = np.sqrt(squares[..., 0] + squares[..., 1])
+            np.subtract(norm, self.circle_radii, out=distance[:, :c])
+            np.divide(diff, np.maximum(norm, EPS)[..., None], out=gradient[:, :c])
         if p:
             d_edges, closest = point_segment_distance(points, self.edge_start, self.edge_end)
             d_padded = np.concatenate([d_edges, np.full((n, 1), np.inf)], axis=1)
@@ -119,10 +129,7 @@ class StaticGeometry:
             away = points[:, None, :] - nearest
             gradient[:, c : c + p] = sign[..., None] * away / np.maximum(nearest_distance, EPS)[..., None]
             distance[:, c : c + p] = sign * nearest_distance
-        xmin, ymin, xmax, ymax = self.bounds
-        walls = distance[:, c + p :]
-        walls[:, 0:1], walls[:, 1:2] = x - xmin, xmax - x
-        walls[:, 2:3], walls[:, 3:4] = y - ymin, ymax - y
+        distance[:, c + p :] = self.wall_distances(points)
         gradient[:, c + p :] = WALL_NORMALS
         return distance, gradient
 
@@ -189,58 +196,80 @@ class StaticGeometry:
             d_edges, _ = point_segment_distance(points, self.edge_start, self.edge_end)
             per_polygon = np.minimum.reduceat(d_edges, self.polygon_edges[:, 0], axis=1)
             columns.append(np.where(self.polygon_contains(points), -per_polygon, per_polygon))
-        xmin, ymin, xmax, ymax = self.bounds
-        columns.append(np.concatenate([x - xmin, xmax - x, y - ymin, ymax - y], axis=1))
+        columns.append(self.wall_distances(points))
         return np.concatenate(columns, axis=1)
 
     def sweep_many(
-        self, p0: np.ndarray, p1: np.ndarray, columns: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        columns: np.ndarray | None = None,
+        start_distances: np.ndarray | None = None,
+        with_column: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
         """:meth:`sweep_with_end` for R segments p0-p1 (R, 2) at once: the minimum distance (R,) from each
         segment to the static geometry, the column (R,) that attains it, and the end point's distance (R,).
 
         ``columns`` (S,) bool restricts the obstacles looked at (the walls are always looked at); the
-        caller guarantees that the others cannot attain either minimum (``apfcli.engine.step``).
+        caller guarantees that the others cannot attain either minimum (:meth:`World.near_columns`).
+        ``start_distances`` (R, S), this geometry's distances at p0 (:meth:`distances` or
+        :meth:`column_distances`), saves computing the walls' distances at p0 again. Without
+        ``with_column`` the column is not looked for (None): the minima alone take fewer numpy calls.
         """
-        xmin, ymin, xmax, ymax = self._bounds
-        x0, y0, x1, y1 = p0[:, 0], p0[:, 1], p1[:, 0], p1[:, 1]
-        walls = np.empty((len(p0), 4))
-        walls[:, 0] = np.minimum(x0, x1) - xmin
-        walls[:, 1] = xmax - np.maximum(x0, x1)
-        walls[:, 2] = np.minimum(y0, y1) - ymin
-        walls[:, 3] = ymax - np.maximum(y0, y1)
-        wall = walls.argmin(axis=1)
-        rows = np.arange(len(p0))
-        best = walls[rows, wall]
-        column = self.n_circles + self.n_polygons + wall
-        end = np.minimum(np.minimum(x1 - xmin, xmax - x1), np.minimum(y1 - ymin, ymax - y1))
-        circles = np.arange(self.n_circles) if columns is None else np.flatnonzero(columns[: self.n_circles])
-        if len(circles):
-            centres, radii = self.circle_centers[circles], self.circle_radii[circles]
+        c, p = self.n_circles, self.n_polygons
+        end_walls = self.wall_distances(p1)
+        start_walls = self.wall_distances(p0) if start_distances is None else start_distances[:, c + p :]
+        # The box is convex: the segment's distance to each wall is attained at an end point (and the
+        # rounding of x - xmin is monotonic, so this is min(x0, x1) - xmin to the bit).
+        walls = np.minimum(start_walls, end_walls)
+        end = end_walls.min(axis=1)
+        rows = column = None
+        if with_column:
+            wall = walls.argmin(axis=1)
+            rows = np.arange(len(p0))
+            best = walls[rows, wall]
+            column = c + p + wall
+        else:
+            best = walls.min(axis=1)
+        if columns is None:
+            circles = None if c else ()
+        else:
+            circles = np.flatnonzero(columns[:c])
+        if circles is None or len(circles):
+            centres, radii = (
+                (self.circle_centers, self.circle_radii)
+                if circles is None
+                else (self.circle_centers[circles], self.circle_radii[circles])
+            )
             gaps = segments_points_distance(p0, p1, centres) - radii
-            k = gaps.argmin(axis=1)
-            nearest = gaps[rows, k]
-            closer = nearest < best
-            best = np.where(closer, nearest, best)
-            column = np.where(closer, circles[k], column)
-            end_gaps = np.hypot(x1[:, None] - centres[:, 0], y1[:, None] - centres[:, 1]) - radii
+            if with_column:
+                k = gaps.argmin(axis=1)
+                nearest = gaps[rows, k]
+                closer = nearest < best
+                best = np.where(closer, nearest, best)
+                column = np.where(closer, k if circles is None else circles[k], column)
+            else:
+                best = np.minimum(best, gaps.min(axis=1))
+            gap = p1[:, None, :] - centres
+            end_gaps = np.hypot(gap[..., 0], gap[..., 1]) - radii
             end = np.minimum(end, end_gaps.min(axis=1))
-        if self.n_polygons:
+        if p:
             if columns is None:
                 edges = np.arange(len(self.edge_start))
             else:
-                edges = np.flatnonzero(
-                    columns[self.n_circles : self.n_circles + self.n_polygons][self.edge_polygon]
-                )
+                edges = np.flatnonzero(columns[c : c + p][self.edge_polygon])
             if len(edges):
                 d_edges, end_edges = segments_edges_parts(
                     p0, p1, self.edge_start[edges], self.edge_end[edges]
                 )
-                k = d_edges.argmin(axis=1)
-                nearest = d_edges[rows, k]
-                closer = nearest < best
-                best = np.where(closer, nearest, best)
-                column = np.where(closer, self.n_circles + self.edge_polygon[edges[k]], column)
+                if with_column:
+                    k = d_edges.argmin(axis=1)
+                    nearest = d_edges[rows, k]
+                    closer = nearest < best
+                    best = np.where(closer, nearest, best)
+                    column = np.where(closer, c + self.edge_polygon[edges[k]], column)
+                else:
+                    best = np.minimum(best, d_edges.min(axis=1))
                 end = np.minimum(end, end_edges.min(axis=1))
         return best, column, end
 
@@ -412,7 +441,7 @@ class SweepMany:
     """:class:`Sweep` for R robots: arrays (R,)."""
 
     static_clearance: np.ndarray
-    static_column: np.ndarray
+    static_column: np.ndarray | None  # None when the sweep was asked without it
     moving_clearance: np.ndarray  # +inf without moving discs
     moving_index: np.ndarray  # -1 without moving discs
     end_clearance: np.ndarray
@@ -432,6 +461,7 @@ class World:
         self.robot_radius = scenario.robot.radius
         self.bounds = self.static.bounds
         self.n_static = self.static.n_columns
+        self._no_disc_arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def column_label(self, column: int) -> str:
         """What a distance-table column is, in the file's terms (``obstacles[3] (circle)``, ``wall xmax``)."""
@@ -502,14 +532,23 @@ class World:
         )
 
     def sweep_many(
-        self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float, columns: np.ndarray | None = None
+        self,
+        p0: np.ndarray,
+        p1: np.ndarray,
+        t0: float,
+        t1: float,
+        columns: np.ndarray | None = None,
+        start_distances: np.ndarray | None = None,
+        with_column: bool = True,
     ) -> SweepMany:
-        """:meth:`sweep` for R robots moving p0 -> p1 (R, 2) during the same [t0, t1]; ``columns`` as in
-        :meth:`StaticGeometry.sweep_many`."""
-        static_distance, column, end_distance = self.static.sweep_many(p0, p1, columns)
+        """:meth:`sweep` for R robots moving p0 -> p1 (R, 2) during the same [t0, t1]; ``columns``,
+        ``start_distances`` and ``with_column`` (static_column None without it) as in
+        :meth:`StaticGeometry.sweep_many`. Without moving discs the moving clearances (+inf) and indices
+        (-1) are shared read-only arrays: copy them before writing into them."""
+        static_distance, column, end_distance = self.static.sweep_many(
+            p0, p1, columns, start_distances, with_column
+        )
         count = len(p0)
-        moving_clearance = np.full(count, np.inf)
-        moving_index = np.full(count, -1)
         if self.moving.count:
             gaps = self._closest_approach_many(p0, p1, t0, t1)
             moving_index = gaps.argmin(axis=1)
@@ -517,6 +556,8 @@ class World:
             centres = self.moving.positions(t1)
             end_gaps = np.hypot(p1[:, 0:1] - centres[:, 0], p1[:, 1:2] - centres[:, 1]) - self.moving.radii
             end_distance = np.minimum(end_distance, end_gaps.min(axis=1))
+        else:
+            moving_clearance, moving_index = self._no_discs(count)
         return SweepMany(
             static_distance - self.robot_radius,
             column,
@@ -524,6 +565,29 @@ class World:
             moving_index,
             end_distance - self.robot_radius,
         )
+
+    def _no_discs(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """Read-only (count,) +inf clearances and -1 indices: what a sweep without moving discs returns,
+        made once per batch size rather than every step."""
+        cached = self._no_disc_arrays.get(count)
+        if cached is None:
+            cached = (np.full(count, np.inf), np.full(count, -1))
+            for array in cached:
+                array.flags.writeable = False
+            self._no_disc_arrays[count] = cached
+        return cached
+
+    def near_columns(self, start_distances: np.ndarray, step_lengths: np.ndarray) -> np.ndarray | None:
+        """(S,) bool: the static columns that can be nearest to some point of some robot's step, from the
+        robots' distances (R, S) at the steps' starts and the steps' lengths (R,); None (look at every
+        column) when there are too few obstacles for leaving some out to pay.
+
+        Distances are 1-Lipschitz, so an obstacle further than the nearest one plus twice the step at the
+        start is neither the nearest on the step nor at its end (the 1e-9 m covers rounding)."""
+        if self.static.n_circles + len(self.static.edge_start) <= _ALL_COLUMNS_BELOW:
+            return None
+        reach = start_distances.min(axis=1) + 2.0 * step_lengths + 1e-9
+        return (start_distances <= reach[:, None]).any(axis=0)
 
     def _closest_approach_many(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float) -> np.ndarray:
         """:meth:`_closest_approach` for R robots over the same interval: gaps (R, M). The discs' kinks are
