@@ -89,6 +89,14 @@ def _first_within_many(
     return np.where(inside, s_min, entry)
 
 
+def _may_be_stuck(window: np.ndarray, newest: int, oldest: int, radius: float) -> bool:
+    """Whether some robot's window of points (R, 2, W) may fit in a circle of ``radius``: only if its
+    newest and oldest points are within 2 radius of each other (with 1e-9 for the rounding of the fit's
+    test, :func:`_within_circles`), a test in a few numpy calls that spares the fit on most checks."""
+    span = window[:, :, newest] - window[:, :, oldest]
+    return bool((np.hypot(span[:, 0], span[:, 1]) <= 2.0 * radius * (1.0 + 1e-9) + 1e-9).any())
+
+
 def _within_circles(window: np.ndarray, radius: float) -> np.ndarray:
     """Per robot, whether its window of points (R, 2, W) fits in a circle of ``radius``: tried about the
     points' mean and their bounding-box centre (either fitting proves the points fit)."""
@@ -181,6 +189,12 @@ class Lockstep:
         # The rows' active targets (R, 2) and tolerances plus the reach check's margin (R,), kept until a
         # target or the rows change (they are handed to the planners, and never written into).
         self._goals: tuple[np.ndarray, np.ndarray] | None = None
+        # The first step at which some robot may come within reach of its active target. A step is at most
+        # step_bound long (the limits keep every speed at max_speed, to rounding), so a robot that is
+        # D - tolerance away cannot reach within the next (D - tolerance) / step_bound - 1 steps; before
+        # that step the reach check has nothing to do (most steps of a run).
+        self._step_bound = self.limits.max_speed * self.dt * (1.0 + 1e-6) + 1e-9
+        self._next_reach_check = 0
         # Whether the state arrays (position, velocity, heading, target) were handed out whole, as a step's
         # observation of every robot: then they must be copied before any row of them is written.
         self._state_shared = False
@@ -212,6 +226,21 @@ class Lockstep:
             # reach margin: see the targets phase of step()
             self._goals = (self.targets[target], self.tolerances[target] + REACH_MARGIN)
         return self._goals
+
+    def _may_reach(
+        self, p0: np.ndarray, goals: np.ndarray, reach_tolerance: np.ndarray, step_length: np.ndarray
+    ) -> np.ndarray | None:
+        """(R,) bool, the robots that may reach their target in this step (the filter of step()'s targets
+        phase), or None when none may; then also the step from which one may (``_next_reach_check``)."""
+        gap = p0 - goals
+        slack = np.hypot(gap[:, 0], gap[:, 1]) - reach_tolerance  # (R,) <= step length: may reach now
+        may = slack <= step_length
+        if may.any():
+            return may
+        # Robot i cannot reach during steps n .. n + k - 1 while k * step_bound < slack_i (each step at most
+        # step_bound long, the step of the check itself included); one step less covers the rounding.
+        self._next_reach_check = self.n + max(1, int(float(slack.min()) / self._step_bound) - 1)
+        return None
 
     def step(self, rows: np.ndarray, recorder) -> bool:
         """One step of the robots ``rows`` (sorted, all RUNNING): the phases of the module docstring.
@@ -278,7 +307,7 @@ class Lockstep:
         contact = None
         touching = ()
         least = swept_static if not world.moving.count else np.minimum(swept_static, swept_moving)
-        if (least < 0).any():
+        if not least.min() >= 0:  # (also true for a NaN, which the flatnonzero then leaves out)
             touching = np.flatnonzero(least < 0)
             contact = np.ones(len(rows))
             for k in touching:
@@ -289,22 +318,24 @@ class Lockstep:
         # reach of this step can reach it (most steps: none); every row's target is open (< n_targets).
         # A conservative filter, |p0 - goal| <= tolerance + REACH_MARGIN + step length: the margin covers
         # |p1 - p0| against the step's length and the rounding (every robot it passes is checked exactly,
-        # so a looser filter changes no result).
-        gap = p0 - goals
-        advancing = np.hypot(gap[:, 0], gap[:, 1]) <= reach_tolerance + step_length
+        # so a looser filter changes no result), and no work at all before _next_reach_check.
         advanced = False
-        if advancing.any():
+        advancing = None
+        if self.n >= self._next_reach_check:
+            advancing = self._may_reach(p0, goals, reach_tolerance, step_length)
+        if advancing is not None:
             fraction = np.zeros(len(rows))
             direction = p1 - p0
             if contact is None:
                 contact = np.ones(len(rows))
             target = target.copy()  # the observation's array stays as the planner saw it
-            self._goals = None
             while True:
                 candidates = np.flatnonzero(advancing & (target < n_targets))
                 if not len(candidates):
                     break
-                advanced = True
+                if not advanced:  # a new target for some robot: its goal and reach change
+                    advanced = True
+                    self._goals = None
                 goal = target[candidates]
                 reached_at = _first_within_many(
                     p0[candidates] - self.targets[goal],
@@ -405,9 +436,10 @@ class Lockstep:
             if n >= window and n % STUCK_CHECK_EVERY == 0:
                 if status is None:  # no run ended yet in this step: every row is open
                     history = self._history if every else self._history[rows]
-                    stuck = _within_circles(history, self.stuck_radius)
-                    if stuck.any():
-                        status = np.where(stuck, STUCK, RUNNING).astype(np.int8)
+                    if _may_be_stuck(history, n % (window + 1), (n + 1) % (window + 1), self.stuck_radius):
+                        stuck = _within_circles(history, self.stuck_radius)
+                        if stuck.any():
+                            status = np.where(stuck, STUCK, RUNNING).astype(np.int8)
                 else:
                     open_rows = np.flatnonzero(status == RUNNING)
                     if len(open_rows):

@@ -103,7 +103,13 @@ class StaticGeometry:
         """Signed distances (N, 4) from points (N, 2) to the walls xmin, xmax, ymin, ymax (x - xmin, xmax - x,
         y - ymin, ymax - y: multiplying by +-1 and adding the signed bound is exact, so these are the bits
         of the four subtractions, in two numpy calls)."""
-        return (points[:, :, None] * _WALL_SIGNS + self._wall_offsets).reshape(len(points), 4)
+        return self._walls_into(points, np.empty((len(points), 4)))
+
+    def _walls_into(self, points: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """:meth:`wall_distances` written into ``out`` (N, 4), a view whose last axis is contiguous."""
+        signed = np.multiply(points[:, :, None], _WALL_SIGNS)  # x, -x, y, -y
+        np.add(signed, self._wall_offsets, out=out.reshape(len(points), 2, 2))
+        return out
 
     def distances(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Signed distances (N, S) to every static obstacle and wall, and unit gradients (N, S, 2)."""
@@ -129,7 +135,7 @@ class StaticGeometry:
             away = points[:, None, :] - nearest
             gradient[:, c : c + p] = sign[..., None] * away / np.maximum(nearest_distance, EPS)[..., None]
             distance[:, c : c + p] = sign * nearest_distance
-        distance[:, c + p :] = self.wall_distances(points)
+        self._walls_into(points, distance[:, c + p :])
         gradient[:, c + p :] = WALL_NORMALS
         return distance, gradient
 

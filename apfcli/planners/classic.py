@@ -69,8 +69,11 @@ class ClassicPlanner(Planner, BatchPlanner):
         """Khatib's repulsion (N, 2) from signed distances (N, K) and unit gradients (N, K, 2); obstacles
         beyond ``sensing_range`` do not repel (:meth:`~apfcli.planners.base.Planner.unseen_as_far`)."""
         rho = np.maximum(self.unseen_as_far(distance) - self.inflation, _RHO_FLOOR)
-        rho0 = self.params.rho0
-        magnitude = np.where(rho <= rho0, self.params.eta * (1.0 / rho - 1.0 / rho0) / rho**2, 0.0)
+        rho0, eta = self.params.rho0, self.params.eta
+        closeness = 1.0 / rho - 1.0 / rho0
+        if eta != 1.0:  # (the default gain: eta * x is x to the bit, one numpy call less)
+            closeness = eta * closeness
+        magnitude = np.where(rho <= rho0, closeness / rho**2, 0.0)
         return np.einsum("nk,nkj->nj", magnitude, gradient)
 
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
@@ -98,6 +101,14 @@ class ClassicPlanner(Planner, BatchPlanner):
                 obs.positions, distance, gradient, obs.moving_positions
             )
         force = -self.params.k * (obs.positions - obs.targets) + self._repulsion(distance, gradient)
-        if self.uses_safety_filter:  # off by default for classic: the baseline as Khatib wrote it
+        if self._filtered:  # off by default for classic: the baseline as Khatib wrote it
             force = self.filtered_many(obs, force)
         return BatchCommand(force, ["attract"] * len(obs))
+
+    @property
+    def _filtered(self) -> bool:
+        """uses_safety_filter, looked up once (the parameters do not change during a run)."""
+        filtered = self.__dict__.get("_uses_safety_filter")
+        if filtered is None:
+            filtered = self._uses_safety_filter = self.uses_safety_filter
+        return filtered
