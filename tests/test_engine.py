@@ -265,3 +265,76 @@ def test_results_do_not_depend_on_the_callers_blas_threads() -> None:
         with threadpool_limits(limits=threads, user_api="blas"):
             runs.append(simulate(scenario, "potential-flow"))
     np.testing.assert_array_equal(runs[0].positions, runs[1].positions)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the step's shortcuts (fewer numpy calls for one robot) are filters: they change no bit of any result
+
+
+def _trajectories(runs) -> list[tuple]:
+    return [
+        (r.status, r.targets_reached, repr(r.collision), tuple(r.mode))
+        + tuple(getattr(r, name).tobytes() for name in ("t", "x", "y", "heading", "speed", "target"))
+        + tuple(getattr(r, name).tobytes() for name in ("clearance", "swept_static", "swept_moving"))
+        for r in runs
+    ]
+
+
+@pytest.mark.parametrize("name", ["room-door-away.yaml", "u-cup.yaml", "crossing-disc.yaml"])
+def test_the_steps_shortcuts_change_no_bit(name: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    import apfcli.engine.simulator as simulator
+    import apfcli.engine.world as world_module
+
+    scenario = scene(name)
+    starts = np.concatenate([[scenario.robot.start], free_starts(scenario, 4, seed=11)])
+    fast = {
+        planner: _trajectories(simulate_many(scenario, starts, planner, record="full"))
+        for planner in ("classic", "follow-wall")
+    }
+    # Without them: the reach check every step, the stuck fit at every check, the sweep always restricted
+    # to the near obstacles (or never: both must agree).
+    may_reach = simulator.Lockstep._may_reach
+
+    def reach_every_step(self, *args):
+        found = may_reach(self, *args)
+        self._next_reach_check = 0
+        return found
+
+    monkeypatch.setattr(simulator.Lockstep, "_may_reach", reach_every_step)
+    monkeypatch.setattr(simulator, "_may_be_stuck", lambda *args: True)
+    for below in (-1, 10**9):
+        monkeypatch.setattr(world_module, "_LOOK_AT_ALL_UP_TO", below)
+        for planner, expected in fast.items():
+            assert _trajectories(simulate_many(scenario, starts, planner, record="full")) == expected
+
+
+def test_a_robot_is_only_stuck_if_its_windows_ends_are_within_two_radii() -> None:
+    from apfcli.engine.simulator import _may_be_stuck, _within_circles
+
+    rng = np.random.default_rng(5)
+    radius = 0.25
+    for spread in (0.05, 0.17, 0.2, 0.3):
+        window = rng.uniform(-spread, spread, (2000, 2, 31)) + rng.uniform(-1e3, 1e3, (2000, 2, 1))
+        fits = _within_circles(window, radius)
+        assert fits.any() or spread > 0.2
+        for k in np.flatnonzero(fits):  # every window that fits passes the cheap test, whatever its ends
+            newest, oldest = rng.integers(0, 31, 2)
+            assert _may_be_stuck(window[k : k + 1], newest, oldest, radius)
+
+
+def test_wall_distances_are_the_four_subtractions_to_the_bit() -> None:
+    world = World(make_scenario(workspace={"bounds": [-3.7, 0.0, 20.1, 9.3]}))
+    rng = np.random.default_rng(2)
+    points = np.concatenate([rng.uniform(-5, 21, (500, 2)), [[-3.7, 0.0], [20.1, 9.3], [-0.0, 0.0]]])
+    x, y = points[:, 0], points[:, 1]
+    expected = np.column_stack([x - -3.7, 20.1 - x, y - 0.0, 9.3 - y])
+    assert world.static.wall_distances(points).tobytes() == expected.tobytes()
+    # the distance table's wall columns, and a sweep given that table equals one that is not
+    distance, _ = world.static.distances(points)
+    assert distance[:, -4:].tobytes() == expected.tobytes()
+    p1 = points + rng.normal(0, 0.3, points.shape)
+    given_table = world.static.sweep_many(points, p1, None, distance, with_column=False)
+    alone = world.static.sweep_many(points, p1)
+    assert given_table[1] is None
+    assert given_table[0].tobytes() == alone[0].tobytes()
+    assert given_table[2].tobytes() == alone[2].tobytes()

@@ -37,12 +37,13 @@ __all__ = [
     "World",
     "point_segment_distance",
 ]
-# Below this many circles plus polygon edges a step's sweep looks at every obstacle: selecting the near
+# Up to this many circles plus polygon edges a step's sweep looks at every obstacle: selecting the near
 # ones (World.near_columns) costs more numpy calls than it saves (the result is the same either way).
-_ALL_COLUMNS_BELOW = 16
+_LOOK_AT_ALL_UP_TO = 16
 WALL_NAMES = ("wall xmin", "wall xmax", "wall ymin", "wall ymax")
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
-_WALL_SIGNS = np.array([1.0, -1.0])  # x - xmin = x + (-xmin), xmax - x = -x + xmax (StaticGeometry.wall_distances)
+# x - xmin = x + (-xmin) and xmax - x = -x + xmax to the bit (StaticGeometry.wall_distances)
+_WALL_SIGNS = np.array([1.0, -1.0])
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -237,16 +238,12 @@ class StaticGeometry:
             column = c + p + wall
         else:
             best = walls.min(axis=1)
-        if columns is None:
-            circles = None if c else ()
+        if columns is None:  # every circle, without a gather
+            circles, centres, radii = None, self.circle_centers, self.circle_radii
         else:
             circles = np.flatnonzero(columns[:c])
-        if circles is None or len(circles):
-            centres, radii = (
-                (self.circle_centers, self.circle_radii)
-                if circles is None
-                else (self.circle_centers[circles], self.circle_radii[circles])
-            )
+            centres, radii = self.circle_centers[circles], self.circle_radii[circles]
+        if len(radii):
             gaps = segments_points_distance(p0, p1, centres) - radii
             if with_column:
                 k = gaps.argmin(axis=1)
@@ -590,7 +587,7 @@ class World:
 
         Distances are 1-Lipschitz, so an obstacle further than the nearest one plus twice the step at the
         start is neither the nearest on the step nor at its end (the 1e-9 m covers rounding)."""
-        if self.static.n_circles + len(self.static.edge_start) <= _ALL_COLUMNS_BELOW:
+        if self.static.n_circles + len(self.static.edge_start) <= _LOOK_AT_ALL_UP_TO:
             return None
         reach = start_distances.min(axis=1) + 2.0 * step_lengths + 1e-9
         return (start_distances <= reach[:, None]).any(axis=0)
