@@ -54,6 +54,7 @@ as the paper's method needs some boot points and gives no rule for finding them.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections import deque
 from collections.abc import Iterator
@@ -63,6 +64,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from apfcli.engine.geometry import EPS, segment_point_distance
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN, MAX_WINDOW_CALLS
@@ -73,6 +75,87 @@ _TINY = 1e-9
 _RING_ANGLES = 16
 _MAX_EXPANSIONS = 200
 _MAX_ROLLOUTS = 12  # chains whose rollout is tried at one trap before the first one is taken unverified
+# Local queries look at the circles within their reach plus this much (m): far more than any rounding of a
+# distance at the coordinate limit (1e6 m, an ulp of 1e-10 m), so a circle left out is surely out of reach.
+_REACH_SLACK = 1e-3
+# A local comparison whose value lies within this of its threshold is redone over every obstacle: the
+# subset's segment distances (a BLAS product whose rounding depends on the array's length) may differ from
+# the whole world's in the last bits, which only matters this close to the threshold.
+_BAND = 1e-6
+
+
+class _NearCircles:
+    """The static circles near a point or a segment (a k-d tree of their centres, built once), and the
+    polygons and walls alone (a :class:`StaticGeometry` without circles): queries that depend only on what
+    lies within some reach look at those, not at every obstacle (docs/algorithms.md §4)."""
+
+    def __init__(self, world, scenario):
+        from scipy.spatial import cKDTree
+
+        from apfcli.engine.world import StaticGeometry
+        from apfcli.scenario import Circle
+
+        static = world.static
+        self.static = static
+        self.centres = static.circle_centers
+        self.radii = static.circle_radii
+        self.largest = float(self.radii.max()) if len(self.radii) else 0.0
+        self.tree = cKDTree(self.centres) if len(self.radii) else None
+        others = [o for o in scenario.obstacles if not isinstance(o, Circle)]
+        self.rest = StaticGeometry(scenario.model_copy(update={"obstacles": others}))
+
+    def near_points(self, points: np.ndarray, reach: float, nearest: bool = False) -> np.ndarray:
+        """Sorted indices of the circles whose surface may lie within ``reach`` of one of ``points`` (N, 2)
+        (every other circle's centre is more than reach + its radius + the slack from each point), and
+        with ``nearest`` each point's nearest circle too: with D the distance to the nearest centre, the
+        nearest surface is at most D away, so its centre lies within D + the largest radius."""
+        if self.tree is None or len(points) == 0:
+            return np.empty(0, dtype=int)
+        radius = np.full(len(points), reach)
+        if nearest:
+            radius = np.maximum(radius, self.tree.query(points)[0])
+        lists = self.tree.query_ball_point(points, radius + self.largest + _REACH_SLACK)
+        return np.unique(np.fromiter(itertools.chain.from_iterable(lists), dtype=int))
+
+    def near_segment(self, a: np.ndarray, b: np.ndarray, reach: float) -> np.ndarray:
+        """Sorted indices of the circles whose surface may lie within ``reach`` of the segment a-b: every
+        point of the segment lies within half a spacing of one of the samples, so a circle within reach
+        of the segment has its centre within half a spacing + reach + its radius of a sample."""
+        length = float(np.hypot(*(b - a)))
+        spacing = max(reach + self.largest, 0.5)
+        count = max(int(math.ceil(length / spacing)), 1)
+        samples = a[None] + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)[None]
+        return self.near_points(samples, 0.5 * length / count + reach)
+
+    def distances(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`StaticGeometry.distances` (N, S) with the columns of the circles out of ``reach`` of every
+        point, but for each point's nearest, at +inf (their gradients 0); the other columns have the same
+        bits (the same element-wise arithmetic), so the least of each row is the world's."""
+        static, c = self.static, self.static.n_circles
+        distance = np.full((len(points), static.n_columns), np.inf)
+        gradient = np.zeros((len(points), static.n_columns, 2))
+        distance[:, c:], gradient[:, c:] = self.rest.distances(points)
+        near = self.near_points(points, reach, nearest=True)
+        if len(near):
+            x, y = points[:, 0:1], points[:, 1:2]
+            dx, dy = x - self.centres[near, 0], y - self.centres[near, 1]
+            norm = np.sqrt(dx * dx + dy * dy)
+            distance[:, near] = norm - self.radii[near]
+            safe = np.maximum(norm, EPS)
+            gradient[:, near, 0] = dx / safe
+            gradient[:, near, 1] = dy / safe
+        return distance, gradient
+
+    def min_distance(self, points: np.ndarray) -> np.ndarray:
+        """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
+        those looked at, and the arithmetic is element-wise."""
+        nearest = self.rest.min_distance(points)
+        near = self.near_points(points, 0.0, nearest=True)
+        if len(near):
+            x, y = points[:, 0], points[:, 1]
+            gaps = np.hypot(x[:, None] - self.centres[near, 0], y[:, None] - self.centres[near, 1])
+            nearest = np.minimum(nearest, (gaps - self.radii[near]).min(axis=1))
+        return nearest
 
 
 class BootPointParams(PlannerParams):
@@ -249,6 +332,7 @@ class BootPointPlanner(Planner):
         self._clusters: list[_Cluster] | None = None
         self._cluster_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._doors: list[np.ndarray] | None = None
+        self._near_circles: _NearCircles | None = None
         self.tabu: list[np.ndarray] = []
         self.failed = False
         self.target_index = -1
@@ -274,7 +358,7 @@ class BootPointPlanner(Planner):
         plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
         as the robot nears a target would let a fast disc run the robot down.
         """
-        distance, gradient = self.world.distances(points, t, moving=moving)
+        distance, gradient = self._distances(points, t, moving)
         distance = self.unseen_as_far(distance)  # beyond sensing_range: no repulsion, no clearance
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
@@ -283,6 +367,24 @@ class BootPointPlanner(Planner):
         goal_aware = np.arange(distance.shape[1]) < self.world.n_static  # (K,)
         gain = np.where(goal_aware[None], eta * rho_goal[:, None] ** self.params.n, self.params.eta)
         return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain
+
+    @property
+    def _near(self) -> _NearCircles:
+        if self._near_circles is None:
+            self._near_circles = _NearCircles(self.world, self.scenario)
+        return self._near_circles
+
+    def _distances(self, points: np.ndarray, t: float, moving: bool) -> tuple[np.ndarray, np.ndarray]:
+        """``World.distances`` as the field needs it, looking only at the circles within ρ0 + inflation.
+
+        A circle further away has a planning clearance above ρ0: its repulsion terms are exactly 0 with
+        its true distance and with +inf, so the sums over the columns see the same numbers. The nearest
+        circle is always looked at too, so the nearest static distance (the step rule) is the world's.
+        """
+        distance, gradient = self._near.distances(points, self.params.rho0 + self.inflation)
+        if moving and self.world.moving.count:
+            return self.world.with_moving(points, distance, gradient, self.world.moving.positions(t))
+        return distance, gradient
 
     def potential(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """U_att + Σ U_rep (N,) at many points, for the goal ``goal`` and the scaled gain ``eta`` (η')."""
@@ -497,10 +599,31 @@ class BootPointPlanner(Planner):
             ends = np.concatenate([np.roll(c.ring, -1, axis=0) for c in clusters])
             owner = np.concatenate([np.full(len(c.ring), i) for i, c in enumerate(clusters)])
             self._cluster_edges = (starts, ends, owner)
+            lows = np.array([c.ring.min(axis=0) for c in clusters])
+            highs = np.array([c.ring.max(axis=0) for c in clusters])
+            centres = 0.5 * (lows + highs)
+            radii = np.array(
+                [np.hypot(*(c.ring - m).T).max() for c, m in zip(clusters, centres, strict=True)]
+            )
+            count = np.array([len(c.ring) for c in clusters])
+            self._cluster_discs = (centres, radii, np.cumsum(count) - count, count)
 
     def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """The straight hop a -> b keeps the robot centre outside every inflated static obstacle."""
-        clearance, _ = self.world.static.sweep(a, b)
+        """The straight hop a -> b keeps the robot centre outside every inflated static obstacle.
+
+        Only the circles within the inflation (+ the band) of the hop are looked at, with the walls and
+        polygons: a circle further away cannot bring the hop's clearance below the inflation. Their
+        segment distances may round otherwise than the whole world's in the last bits, so a clearance in
+        the band round the threshold is computed again over every obstacle.
+        """
+        near = self._near
+        clearance, _ = near.rest.sweep(a, b)
+        circles = near.near_segment(a, b, self.inflation + _BAND)
+        if len(circles):
+            gaps = segment_point_distance(a, b, near.centres[circles]) - near.radii[circles]
+            clearance = min(clearance, float(gaps.min()))
+        if abs(clearance - self.inflation + _TINY) < _BAND:
+            clearance, _ = self.world.static.sweep(a, b)
         return clearance - self.inflation >= -_TINY
 
     def _blocking(self, a: np.ndarray, b: np.ndarray) -> list[int]:
@@ -508,14 +631,25 @@ class BootPointPlanner(Planner):
         if self._cluster_edges is None:
             return []
         starts, ends, owner = self._cluster_edges
-        crossing = segment_segment_distance(a, b, starts, ends) <= _TINY
-        return sorted({int(i) for i in owner[crossing]})
+        # A cluster's ring lies in its bounding disc: a cluster whose disc is further than the slack from
+        # the hop has no edge within _TINY of it, and is left out.
+        centres, radii, first, count = self._cluster_discs
+        reached = np.flatnonzero(segment_point_distance(a, b, centres) - radii <= _REACH_SLACK)
+        if not len(reached):
+            return []
+        lengths = count[reached]
+        edges = np.repeat(first[reached] - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
+        gaps = segment_segment_distance(a, b, starts[edges], ends[edges])
+        if ((gaps > 0) & (gaps < _TINY + _BAND)).any():  # rounding of the subset could matter: all edges
+            edges = np.arange(len(starts))
+            gaps = segment_segment_distance(a, b, starts, ends)
+        return sorted({int(i) for i in owner[edges[gaps <= _TINY]]})
 
     def _free(self, points: np.ndarray) -> np.ndarray:
         """Points inside the walls with a planning clearance of at least the safety margin, off tabu discs."""
         if len(points) == 0:
             return np.zeros(0, dtype=bool)
-        clearance = self.world.static.min_distance(points) - self.inflation
+        clearance = self._near.min_distance(points) - self.inflation
         ok = clearance >= self.params.safety_margin
         for centre in self.tabu:
             # The disc is open: a point on its edge (the first fallback ring) is outside.
@@ -665,7 +799,7 @@ class BootPointPlanner(Planner):
             across = (far - near) / width
             through = np.array([-across[1], across[0]])
             middle = 0.5 * (near + far)
-            if self.world.static.min_distance(middle[None])[0] - self.inflation < 0.45 * width:
+            if self._near.min_distance(middle[None])[0] - self.inflation < 0.45 * width:
                 return  # something else lies in the gap (a wall's end beside another cluster)
             # Not the middle itself: a hop through the door gets it, and the door's far end, from
             # ``_through_gaps``.
@@ -673,13 +807,21 @@ class BootPointPlanner(Planner):
             for owner in owners:
                 per_cluster[owner].append(points)
 
+        # The pairs closer than ``widest``: an STR tree gives those within it (+ the slack), the exact
+        # distance keeps those closer than it; every other pair is further than widest.
         shapes = np.array(polygons, dtype=object)
-        gaps = shapely.distance(shapes[:, None], shapes[None, :]) if len(shapes) else np.empty((0, 0))
+        close: list[list[int]] = [[] for _ in polygons]
+        if len(shapes):
+            first, second = shapely.STRtree(shapes).query(shapes, "dwithin", widest + _REACH_SLACK)
+            keep = second > first
+            first, second = first[keep], second[keep]
+            keep = shapely.distance(shapes[first], shapes[second]) < widest
+            for i, j in sorted(zip(first[keep].tolist(), second[keep].tolist(), strict=True)):
+                close[i].append(j)
         for i in range(len(polygons)):
-            for j in np.flatnonzero(gaps[i] < widest):
-                if j > i:
-                    near, far = nearest_points(polygons[i], polygons[j])
-                    add((i, int(j)), np.array(near.coords[0]), np.array(far.coords[0]))
+            for j in close[i]:
+                near, far = nearest_points(polygons[i], polygons[j])
+                add((i, j), np.array(near.coords[0]), np.array(far.coords[0]))
             # The walls: the box the robot centre can reach (the workspace shrunk by the inflation).
             ring = clusters[i].ring
             xmin, ymin, xmax, ymax = self.world.bounds + self.inflation * np.array([1, 1, -1, -1])
@@ -793,7 +935,7 @@ class BootPointPlanner(Planner):
             return None
         fractions = np.linspace(0.0, 1.0, max(int(length / (0.5 * self.inflation)), 2) + 1)
         samples = a[None] + fractions[:, None] * hop
-        clearance = self.world.static.min_distance(samples) - self.inflation
+        clearance = self._near.min_distance(samples) - self.inflation
         narrowest = int(clearance.argmin())
         if clearance[narrowest] >= self.params.rho0:
             return None
@@ -808,7 +950,7 @@ class BootPointPlanner(Planner):
         ends = []
         for side in (1.0, -1.0):
             line = samples[narrowest][None] + side * offsets[:, None] * across
-            blocked = np.flatnonzero(self.world.static.min_distance(line) - self.inflation <= 0)
+            blocked = np.flatnonzero(self._near.min_distance(line) - self.inflation <= 0)
             if len(blocked) == 0:
                 return None  # open on this side: not a passage
             ends.append(side * offsets[blocked[0]])
@@ -824,10 +966,10 @@ class BootPointPlanner(Planner):
         length = float(np.hypot(*ahead))
         if length <= 2 * self.boot_tolerance:
             return None
-        half_width = float(self.world.static.min_distance(middle[None])[0]) - self.inflation
+        half_width = float(self._near.min_distance(middle[None])[0]) - self.inflation
         distances = np.arange(self.boot_tolerance, length - self.boot_tolerance, 0.25 * self.inflation)
         samples = middle[None] + distances[:, None] * (ahead / length)
-        clearance = self.world.static.min_distance(samples) - self.inflation
+        clearance = self._near.min_distance(samples) - self.inflation
         beyond = np.flatnonzero(clearance >= half_width + self.inflation)
         return samples[beyond[0]] if len(beyond) else None
 
