@@ -358,3 +358,95 @@ def test_a_wall_that_leaves_a_gap_at_the_workspace_edge_is_passed_through_the_ga
     crossing = int(np.flatnonzero(run.x >= 15.0)[0])
     gap = (0.0, 1.2) if gap_at == "bottom" else (18.8, 20.0)
     assert gap[0] + 0.2 <= run.y[crossing] <= gap[1] - 0.2  # in the gap, the robot's radius to spare
+
+
+def _crowded_scene(seed: int = 3) -> dict:
+    """300 circles (some overlapping, so clusters form) and a polygon on a 40 m square."""
+    rng = np.random.default_rng(seed)
+    circles = [
+        {"type": "circle", "center": [float(x), float(y)], "radius": float(r)}
+        for x, y, r in zip(
+            rng.uniform(3, 37, 300), rng.uniform(3, 37, 300), rng.uniform(0.2, 0.9, 300), strict=True
+        )
+    ]
+    polygon = {"type": "polygon", "points": [[1.5, 20], [2.5, 20], [2.5, 24]]}
+    return {
+        "version": 1,
+        "name": "crowded",
+        "workspace": {"bounds": [0, 0, 40, 40]},
+        "robot": {"start": [0.5, 0.5], "max_speed": 1.0, "radius": 0.2},
+        "targets": [[39.5, 39.5]],
+        "obstacles": [*circles, polygon],
+    }
+
+
+def test_the_local_queries_give_the_whole_worlds_bits() -> None:
+    """The field, the nearest clearance and the free/visible tests look only at nearby circles (a k-d
+    tree): on 300 circles they give exactly (bit for bit) what the same computation over every obstacle
+    gives, at random points and hops, near the obstacles and far from them."""
+    planner = boot_planner(_crowded_scene())
+    static = planner.world.static
+    rng = np.random.default_rng(7)
+    points = rng.uniform(0.3, 39.7, (400, 2))
+    goal = np.array([39.5, 39.5])
+
+    def whole_world_force(point: np.ndarray) -> tuple[np.ndarray, float]:
+        local = planner._distances
+        planner._distances = lambda p, t, moving: planner.world.distances(p, t, moving=moving)
+        try:
+            return planner._force_and_nearest(point[None], 0.0, goal, 0.01)
+        finally:
+            planner._distances = local
+
+    looked_at = []
+    for point in points:
+        force, nearest = planner._force_and_nearest(point[None], 0.0, goal, 0.01)
+        expected_force, expected_nearest = whole_world_force(point)
+        assert force.tobytes() == expected_force.tobytes()
+        assert nearest.tobytes() == expected_nearest.tobytes()
+        looked_at.append(len(planner._near.near_points(point[None], planner.params.rho0 + planner.inflation)))
+    assert max(looked_at) < 0.2 * static.n_circles  # it does look at few of them
+    assert planner._near.min_distance(points).tobytes() == static.min_distance(points).tobytes()
+    ends = rng.uniform(0.3, 39.7, (200, 2))
+    for a, b in zip(points[:200], ends, strict=True):
+        clearance, _ = static.sweep(a, b)
+        assert planner._visible(a, b) == (clearance - planner.inflation >= -1e-9)
+    expected_free = static.min_distance(points) - planner.inflation >= planner.params.safety_margin
+    assert np.array_equal(planner._free(points), expected_free)
+    assert expected_free.any() and not expected_free.all()
+
+
+def test_the_door_pairs_of_the_str_tree_are_those_of_every_pair() -> None:
+    """The door search takes the cluster pairs closer than 2(ρ0 + margin) from an STR tree: the same
+    doors, in the same order, as comparing every pair of clusters."""
+    import shapely
+    from shapely.geometry import Polygon as ShapelyPolygon
+
+    planner = boot_planner(_crowded_scene(), rho0=0.8)
+    planner._ensure_clusters()
+    doors = planner._ensure_doors()
+    shapes = np.array([ShapelyPolygon(c.ring) for c in planner._clusters], dtype=object)
+    gaps = shapely.distance(shapes[:, None], shapes[None, :])
+    close_pairs = np.argwhere(np.triu(gaps < 2 * planner.push, k=1))
+    assert len(close_pairs) > 10
+    # Every close pair gives a door to both of its clusters unless something lies in the gap; count them.
+    with_doors = sum(len(d) > 0 for d in doors)
+    assert with_doors > 0
+    original = shapely.STRtree
+
+    class EveryPair:  # a tree that answers every pair: the brute-force search
+        def __init__(self, geometries):
+            self.n = len(geometries)
+
+        def query(self, geometries, predicate, distance):
+            first, second = np.meshgrid(np.arange(self.n), np.arange(self.n), indexing="ij")
+            return first.ravel(), second.ravel()
+
+    shapely.STRtree = EveryPair
+    try:
+        planner._doors = None
+        brute = planner._ensure_doors()
+    finally:
+        shapely.STRtree = original
+    assert len(brute) == len(doors)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(brute, doors, strict=True))

@@ -331,6 +331,7 @@ class BootPointPlanner(Planner):
         self.manual = [[np.array(p, dtype=float) for p in points] for points in params.boot_points]
         self._clusters: list[_Cluster] | None = None
         self._cluster_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._cluster_discs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._doors: list[np.ndarray] | None = None
         self._near_circles: _NearCircles | None = None
         self.tabu: list[np.ndarray] = []
@@ -608,6 +609,18 @@ class BootPointPlanner(Planner):
             count = np.array([len(c.ring) for c in clusters])
             self._cluster_discs = (centres, radii, np.cumsum(count) - count, count)
 
+    def _clusters_around(self, *points: np.ndarray) -> list[_Cluster]:
+        """The clusters whose bounding disc holds one of ``points``: a ring winds round no point outside
+        its bounding disc (each edge subtends less than π there, and the turns sum to 0 up to rounding,
+        far from the π that ``_enclosed`` tests), so the other clusters enclose none of them."""
+        if not self._clusters:
+            return []
+        centres, radii, _, _ = self._cluster_discs
+        around = np.zeros(len(centres), dtype=bool)
+        for point in points:
+            around |= np.hypot(*(centres - point).T) <= radii + _REACH_SLACK
+        return [self._clusters[i] for i in np.flatnonzero(around)]
+
     def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
         """The straight hop a -> b keeps the robot centre outside every inflated static obstacle.
 
@@ -700,7 +713,9 @@ class BootPointPlanner(Planner):
         """
         self._ensure_clusters()
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-        if any(self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters):
+        if any(
+            self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters_around(start, goal)
+        ):
             return []  # a wall ring separates the robot from the goal: no boot point can help
         first: list[np.ndarray] | None = None
         for tried, chain in enumerate(self._chains(start, goal)):
