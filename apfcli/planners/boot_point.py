@@ -104,18 +104,27 @@ class _NearCircles:
         others = [o for o in scenario.obstacles if not isinstance(o, Circle)]
         self.rest = StaticGeometry(scenario.model_copy(update={"obstacles": others}))
 
-    def near_points(self, points: np.ndarray, reach: float, nearest: bool = False) -> np.ndarray:
-        """Sorted indices of the circles whose surface may lie within ``reach`` of one of ``points`` (N, 2)
-        (every other circle's centre is more than reach + its radius + the slack from each point), and
-        with ``nearest`` each point's nearest circle too: with D the distance to the nearest centre, the
-        nearest surface is at most D away, so its centre lies within D + the largest radius."""
+    def near_points(self, points: np.ndarray, reach: float | np.ndarray) -> np.ndarray:
+        """Sorted indices of the circles whose surface may lie within ``reach`` (a number or one per
+        point) of one of ``points`` (N, 2): every other circle's centre is more than reach + the largest
+        radius + the slack from each point, so its surface is more than reach away."""
         if self.tree is None or len(points) == 0:
             return np.empty(0, dtype=int)
-        radius = np.full(len(points), reach)
-        if nearest:
-            radius = np.maximum(radius, self.tree.query(points)[0])
-        lists = self.tree.query_ball_point(points, radius + self.largest + _REACH_SLACK)
+        radius = np.broadcast_to(reach, (len(points),)) + self.largest + _REACH_SLACK
+        if len(points) == 1:
+            return np.array(self.tree.query_ball_point(points[0], radius[0], return_sorted=True), dtype=int)
+        lists = self.tree.query_ball_point(points, radius)
         return np.unique(np.fromiter(itertools.chain.from_iterable(lists), dtype=int))
+
+    def with_nearest(self, points: np.ndarray, nearest: np.ndarray, reach: float) -> np.ndarray:
+        """The circles to look at too for the rows whose least distance so far (``nearest``, over the
+        circles within ``reach`` and the rest) is above ``reach``: their nearest circle may lie further.
+        With D the distance to a row's nearest centre, its nearest surface is at most D away, so that
+        circle's centre lies within D + the largest radius."""
+        far = nearest > reach
+        if self.tree is None or not far.any():
+            return np.empty(0, dtype=int)
+        return self.near_points(points[far], np.maximum(self.tree.query(points[far])[0], reach))
 
     def near_segment(self, a: np.ndarray, b: np.ndarray, reach: float) -> np.ndarray:
         """Sorted indices of the circles whose surface may lie within ``reach`` of the segment a-b: every
@@ -135,7 +144,12 @@ class _NearCircles:
         distance = np.full((len(points), static.n_columns), np.inf)
         gradient = np.zeros((len(points), static.n_columns, 2))
         distance[:, c:], gradient[:, c:] = self.rest.distances(points)
-        near = self.near_points(points, reach, nearest=True)
+        self._fill(points, self.near_points(points, reach), distance, gradient)
+        self._fill(points, self.with_nearest(points, distance.min(axis=1), reach), distance, gradient)
+        return distance, gradient
+
+    def _fill(self, points: np.ndarray, near: np.ndarray, distance: np.ndarray, gradient: np.ndarray) -> None:
+        """Write the columns of the circles ``near`` as :meth:`StaticGeometry.distances` computes them."""
         if len(near):
             x, y = points[:, 0:1], points[:, 1:2]
             dx, dy = x - self.centres[near, 0], y - self.centres[near, 1]
@@ -144,17 +158,19 @@ class _NearCircles:
             safe = np.maximum(norm, EPS)
             gradient[:, near, 0] = dx / safe
             gradient[:, near, 1] = dy / safe
-        return distance, gradient
 
     def min_distance(self, points: np.ndarray) -> np.ndarray:
         """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
         those looked at, and the arithmetic is element-wise."""
         nearest = self.rest.min_distance(points)
-        near = self.near_points(points, 0.0, nearest=True)
-        if len(near):
-            x, y = points[:, 0], points[:, 1]
-            gaps = np.hypot(x[:, None] - self.centres[near, 0], y[:, None] - self.centres[near, 1])
-            nearest = np.minimum(nearest, (gaps - self.radii[near]).min(axis=1))
+        reach = self.largest  # first the circles within a radius, then the nearest of the rows beyond
+        for near in (self.near_points(points, reach), None):
+            if near is None:
+                near = self.with_nearest(points, nearest, reach)
+            if len(near):
+                x, y = points[:, 0], points[:, 1]
+                gaps = np.hypot(x[:, None] - self.centres[near, 0], y[:, None] - self.centres[near, 1])
+                nearest = np.minimum(nearest, (gaps - self.radii[near]).min(axis=1))
         return nearest
 
 
