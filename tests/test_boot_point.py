@@ -13,7 +13,7 @@ from apfcli.metrics import escapes
 from apfcli.planners import load_planner_class
 from apfcli.scenario import PlannerSpec, load_scenario, scenario_from_dict
 from apfcli.sim import make_planner, simulate
-from apfcli.world import World
+from apfcli.world import World, segment_segment_distance
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -381,39 +381,39 @@ def _crowded_scene(seed: int = 3) -> dict:
 
 
 def test_the_local_queries_give_the_whole_worlds_bits() -> None:
-    """The field, the nearest clearance and the free/visible tests look only at nearby circles (a k-d
+    """The boot-point search's clearance, free and visibility tests look only at nearby circles (a k-d
     tree): on 300 circles they give exactly (bit for bit) what the same computation over every obstacle
     gives, at random points and hops, near the obstacles and far from them."""
     planner = boot_planner(_crowded_scene())
     static = planner.world.static
     rng = np.random.default_rng(7)
     points = rng.uniform(0.3, 39.7, (400, 2))
-    goal = np.array([39.5, 39.5])
-
-    def whole_world_force(point: np.ndarray) -> tuple[np.ndarray, float]:
-        local = planner._distances
-        planner._distances = lambda p, t, moving: planner.world.distances(p, t, moving=moving)
-        try:
-            return planner._force_and_nearest(point[None], 0.0, goal, 0.01)
-        finally:
-            planner._distances = local
-
-    looked_at = []
-    for point in points:
-        force, nearest = planner._force_and_nearest(point[None], 0.0, goal, 0.01)
-        expected_force, expected_nearest = whole_world_force(point)
-        assert force.tobytes() == expected_force.tobytes()
-        assert nearest.tobytes() == expected_nearest.tobytes()
-        looked_at.append(len(planner._near.near_points(point[None], planner.params.rho0 + planner.inflation)))
+    near = planner._near
+    looked_at = [len(near.near_points(p[None], planner.params.rho0 + planner.inflation)) for p in points]
     assert max(looked_at) < 0.2 * static.n_circles  # it does look at few of them
-    assert planner._near.min_distance(points).tobytes() == static.min_distance(points).tobytes()
+    assert near.min_distance(points).tobytes() == static.min_distance(points).tobytes()
+    single = np.concatenate([near.min_distance(p[None]) for p in points])  # the one-point path
+    assert single.tobytes() == static.min_distance(points).tobytes()
+    assert (static.min_distance(points) > near.largest).any()  # some rows need their nearest circle
     ends = rng.uniform(0.3, 39.7, (200, 2))
+    visible = []
     for a, b in zip(points[:200], ends, strict=True):
         clearance, _ = static.sweep(a, b)
-        assert planner._visible(a, b) == (clearance - planner.inflation >= -1e-9)
+        visible.append(planner._visible(a, b))
+        assert visible[-1] == (clearance - planner.inflation >= -1e-9)
+    short = [
+        planner._visible(a, a + 0.3 * (b - a) / np.hypot(*(b - a)))
+        for a, b in zip(points, ends, strict=False)
+    ]
+    assert any(visible) and not all(visible) and any(short)
     expected_free = static.min_distance(points) - planner.inflation >= planner.params.safety_margin
     assert np.array_equal(planner._free(points), expected_free)
     assert expected_free.any() and not expected_free.all()
+    planner._ensure_clusters()
+    starts, ends_, owner = planner._cluster_edges
+    for a, b in zip(points[:100], ends[:100], strict=True):
+        crossing = segment_segment_distance(a, b, starts, ends_) <= 1e-9
+        assert planner._blocking(a, b) == sorted({int(i) for i in owner[crossing]})
 
 
 def test_the_door_pairs_of_the_str_tree_are_those_of_every_pair() -> None:

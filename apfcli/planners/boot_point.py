@@ -64,7 +64,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from apfcli.engine.geometry import EPS, segment_point_distance
+from apfcli.engine.geometry import segment_point_distance
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN, MAX_WINDOW_CALLS
@@ -135,29 +135,6 @@ class _NearCircles:
         count = max(int(math.ceil(length / spacing)), 1)
         samples = a[None] + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)[None]
         return self.near_points(samples, 0.5 * length / count + reach)
-
-    def distances(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`StaticGeometry.distances` (N, S) with the columns of the circles out of ``reach`` of every
-        point, but for each point's nearest, at +inf (their gradients 0); the other columns have the same
-        bits (the same element-wise arithmetic), so the least of each row is the world's."""
-        static, c = self.static, self.static.n_circles
-        distance = np.full((len(points), static.n_columns), np.inf)
-        gradient = np.zeros((len(points), static.n_columns, 2))
-        distance[:, c:], gradient[:, c:] = self.rest.distances(points)
-        self._fill(points, self.near_points(points, reach), distance, gradient)
-        self._fill(points, self.with_nearest(points, distance.min(axis=1), reach), distance, gradient)
-        return distance, gradient
-
-    def _fill(self, points: np.ndarray, near: np.ndarray, distance: np.ndarray, gradient: np.ndarray) -> None:
-        """Write the columns of the circles ``near`` as :meth:`StaticGeometry.distances` computes them."""
-        if len(near):
-            x, y = points[:, 0:1], points[:, 1:2]
-            dx, dy = x - self.centres[near, 0], y - self.centres[near, 1]
-            norm = np.sqrt(dx * dx + dy * dy)
-            distance[:, near] = norm - self.radii[near]
-            safe = np.maximum(norm, EPS)
-            gradient[:, near, 0] = dx / safe
-            gradient[:, near, 1] = dy / safe
 
     def min_distance(self, points: np.ndarray) -> np.ndarray:
         """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
@@ -375,7 +352,9 @@ class BootPointPlanner(Planner):
         plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
         as the robot nears a target would let a fast disc run the robot down.
         """
-        distance, gradient = self._distances(points, t, moving)
+        # Every obstacle, not only the near ones: the sums over the columns below would round otherwise
+        # (and the elementwise terms over all columns cost as much as the distances).
+        distance, gradient = self.world.distances(points, t, moving=moving)
         distance = self.unseen_as_far(distance)  # beyond sensing_range: no repulsion, no clearance
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
@@ -390,18 +369,6 @@ class BootPointPlanner(Planner):
         if self._near_circles is None:
             self._near_circles = _NearCircles(self.world, self.scenario)
         return self._near_circles
-
-    def _distances(self, points: np.ndarray, t: float, moving: bool) -> tuple[np.ndarray, np.ndarray]:
-        """``World.distances`` as the field needs it, looking only at the circles within ρ0 + inflation.
-
-        A circle further away has a planning clearance above ρ0: its repulsion terms are exactly 0 with
-        its true distance and with +inf, so the sums over the columns see the same numbers. The nearest
-        circle is always looked at too, so the nearest static distance (the step rule) is the world's.
-        """
-        distance, gradient = self._near.distances(points, self.params.rho0 + self.inflation)
-        if moving and self.world.moving.count:
-            return self.world.with_moving(points, distance, gradient, self.world.moving.positions(t))
-        return distance, gradient
 
     def potential(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """U_att + Σ U_rep (N,) at many points, for the goal ``goal`` and the scaled gain ``eta`` (η')."""
