@@ -64,7 +64,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from apfcli.engine.geometry import segment_point_distance
+from apfcli.engine.geometry import EPS, segment_point_distance
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN, MAX_WINDOW_CALLS
@@ -135,6 +135,31 @@ class _NearCircles:
         count = max(int(math.ceil(length / spacing)), 1)
         samples = a[None] + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)[None]
         return self.near_points(samples, 0.5 * length / count + reach)
+
+    def distances(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`StaticGeometry.distances` restricted to some columns: the circles within ``reach`` of a
+        point and each point's nearest circle, then the polygons and walls. The distances (N, C), unit
+        gradients (N, C, 2) and the columns (C,), ascending, in the world's numbering; each value has the
+        world's bits (the same element-wise arithmetic), and the least of each row is the world's."""
+        rest_distance, rest_gradient = self.rest.distances(points)
+        near = self.near_points(points, reach)
+        circle_distance, circle_gradient = self._circle_columns(points, near)
+        least = np.minimum(rest_distance.min(axis=1), circle_distance.min(axis=1, initial=np.inf))
+        extra = self.with_nearest(points, least, reach)
+        if len(extra):
+            near = np.union1d(near, extra)
+            circle_distance, circle_gradient = self._circle_columns(points, near)
+        columns = np.concatenate([near, self.static.n_circles + np.arange(rest_distance.shape[1])])
+        distance = np.concatenate([circle_distance, rest_distance], axis=1)
+        return distance, np.concatenate([circle_gradient, rest_gradient], axis=1), columns
+
+    def _circle_columns(self, points: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The columns of the circles ``near`` as :meth:`StaticGeometry.distances` computes them."""
+        x, y = points[:, 0:1], points[:, 1:2]
+        dx, dy = x - self.centres[near, 0], y - self.centres[near, 1]
+        norm = np.sqrt(dx * dx + dy * dy)
+        safe = np.maximum(norm, EPS)
+        return norm - self.radii[near], np.stack([dx / safe, dy / safe], axis=-1)
 
     def min_distance(self, points: np.ndarray) -> np.ndarray:
         """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
@@ -351,18 +376,40 @@ class BootPointPlanner(Planner):
         Static obstacles and walls carry Ge & Cui's goal-aware gain η' ρ_g^n. Moving discs keep Khatib's
         plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
         as the robot nears a target would let a fast disc run the robot down.
+
+        Only some of the world's K columns (``columns``, ascending): the circles within ρ0 + inflation of
+        a point and each point's nearest circle, the polygons, walls and moving discs. A circle further
+        away has a planning clearance above ρ0, so all its terms are exactly 0: the callers' sums, over
+        all K columns with zeros put in for the others (``_spread``), add the same numbers in the same
+        places as over the whole world. The nearest circle keeps the nearest static distance exact.
         """
-        # Every obstacle, not only the near ones: the sums over the columns below would round otherwise
-        # (and the elementwise terms over all columns cost as much as the distances).
-        distance, gradient = self.world.distances(points, t, moving=moving)
-        distance = self.unseen_as_far(distance)  # beyond sensing_range: no repulsion, no clearance
+        distance, gradient, columns = self._near.distances(points, self.params.rho0 + self.inflation)
+        width = self.world.n_static
+        if moving and self.world.moving.count:
+            distance, gradient = self.world.with_moving(
+                points, distance, gradient, self.world.moving.positions(t)
+            )
+            columns = np.concatenate([columns, width + np.arange(self.world.moving.count)])
+            width += self.world.moving.count
+        reach = self.params.sensing_range
+        if reach is not None:  # unseen_as_far on these columns: beyond the range no repulsion, no clearance
+            static = self.world.static
+            wall = (columns >= static.n_circles + static.n_polygons) & (columns < static.n_columns)
+            distance = np.where((distance > reach) & ~wall, np.inf, distance)
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
         rho_goal = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), _TINY)
-        excess = np.where(rho <= self.params.rho0, 1.0 / rho - 1.0 / self.params.rho0, 0.0)  # (N, K)
-        goal_aware = np.arange(distance.shape[1]) < self.world.n_static  # (K,)
+        excess = np.where(rho <= self.params.rho0, 1.0 / rho - 1.0 / self.params.rho0, 0.0)  # (N, C)
+        goal_aware = columns < self.world.n_static  # (C,)
         gain = np.where(goal_aware[None], eta * rho_goal[:, None] ** self.params.n, self.params.eta)
-        return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain
+        return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain, columns, width
+
+    @staticmethod
+    def _spread(values: np.ndarray, columns: np.ndarray, width: int) -> np.ndarray:
+        """Per-column values (N, C, ...) put in their columns of a zero table (N, width, ...)."""
+        out = np.zeros((values.shape[0], width, *values.shape[2:]))
+        out[:, columns] = values
+        return out
 
     @property
     def _near(self) -> _NearCircles:
@@ -373,8 +420,11 @@ class BootPointPlanner(Planner):
     def potential(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """U_att + Σ U_rep (N,) at many points, for the goal ``goal`` and the scaled gain ``eta`` (η')."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        _, _, _, _, rho_goal, excess, _, gain = self._terms(points, t, np.asarray(goal, dtype=float), eta)
-        return 0.5 * self.params.k * rho_goal**2 + 0.5 * (gain * excess**2).sum(axis=1)
+        terms = self._terms(points, t, np.asarray(goal, dtype=float), eta)
+        rho_goal, excess, gain, columns, width = terms[4], terms[5], terms[7], terms[8], terms[9]
+        return 0.5 * self.params.k * rho_goal**2 + 0.5 * self._spread(gain * excess**2, columns, width).sum(
+            axis=1
+        )
 
     def force(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """F = F_att + Σ (F_rep1 n_OR + F_rep2 n_RG) (N, 2), which is −∇ of ``potential``."""
@@ -387,15 +437,18 @@ class BootPointPlanner(Planner):
         discs left out of the force when ``moving`` is false)."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
         goal = np.asarray(goal, dtype=float)
-        distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain = self._terms(
+        distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain, columns, width = self._terms(
             points, t, goal, eta, moving
         )
-        along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, K)
+        along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, C)
         # Σ F_rep2 = (n/2) η' ρ_g^{n-1} Σ (1/ρ_o − 1/ρ_0)², over the goal-aware columns, along n_RG.
-        towards_goal = 0.5 * self.params.n * (gain * excess**2)[:, goal_aware].sum(axis=1) / rho_goal
-        repulsion = np.einsum("nk,nkj->nj", along_normal, gradient)
+        squares = self._spread((gain * excess**2)[:, goal_aware], columns[goal_aware], self.world.n_static)
+        towards_goal = 0.5 * self.params.n * squares.sum(axis=1) / rho_goal
+        repulsion = np.einsum(
+            "nk,nkj->nj", self._spread(along_normal, columns, width), self._spread(gradient, columns, width)
+        )
         repulsion += (towards_goal / rho_goal)[:, None] * offset
-        nearest_static = distance[:, : self.world.n_static].min(axis=1)
+        nearest_static = distance[:, goal_aware].min(axis=1)
         return self.params.k * offset + repulsion, nearest_static
 
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
