@@ -10,7 +10,7 @@ import pytest
 from pydantic import ValidationError
 
 from apfcli.metrics import escapes
-from apfcli.planners import load_planner_class
+from apfcli.planners import boot_point, load_planner_class
 from apfcli.scenario import PlannerSpec, load_scenario, scenario_from_dict
 from apfcli.sim import make_planner, simulate
 from apfcli.world import World, segment_segment_distance
@@ -380,11 +380,13 @@ def _crowded_scene(seed: int = 3) -> dict:
     }
 
 
-def test_the_local_queries_give_the_whole_worlds_bits() -> None:
+def test_the_local_queries_give_the_whole_worlds_bits(monkeypatch: pytest.MonkeyPatch) -> None:
     """The boot-point search's clearance, free and visibility tests look only at nearby circles (a k-d
     tree): on 300 circles they give exactly (bit for bit) what the same computation over every obstacle
     gives, at random points and hops, near the obstacles and far from them."""
+    monkeypatch.setattr(boot_point, "LOCAL_QUERIES_FROM", 0)  # they start at 3 000 circles
     planner = boot_planner(_crowded_scene())
+    assert planner._near.local
     static = planner.world.static
     rng = np.random.default_rng(7)
     points = rng.uniform(0.3, 39.7, (400, 2))
@@ -414,6 +416,20 @@ def test_the_local_queries_give_the_whole_worlds_bits() -> None:
     for a, b in zip(points[:100], ends[:100], strict=True):
         crossing = segment_segment_distance(a, b, starts, ends_) <= 1e-9
         assert planner._blocking(a, b) == sorted({int(i) for i in owner[crossing]})
+
+
+def test_a_run_with_local_queries_is_the_run_without_them_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Across 300 circles (traps, the tangent and door searches, rollouts): the same trajectory, bit for
+    bit, whether the field and the search look at the near circles only or at all of them."""
+    scenario = scenario_from_dict({**_crowded_scene(), "sim": {"max_time": 25.0}})  # up to the first trap
+    everything = simulate(scenario, "boot-point")
+    monkeypatch.setattr(boot_point, "LOCAL_QUERIES_FROM", 0)
+    local = simulate(scenario, "boot-point")
+    assert everything.positions.tobytes() == local.positions.tobytes()
+    assert everything.status == local.status
+    assert escapes(everything.mode, everything.escape_modes) == 1  # the search did run
 
 
 def test_the_door_pairs_of_the_str_tree_are_those_of_every_pair() -> None:

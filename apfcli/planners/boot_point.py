@@ -82,6 +82,10 @@ _REACH_SLACK = 1e-3
 # subset's segment distances (a BLAS product whose rounding depends on the array's length) may differ from
 # the whole world's in the last bits, which only matters this close to the threshold.
 _BAND = 1e-6
+# From this many static circles on, the field and the search's clearance and visibility tests look only at
+# the circles near them: a k-d tree query costs some 50-100 µs of fixed overhead, a vectorized pass over
+# every circle some 0.05-0.1 µs per circle, so below a few thousand circles the pass is faster.
+LOCAL_QUERIES_FROM = 3000
 
 
 class _NearCircles:
@@ -97,6 +101,7 @@ class _NearCircles:
 
         static = world.static
         self.static = static
+        self.local = static.n_circles >= LOCAL_QUERIES_FROM
         self.centres = static.circle_centers
         self.radii = static.circle_radii
         self.largest = float(self.radii.max()) if len(self.radii) else 0.0
@@ -140,7 +145,10 @@ class _NearCircles:
         """:meth:`StaticGeometry.distances` restricted to some columns: the circles within ``reach`` of a
         point and each point's nearest circle, then the polygons and walls. The distances (N, C), unit
         gradients (N, C, 2) and the columns (C,), ascending, in the world's numbering; each value has the
-        world's bits (the same element-wise arithmetic), and the least of each row is the world's."""
+        world's bits (the same element-wise arithmetic), and the least of each row is the world's. With
+        few circles, all the columns."""
+        if not self.local:
+            return (*self.static.distances(points), np.arange(self.static.n_columns))
         rest_distance, rest_gradient = self.rest.distances(points)
         near = self.near_points(points, reach)
         circle_distance, circle_gradient = self._circle_columns(points, near)
@@ -164,6 +172,8 @@ class _NearCircles:
     def min_distance(self, points: np.ndarray) -> np.ndarray:
         """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
         those looked at, and the arithmetic is element-wise."""
+        if not self.local:
+            return self.static.min_distance(points)
         nearest = self.rest.min_distance(points)
         reach = self.largest  # first the circles within a radius, then the nearest of the rows beyond
         for near in (self.near_points(points, reach), None):
@@ -407,6 +417,8 @@ class BootPointPlanner(Planner):
     @staticmethod
     def _spread(values: np.ndarray, columns: np.ndarray, width: int) -> np.ndarray:
         """Per-column values (N, C, ...) put in their columns of a zero table (N, width, ...)."""
+        if len(columns) == width:
+            return values  # every column (few circles: see LOCAL_QUERIES_FROM)
         out = np.zeros((values.shape[0], width, *values.shape[2:]))
         out[:, columns] = values
         return out
@@ -666,6 +678,9 @@ class BootPointPlanner(Planner):
         the band round the threshold is computed again over every obstacle.
         """
         near = self._near
+        if not near.local:
+            clearance, _ = self.world.static.sweep(a, b)
+            return clearance - self.inflation >= -_TINY
         clearance, _ = near.rest.sweep(a, b)
         circles = near.near_segment(a, b, self.inflation + _BAND)
         if len(circles):
