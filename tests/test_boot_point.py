@@ -10,10 +10,10 @@ import pytest
 from pydantic import ValidationError
 
 from apfcli.metrics import escapes
-from apfcli.planners import load_planner_class
+from apfcli.planners import boot_point, load_planner_class
 from apfcli.scenario import PlannerSpec, load_scenario, scenario_from_dict
 from apfcli.sim import make_planner, simulate
-from apfcli.world import World
+from apfcli.world import World, segment_segment_distance
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -358,3 +358,111 @@ def test_a_wall_that_leaves_a_gap_at_the_workspace_edge_is_passed_through_the_ga
     crossing = int(np.flatnonzero(run.x >= 15.0)[0])
     gap = (0.0, 1.2) if gap_at == "bottom" else (18.8, 20.0)
     assert gap[0] + 0.2 <= run.y[crossing] <= gap[1] - 0.2  # in the gap, the robot's radius to spare
+
+
+def _crowded_scene(seed: int = 3) -> dict:
+    """300 circles (some overlapping, so clusters form) and a polygon on a 40 m square."""
+    rng = np.random.default_rng(seed)
+    circles = [
+        {"type": "circle", "center": [float(x), float(y)], "radius": float(r)}
+        for x, y, r in zip(
+            rng.uniform(3, 37, 300), rng.uniform(3, 37, 300), rng.uniform(0.2, 0.9, 300), strict=True
+        )
+    ]
+    polygon = {"type": "polygon", "points": [[1.5, 20], [2.5, 20], [2.5, 24]]}
+    return {
+        "version": 1,
+        "name": "crowded",
+        "workspace": {"bounds": [0, 0, 40, 40]},
+        "robot": {"start": [0.5, 0.5], "max_speed": 1.0, "radius": 0.2},
+        "targets": [[39.5, 39.5]],
+        "obstacles": [*circles, polygon],
+    }
+
+
+def test_the_local_queries_give_the_whole_worlds_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The boot-point search's clearance, free and visibility tests look only at nearby circles (a k-d
+    tree): on 300 circles they give exactly (bit for bit) what the same computation over every obstacle
+    gives, at random points and hops, near the obstacles and far from them."""
+    monkeypatch.setattr(boot_point, "LOCAL_QUERIES_FROM", 0)  # they start at 3 000 circles
+    planner = boot_planner(_crowded_scene())
+    assert planner._near.local
+    static = planner.world.static
+    rng = np.random.default_rng(7)
+    points = rng.uniform(0.3, 39.7, (400, 2))
+    near = planner._near
+    looked_at = [len(near.near_points(p[None], planner.params.rho0 + planner.inflation)) for p in points]
+    assert max(looked_at) < 0.2 * static.n_circles  # it does look at few of them
+    assert near.min_distance(points).tobytes() == static.min_distance(points).tobytes()
+    single = np.concatenate([near.min_distance(p[None]) for p in points])  # the one-point path
+    assert single.tobytes() == static.min_distance(points).tobytes()
+    assert (static.min_distance(points) > near.largest).any()  # some rows need their nearest circle
+    ends = rng.uniform(0.3, 39.7, (200, 2))
+    visible = []
+    for a, b in zip(points[:200], ends, strict=True):
+        clearance, _ = static.sweep(a, b)
+        visible.append(planner._visible(a, b))
+        assert visible[-1] == (clearance - planner.inflation >= -1e-9)
+    short = [
+        planner._visible(a, a + 0.3 * (b - a) / np.hypot(*(b - a)))
+        for a, b in zip(points, ends, strict=False)
+    ]
+    assert any(visible) and not all(visible) and any(short)
+    expected_free = static.min_distance(points) - planner.inflation >= planner.params.safety_margin
+    assert np.array_equal(planner._free(points), expected_free)
+    assert expected_free.any() and not expected_free.all()
+    planner._ensure_clusters()
+    starts, ends_, owner = planner._cluster_edges
+    for a, b in zip(points[:100], ends[:100], strict=True):
+        crossing = segment_segment_distance(a, b, starts, ends_) <= 1e-9
+        assert planner._blocking(a, b) == sorted({int(i) for i in owner[crossing]})
+
+
+def test_a_run_with_local_queries_is_the_run_without_them_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Across 300 circles (traps, the tangent and door searches, rollouts): the same trajectory, bit for
+    bit, whether the field and the search look at the near circles only or at all of them."""
+    scenario = scenario_from_dict({**_crowded_scene(), "sim": {"max_time": 25.0}})  # up to the first trap
+    everything = simulate(scenario, "boot-point")
+    monkeypatch.setattr(boot_point, "LOCAL_QUERIES_FROM", 0)
+    local = simulate(scenario, "boot-point")
+    assert everything.positions.tobytes() == local.positions.tobytes()
+    assert everything.status == local.status
+    assert escapes(everything.mode, everything.escape_modes) == 1  # the search did run
+
+
+def test_the_door_pairs_of_the_str_tree_are_those_of_every_pair() -> None:
+    """The door search takes the cluster pairs closer than 2(ρ0 + margin) from an STR tree: the same
+    doors, in the same order, as comparing every pair of clusters."""
+    import shapely
+    from shapely.geometry import Polygon as ShapelyPolygon
+
+    planner = boot_planner(_crowded_scene(), rho0=0.8)
+    planner._ensure_clusters()
+    doors = planner._ensure_doors()
+    shapes = np.array([ShapelyPolygon(c.ring) for c in planner._clusters], dtype=object)
+    gaps = shapely.distance(shapes[:, None], shapes[None, :])
+    close_pairs = np.argwhere(np.triu(gaps < 2 * planner.push, k=1))
+    assert len(close_pairs) > 10
+    # Every close pair gives a door to both of its clusters unless something lies in the gap; count them.
+    with_doors = sum(len(d) > 0 for d in doors)
+    assert with_doors > 0
+    original = shapely.STRtree
+
+    class EveryPair:  # a tree that answers every pair: the brute-force search
+        def __init__(self, geometries):
+            self.n = len(geometries)
+
+        def query(self, geometries, predicate, distance):
+            first, second = np.meshgrid(np.arange(self.n), np.arange(self.n), indexing="ij")
+            return first.ravel(), second.ravel()
+
+    shapely.STRtree = EveryPair
+    try:
+        planner._doors = None
+        brute = planner._ensure_doors()
+    finally:
+        shapely.STRtree = original
+    assert len(brute) == len(doors)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(brute, doors, strict=True))

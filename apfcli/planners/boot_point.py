@@ -54,6 +54,7 @@ as the paper's method needs some boot points and gives no rule for finding them.
 from __future__ import annotations
 
 import heapq
+import itertools
 import math
 from collections import deque
 from collections.abc import Iterator
@@ -63,6 +64,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from apfcli.engine.geometry import EPS, segment_point_distance
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.scenario import Point
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_GAIN, MAX_WINDOW_CALLS
@@ -73,6 +75,115 @@ _TINY = 1e-9
 _RING_ANGLES = 16
 _MAX_EXPANSIONS = 200
 _MAX_ROLLOUTS = 12  # chains whose rollout is tried at one trap before the first one is taken unverified
+# Local queries look at the circles within their reach plus this much (m): far more than any rounding of a
+# distance at the coordinate limit (1e6 m, an ulp of 1e-10 m), so a circle left out is surely out of reach.
+_REACH_SLACK = 1e-3
+# A local comparison whose value lies within this of its threshold is redone over every obstacle: the
+# subset's segment distances (a BLAS product whose rounding depends on the array's length) may differ from
+# the whole world's in the last bits, which only matters this close to the threshold.
+_BAND = 1e-6
+# From this many static circles on, the field and the search's clearance and visibility tests look only at
+# the circles near them: a k-d tree query costs some 50-100 µs of fixed overhead, a vectorized pass over
+# every circle some 0.05-0.1 µs per circle, so below a few thousand circles the pass is faster.
+LOCAL_QUERIES_FROM = 3000
+
+
+class _NearCircles:
+    """The static circles near a point or a segment (a k-d tree of their centres, built once), and the
+    polygons and walls alone (a :class:`StaticGeometry` without circles): queries that depend only on what
+    lies within some reach look at those, not at every obstacle (docs/algorithms.md §4)."""
+
+    def __init__(self, world, scenario):
+        from scipy.spatial import cKDTree
+
+        from apfcli.engine.world import StaticGeometry
+        from apfcli.scenario import Circle
+
+        static = world.static
+        self.static = static
+        self.local = static.n_circles >= LOCAL_QUERIES_FROM
+        self.centres = static.circle_centers
+        self.radii = static.circle_radii
+        self.largest = float(self.radii.max()) if len(self.radii) else 0.0
+        self.tree = cKDTree(self.centres) if len(self.radii) else None
+        others = [o for o in scenario.obstacles if not isinstance(o, Circle)]
+        self.rest = StaticGeometry(scenario.model_copy(update={"obstacles": others}))
+
+    def near_points(self, points: np.ndarray, reach: float | np.ndarray) -> np.ndarray:
+        """Sorted indices of the circles whose surface may lie within ``reach`` (a number or one per
+        point) of one of ``points`` (N, 2): every other circle's centre is more than reach + the largest
+        radius + the slack from each point, so its surface is more than reach away."""
+        if self.tree is None or len(points) == 0:
+            return np.empty(0, dtype=int)
+        radius = np.broadcast_to(reach, (len(points),)) + self.largest + _REACH_SLACK
+        if len(points) == 1:
+            return np.array(self.tree.query_ball_point(points[0], radius[0], return_sorted=True), dtype=int)
+        lists = self.tree.query_ball_point(points, radius)
+        return np.unique(np.fromiter(itertools.chain.from_iterable(lists), dtype=int))
+
+    def with_nearest(self, points: np.ndarray, nearest: np.ndarray, reach: float) -> np.ndarray:
+        """The circles to look at too for the rows whose least distance so far (``nearest``, over the
+        circles within ``reach`` and the rest) is above ``reach``: their nearest circle may lie further.
+        With D the distance to a row's nearest centre, its nearest surface is at most D away, so that
+        circle's centre lies within D + the largest radius."""
+        far = nearest > reach
+        if self.tree is None or not far.any():
+            return np.empty(0, dtype=int)
+        return self.near_points(points[far], np.maximum(self.tree.query(points[far])[0], reach))
+
+    def near_segment(self, a: np.ndarray, b: np.ndarray, reach: float) -> np.ndarray:
+        """Sorted indices of the circles whose surface may lie within ``reach`` of the segment a-b: every
+        point of the segment lies within half a spacing of one of the samples, so a circle within reach
+        of the segment has its centre within half a spacing + reach + its radius of a sample."""
+        length = float(np.hypot(*(b - a)))
+        spacing = max(reach + self.largest, 0.5)
+        count = max(int(math.ceil(length / spacing)), 1)
+        samples = a[None] + np.linspace(0.0, 1.0, count + 1)[:, None] * (b - a)[None]
+        return self.near_points(samples, 0.5 * length / count + reach)
+
+    def distances(self, points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`StaticGeometry.distances` restricted to some columns: the circles within ``reach`` of a
+        point and each point's nearest circle, then the polygons and walls. The distances (N, C), unit
+        gradients (N, C, 2) and the columns (C,), ascending, in the world's numbering; each value has the
+        world's bits (the same element-wise arithmetic), and the least of each row is the world's. With
+        few circles, all the columns."""
+        if not self.local:
+            return (*self.static.distances(points), np.arange(self.static.n_columns))
+        rest_distance, rest_gradient = self.rest.distances(points)
+        near = self.near_points(points, reach)
+        circle_distance, circle_gradient = self._circle_columns(points, near)
+        least = np.minimum(rest_distance.min(axis=1), circle_distance.min(axis=1, initial=np.inf))
+        extra = self.with_nearest(points, least, reach)
+        if len(extra):
+            near = np.union1d(near, extra)
+            circle_distance, circle_gradient = self._circle_columns(points, near)
+        columns = np.concatenate([near, self.static.n_circles + np.arange(rest_distance.shape[1])])
+        distance = np.concatenate([circle_distance, rest_distance], axis=1)
+        return distance, np.concatenate([circle_gradient, rest_gradient], axis=1), columns
+
+    def _circle_columns(self, points: np.ndarray, near: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The columns of the circles ``near`` as :meth:`StaticGeometry.distances` computes them."""
+        x, y = points[:, 0:1], points[:, 1:2]
+        dx, dy = x - self.centres[near, 0], y - self.centres[near, 1]
+        norm = np.sqrt(dx * dx + dy * dy)
+        safe = np.maximum(norm, EPS)
+        return norm - self.radii[near], np.stack([dx / safe, dy / safe], axis=-1)
+
+    def min_distance(self, points: np.ndarray) -> np.ndarray:
+        """:meth:`StaticGeometry.min_distance` (N,), the same bits: each point's nearest circle is among
+        those looked at, and the arithmetic is element-wise."""
+        if not self.local:
+            return self.static.min_distance(points)
+        nearest = self.rest.min_distance(points)
+        reach = self.largest  # first the circles within a radius, then the nearest of the rows beyond
+        for near in (self.near_points(points, reach), None):
+            if near is None:
+                near = self.with_nearest(points, nearest, reach)
+            if len(near):
+                x, y = points[:, 0], points[:, 1]
+                gaps = np.hypot(x[:, None] - self.centres[near, 0], y[:, None] - self.centres[near, 1])
+                nearest = np.minimum(nearest, (gaps - self.radii[near]).min(axis=1))
+        return nearest
 
 
 class BootPointParams(PlannerParams):
@@ -248,7 +359,9 @@ class BootPointPlanner(Planner):
         self.manual = [[np.array(p, dtype=float) for p in points] for points in params.boot_points]
         self._clusters: list[_Cluster] | None = None
         self._cluster_edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._cluster_discs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._doors: list[np.ndarray] | None = None
+        self._near_circles: _NearCircles | None = None
         self.tabu: list[np.ndarray] = []
         self.failed = False
         self.target_index = -1
@@ -273,22 +386,57 @@ class BootPointPlanner(Planner):
         Static obstacles and walls carry Ge & Cui's goal-aware gain η' ρ_g^n. Moving discs keep Khatib's
         plain η: a disc passing near the goal does not make it unreachable, and scaling its repulsion down
         as the robot nears a target would let a fast disc run the robot down.
+
+        Only some of the world's K columns (``columns``, ascending): the circles within ρ0 + inflation of
+        a point and each point's nearest circle, the polygons, walls and moving discs. A circle further
+        away has a planning clearance above ρ0, so all its terms are exactly 0: the callers' sums, over
+        all K columns with zeros put in for the others (``_spread``), add the same numbers in the same
+        places as over the whole world. The nearest circle keeps the nearest static distance exact.
         """
-        distance, gradient = self.world.distances(points, t, moving=moving)
-        distance = self.unseen_as_far(distance)  # beyond sensing_range: no repulsion, no clearance
+        distance, gradient, columns = self._near.distances(points, self.params.rho0 + self.inflation)
+        width = self.world.n_static
+        if moving and self.world.moving.count:
+            distance, gradient = self.world.with_moving(
+                points, distance, gradient, self.world.moving.positions(t)
+            )
+            columns = np.concatenate([columns, width + np.arange(self.world.moving.count)])
+            width += self.world.moving.count
+        reach = self.params.sensing_range
+        if reach is not None:  # unseen_as_far on these columns: beyond the range no repulsion, no clearance
+            static = self.world.static
+            wall = (columns >= static.n_circles + static.n_polygons) & (columns < static.n_columns)
+            distance = np.where((distance > reach) & ~wall, np.inf, distance)
         rho = np.maximum(distance - self.inflation, _RHO_FLOOR)
         offset = goal[None] - points  # (N, 2) robot -> goal
         rho_goal = np.maximum(np.hypot(offset[:, 0], offset[:, 1]), _TINY)
-        excess = np.where(rho <= self.params.rho0, 1.0 / rho - 1.0 / self.params.rho0, 0.0)  # (N, K)
-        goal_aware = np.arange(distance.shape[1]) < self.world.n_static  # (K,)
+        excess = np.where(rho <= self.params.rho0, 1.0 / rho - 1.0 / self.params.rho0, 0.0)  # (N, C)
+        goal_aware = columns < self.world.n_static  # (C,)
         gain = np.where(goal_aware[None], eta * rho_goal[:, None] ** self.params.n, self.params.eta)
-        return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain
+        return distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain, columns, width
+
+    @staticmethod
+    def _spread(values: np.ndarray, columns: np.ndarray, width: int) -> np.ndarray:
+        """Per-column values (N, C, ...) put in their columns of a zero table (N, width, ...)."""
+        if len(columns) == width:
+            return values  # every column (few circles: see LOCAL_QUERIES_FROM)
+        out = np.zeros((values.shape[0], width, *values.shape[2:]))
+        out[:, columns] = values
+        return out
+
+    @property
+    def _near(self) -> _NearCircles:
+        if self._near_circles is None:
+            self._near_circles = _NearCircles(self.world, self.scenario)
+        return self._near_circles
 
     def potential(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """U_att + Σ U_rep (N,) at many points, for the goal ``goal`` and the scaled gain ``eta`` (η')."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
-        _, _, _, _, rho_goal, excess, _, gain = self._terms(points, t, np.asarray(goal, dtype=float), eta)
-        return 0.5 * self.params.k * rho_goal**2 + 0.5 * (gain * excess**2).sum(axis=1)
+        terms = self._terms(points, t, np.asarray(goal, dtype=float), eta)
+        rho_goal, excess, gain, columns, width = terms[4], terms[5], terms[7], terms[8], terms[9]
+        return 0.5 * self.params.k * rho_goal**2 + 0.5 * self._spread(gain * excess**2, columns, width).sum(
+            axis=1
+        )
 
     def force(self, points: np.ndarray, t: float, goal: np.ndarray, eta: float) -> np.ndarray:
         """F = F_att + Σ (F_rep1 n_OR + F_rep2 n_RG) (N, 2), which is −∇ of ``potential``."""
@@ -301,15 +449,18 @@ class BootPointPlanner(Planner):
         discs left out of the force when ``moving`` is false)."""
         points = np.atleast_2d(np.asarray(points, dtype=float))
         goal = np.asarray(goal, dtype=float)
-        distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain = self._terms(
+        distance, rho, gradient, offset, rho_goal, excess, goal_aware, gain, columns, width = self._terms(
             points, t, goal, eta, moving
         )
-        along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, K)
+        along_normal = gain * excess / rho**2  # F_rep1 per obstacle (N, C)
         # Σ F_rep2 = (n/2) η' ρ_g^{n-1} Σ (1/ρ_o − 1/ρ_0)², over the goal-aware columns, along n_RG.
-        towards_goal = 0.5 * self.params.n * (gain * excess**2)[:, goal_aware].sum(axis=1) / rho_goal
-        repulsion = np.einsum("nk,nkj->nj", along_normal, gradient)
+        squares = self._spread((gain * excess**2)[:, goal_aware], columns[goal_aware], self.world.n_static)
+        towards_goal = 0.5 * self.params.n * squares.sum(axis=1) / rho_goal
+        repulsion = np.einsum(
+            "nk,nkj->nj", self._spread(along_normal, columns, width), self._spread(gradient, columns, width)
+        )
         repulsion += (towards_goal / rho_goal)[:, None] * offset
-        nearest_static = distance[:, : self.world.n_static].min(axis=1)
+        nearest_static = distance[:, goal_aware].min(axis=1)
         return self.params.k * offset + repulsion, nearest_static
 
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
@@ -497,10 +648,46 @@ class BootPointPlanner(Planner):
             ends = np.concatenate([np.roll(c.ring, -1, axis=0) for c in clusters])
             owner = np.concatenate([np.full(len(c.ring), i) for i, c in enumerate(clusters)])
             self._cluster_edges = (starts, ends, owner)
+            lows = np.array([c.ring.min(axis=0) for c in clusters])
+            highs = np.array([c.ring.max(axis=0) for c in clusters])
+            centres = 0.5 * (lows + highs)
+            radii = np.array(
+                [np.hypot(*(c.ring - m).T).max() for c, m in zip(clusters, centres, strict=True)]
+            )
+            count = np.array([len(c.ring) for c in clusters])
+            self._cluster_discs = (centres, radii, np.cumsum(count) - count, count)
+
+    def _clusters_around(self, *points: np.ndarray) -> list[_Cluster]:
+        """The clusters whose bounding disc holds one of ``points``: a ring winds round no point outside
+        its bounding disc (each edge subtends less than π there, and the turns sum to 0 up to rounding,
+        far from the π that ``_enclosed`` tests), so the other clusters enclose none of them."""
+        if not self._clusters:
+            return []
+        centres, radii, _, _ = self._cluster_discs
+        around = np.zeros(len(centres), dtype=bool)
+        for point in points:
+            around |= np.hypot(*(centres - point).T) <= radii + _REACH_SLACK
+        return [self._clusters[i] for i in np.flatnonzero(around)]
 
     def _visible(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """The straight hop a -> b keeps the robot centre outside every inflated static obstacle."""
-        clearance, _ = self.world.static.sweep(a, b)
+        """The straight hop a -> b keeps the robot centre outside every inflated static obstacle.
+
+        Only the circles within the inflation (+ the band) of the hop are looked at, with the walls and
+        polygons: a circle further away cannot bring the hop's clearance below the inflation. Their
+        segment distances may round otherwise than the whole world's in the last bits, so a clearance in
+        the band round the threshold is computed again over every obstacle.
+        """
+        near = self._near
+        if not near.local:
+            clearance, _ = self.world.static.sweep(a, b)
+            return clearance - self.inflation >= -_TINY
+        clearance, _ = near.rest.sweep(a, b)
+        circles = near.near_segment(a, b, self.inflation + _BAND)
+        if len(circles):
+            gaps = segment_point_distance(a, b, near.centres[circles]) - near.radii[circles]
+            clearance = min(clearance, float(gaps.min()))
+        if abs(clearance - self.inflation + _TINY) < _BAND:
+            clearance, _ = self.world.static.sweep(a, b)
         return clearance - self.inflation >= -_TINY
 
     def _blocking(self, a: np.ndarray, b: np.ndarray) -> list[int]:
@@ -508,14 +695,25 @@ class BootPointPlanner(Planner):
         if self._cluster_edges is None:
             return []
         starts, ends, owner = self._cluster_edges
-        crossing = segment_segment_distance(a, b, starts, ends) <= _TINY
-        return sorted({int(i) for i in owner[crossing]})
+        # A cluster's ring lies in its bounding disc: a cluster whose disc is further than the slack from
+        # the hop has no edge within _TINY of it, and is left out.
+        centres, radii, first, count = self._cluster_discs
+        reached = np.flatnonzero(segment_point_distance(a, b, centres) - radii <= _REACH_SLACK)
+        if not len(reached):
+            return []
+        lengths = count[reached]
+        edges = np.repeat(first[reached] - np.cumsum(lengths) + lengths, lengths) + np.arange(lengths.sum())
+        gaps = segment_segment_distance(a, b, starts[edges], ends[edges])
+        if ((gaps > 0) & (gaps < _TINY + _BAND)).any():  # rounding of the subset could matter: all edges
+            edges = np.arange(len(starts))
+            gaps = segment_segment_distance(a, b, starts, ends)
+        return sorted({int(i) for i in owner[edges[gaps <= _TINY]]})
 
     def _free(self, points: np.ndarray) -> np.ndarray:
         """Points inside the walls with a planning clearance of at least the safety margin, off tabu discs."""
         if len(points) == 0:
             return np.zeros(0, dtype=bool)
-        clearance = self.world.static.min_distance(points) - self.inflation
+        clearance = self._near.min_distance(points) - self.inflation
         ok = clearance >= self.params.safety_margin
         for centre in self.tabu:
             # The disc is open: a point on its edge (the first fallback ring) is outside.
@@ -566,7 +764,9 @@ class BootPointPlanner(Planner):
         """
         self._ensure_clusters()
         start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
-        if any(self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters):
+        if any(
+            self._enclosed(goal, c) != self._enclosed(start, c) for c in self._clusters_around(start, goal)
+        ):
             return []  # a wall ring separates the robot from the goal: no boot point can help
         first: list[np.ndarray] | None = None
         for tried, chain in enumerate(self._chains(start, goal)):
@@ -665,7 +865,7 @@ class BootPointPlanner(Planner):
             across = (far - near) / width
             through = np.array([-across[1], across[0]])
             middle = 0.5 * (near + far)
-            if self.world.static.min_distance(middle[None])[0] - self.inflation < 0.45 * width:
+            if self._near.min_distance(middle[None])[0] - self.inflation < 0.45 * width:
                 return  # something else lies in the gap (a wall's end beside another cluster)
             # Not the middle itself: a hop through the door gets it, and the door's far end, from
             # ``_through_gaps``.
@@ -673,13 +873,21 @@ class BootPointPlanner(Planner):
             for owner in owners:
                 per_cluster[owner].append(points)
 
+        # The pairs closer than ``widest``: an STR tree gives those within it (+ the slack), the exact
+        # distance keeps those closer than it; every other pair is further than widest.
         shapes = np.array(polygons, dtype=object)
-        gaps = shapely.distance(shapes[:, None], shapes[None, :]) if len(shapes) else np.empty((0, 0))
+        close: list[list[int]] = [[] for _ in polygons]
+        if len(shapes):
+            first, second = shapely.STRtree(shapes).query(shapes, "dwithin", widest + _REACH_SLACK)
+            keep = second > first
+            first, second = first[keep], second[keep]
+            keep = shapely.distance(shapes[first], shapes[second]) < widest
+            for i, j in sorted(zip(first[keep].tolist(), second[keep].tolist(), strict=True)):
+                close[i].append(j)
         for i in range(len(polygons)):
-            for j in np.flatnonzero(gaps[i] < widest):
-                if j > i:
-                    near, far = nearest_points(polygons[i], polygons[j])
-                    add((i, int(j)), np.array(near.coords[0]), np.array(far.coords[0]))
+            for j in close[i]:
+                near, far = nearest_points(polygons[i], polygons[j])
+                add((i, j), np.array(near.coords[0]), np.array(far.coords[0]))
             # The walls: the box the robot centre can reach (the workspace shrunk by the inflation).
             ring = clusters[i].ring
             xmin, ymin, xmax, ymax = self.world.bounds + self.inflation * np.array([1, 1, -1, -1])
@@ -793,7 +1001,7 @@ class BootPointPlanner(Planner):
             return None
         fractions = np.linspace(0.0, 1.0, max(int(length / (0.5 * self.inflation)), 2) + 1)
         samples = a[None] + fractions[:, None] * hop
-        clearance = self.world.static.min_distance(samples) - self.inflation
+        clearance = self._near.min_distance(samples) - self.inflation
         narrowest = int(clearance.argmin())
         if clearance[narrowest] >= self.params.rho0:
             return None
@@ -808,7 +1016,7 @@ class BootPointPlanner(Planner):
         ends = []
         for side in (1.0, -1.0):
             line = samples[narrowest][None] + side * offsets[:, None] * across
-            blocked = np.flatnonzero(self.world.static.min_distance(line) - self.inflation <= 0)
+            blocked = np.flatnonzero(self._near.min_distance(line) - self.inflation <= 0)
             if len(blocked) == 0:
                 return None  # open on this side: not a passage
             ends.append(side * offsets[blocked[0]])
@@ -824,10 +1032,10 @@ class BootPointPlanner(Planner):
         length = float(np.hypot(*ahead))
         if length <= 2 * self.boot_tolerance:
             return None
-        half_width = float(self.world.static.min_distance(middle[None])[0]) - self.inflation
+        half_width = float(self._near.min_distance(middle[None])[0]) - self.inflation
         distances = np.arange(self.boot_tolerance, length - self.boot_tolerance, 0.25 * self.inflation)
         samples = middle[None] + distances[:, None] * (ahead / length)
-        clearance = self.world.static.min_distance(samples) - self.inflation
+        clearance = self._near.min_distance(samples) - self.inflation
         beyond = np.flatnonzero(clearance >= half_width + self.inflation)
         return samples[beyond[0]] if len(beyond) else None
 
