@@ -231,3 +231,54 @@ def test_panels_are_never_coarsened_past_the_stated_bound() -> None:
     small = max(0.1, planner.inflation / 3.0)
     assert inner.panels.panel_length == pytest.approx(MAX_COARSENING * small)
     assert inner.panels.model.n_panels > 100  # more panels than the cap rather than coarser ones
+
+
+# ---------------------------------------------------------------------------------------------------------
+# A scene too large to be modelled whole (docs/algorithms.md §6.8): potential-flow models what is near
+
+
+def test_a_scene_too_large_for_max_panels_is_modelled_near_the_robot_and_reached() -> None:
+    """`apf generate stress` (1 000 circles on 100 m, no sensing_range): whole, it would need some 25 000
+    panels at twice their length, more than 2 000; it is modelled within 3 m of the robot, with a warning,
+    and reaches the goal on a path at most 1.15 times the shortest (the issue's bound)."""
+    from apfcli.generate import generate
+    from apfcli.metrics import compute_metrics, reference_path
+    from apfcli.planners.potential_flow import LargeSceneWarning
+    from apfcli.scenario import scenario_from_dict
+    from apfcli.sim import simulate
+
+    [data] = generate("stress", 0, 1)
+    scenario = scenario_from_dict(data)
+    with pytest.warns(LargeSceneWarning, match=r"within 3 m of the robot"):
+        run = simulate(scenario, "potential-flow")
+    assert run.status == "reached"
+    metrics = compute_metrics(run, reference_path(scenario))
+    assert 1.0 <= metrics["path_length_ratio"] <= 1.15
+
+
+def test_the_whole_scene_model_never_coarsens_panels_past_twice_their_length() -> None:
+    """u-cup's panels at their small-scene length (0.1 m): a cap of 85 % of their number coarsens them
+    within the bound (at twice their length it needs about 74 %), a cap of 100 (the least allowed) switches to the model
+    of what is near."""
+    import warnings
+    from pathlib import Path
+
+    from apfcli.engine.world import World
+    from apfcli.planners.potential_flow import LargeSceneWarning, PotentialFlowParams, PotentialFlowPlanner
+    from apfcli.planners.potential_flow.panel_field import MAX_COARSENING
+    from apfcli.scenario import load_scenario
+
+    scenario = load_scenario(Path(__file__).resolve().parent.parent / "scenarios" / "u-cup.yaml")
+    world = World(scenario)
+    whole = PotentialFlowPlanner(world, scenario, PotentialFlowParams())
+    small, count = whole.panels.panel_length, whole.panels.model.n_panels
+    assert whole.local is None and small == pytest.approx(0.1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LargeSceneWarning)
+        coarser = PotentialFlowPlanner(world, scenario, PotentialFlowParams(max_panels=int(count * 0.85)))
+    assert coarser.local is None
+    assert small < coarser.panels.panel_length <= MAX_COARSENING * small
+    assert coarser.panels.model.n_panels < count
+    with pytest.warns(LargeSceneWarning, match="more than max_panels"):
+        near = PotentialFlowPlanner(world, scenario, PotentialFlowParams(max_panels=100))
+    assert near.local is not None and near.local.reach == 3.0

@@ -213,13 +213,13 @@ class Planner(ABC):
         hidden[:, static.n_circles + static.n_polygons : static.n_columns] = False
         return np.where(hidden, np.inf, distance)
 
-    def seen_obstacles(self, position: np.ndarray) -> tuple[int, ...]:
-        """File indices (sorted) of the static obstacles within ``sensing_range`` of the robot centre at
-        ``position`` (2,): what the planner sees of the static world there."""
+    def seen_obstacles(self, position: np.ndarray, reach: float | None = None) -> tuple[int, ...]:
+        """File indices (sorted) of the static obstacles within ``reach`` (default ``sensing_range``) of
+        the robot centre at ``position`` (2,): what the planner sees of the static world there."""
         static = self.world.static
         obstacles = static.n_circles + static.n_polygons
         distance = static.column_distances(np.asarray(position, dtype=float).reshape(1, 2))[0, :obstacles]
-        reach = self.params.sensing_range
+        reach = self.params.sensing_range if reach is None else reach
         seen = np.arange(obstacles) if reach is None else np.flatnonzero(distance <= reach)
         sources = np.concatenate([static.circle_sources, static.polygon_sources]).astype(int)
         return tuple(sorted(int(i) for i in sources[seen]))

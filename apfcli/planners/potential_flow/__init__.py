@@ -109,7 +109,12 @@ from apfcli.flow.moving import (
 from apfcli.planners.base import Command, Observation, Planner, PlannerParams
 from apfcli.planners.flow_guard import Guard, StaticQuery
 from apfcli.planners.potential_flow.ellipse_model import EllipseModel
-from apfcli.planners.potential_flow.panel_field import PanelField
+from apfcli.planners.potential_flow.panel_field import (
+    MAX_COARSENING,
+    PanelField,
+    SceneTooLarge,
+    working_radius,
+)
 from apfcli.scenario.limits import MAX_COORDINATE, MAX_PLANNER_TIME, MAX_SPEED, MAX_WINDOW_CALLS
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -127,6 +132,10 @@ PAPER_SETTINGS: dict[str, str] = {
 }
 # Options that only the `ellipses` model implements, with the value that needs it.
 ELLIPSES_ONLY: dict[str, str] = {"weighting": "nearest", "chasing_beta": "paper", "speed_model": "flow"}
+
+
+class LargeSceneWarning(UserWarning):
+    """potential-flow models only what is near the robot: the whole scene is too large for max_panels."""
 
 
 class PotentialFlowParams(PlannerParams):
@@ -462,7 +471,11 @@ class PotentialFlowPlanner(Planner):
             moving_guard_time=params.moving_guard_time,
         )
         if params.obstacle_model == "panels":
-            self.panels: PanelField | None = self.panel_field_class(self)
+            try:
+                self.panels: PanelField | None = self.panel_field_class(self)
+            except SceneTooLarge as too_large:
+                self._model_what_is_near(scenario, too_large)
+                return
             self.ellipses: EllipseModel | None = None
             self.bodies = self.panels.bodies
         else:
@@ -913,6 +926,26 @@ class PotentialFlowPlanner(Planner):
         from apfcli.planners.potential_flow.batch import batch_planner
 
         return batch_planner(cls, world, scenario, params, starts, headings)
+
+    def _model_what_is_near(self, scenario: Scenario, too_large: SceneTooLarge) -> None:
+        """The whole scene is too large for max_panels without coarsening panels past their bound: the flow
+        round the obstacles within a working radius of the robot instead, as with sensing_range but seeing
+        every moving disc (docs/algorithms.md §6.8)."""
+        import warnings
+
+        from apfcli.planners.potential_flow.local_field import LocalFlow
+
+        reach = working_radius(scenario)
+        warnings.warn(
+            f"potential-flow on {scenario.name}: the whole scene would need {too_large.count} panels even with "
+            f"panels {MAX_COARSENING:g} times their small-scene length, more than max_panels "
+            f"({too_large.max_panels}); it models the obstacles within {reach:g} m of the robot instead (set "
+            "sensing_range to choose the radius; docs/algorithms.md §6.8)",
+            LargeSceneWarning,
+            stacklevel=2,
+        )
+        self.panels = None
+        self.local = LocalFlow(self, reach)
 
     def command(self, obs: Observation) -> Command:
         if self.local is not None:

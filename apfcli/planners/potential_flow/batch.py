@@ -64,7 +64,7 @@ from apfcli.planners.base import (
     robot_scenario,
 )
 from apfcli.planners.flow_guard import _fan_search
-from apfcli.planners.potential_flow.panel_field import _GRADE, _moving_disturbance
+from apfcli.planners.potential_flow.panel_field import _GRADE, SceneTooLarge, _moving_disturbance
 
 if TYPE_CHECKING:  # pragma: no cover
     from apfcli.engine.world import World
@@ -96,7 +96,10 @@ def batch_planner(
     if supported and params.variant == "paper":
         return PaperBatch(cls, world, scenario, params, starts, headings)
     if supported and params.obstacle_model == "panels":
-        return PotentialFlowBatch(cls, world, scenario, params, starts, headings)
+        try:
+            return PotentialFlowBatch(cls, world, scenario, params, starts, headings)
+        except SceneTooLarge:  # modelled near each robot (a panel model per seen set): robot by robot
+            pass
     return PerRobotPlanners(cls, world, scenario, params, starts, headings)
 
 
@@ -292,6 +295,8 @@ class PotentialFlowBatch(BatchPlanner):
             key = self._geometry_key(starts[r], params, scenario)
             if key not in keys:
                 template = cls(world, robot_scenario(scenario, starts[r], headings[r]), params)
+                if template.local is not None:  # the scene is too large to be modelled whole
+                    raise SceneTooLarge(0, params.max_panels)
                 keys[key] = len(self.templates)
                 self.templates.append(template)
                 _memoize_legs(template.panels, 2 * count + 16)

@@ -32,12 +32,10 @@ import numpy as np
 
 from apfcli.planners.base import Command, Observation, robot_scenario
 from apfcli.planners.potential_flow import PotentialFlowPlanner
-from apfcli.planners.potential_flow.panel_field import _GRADE, PanelField
+from apfcli.planners.potential_flow.panel_field import _GRADE, MAX_COARSENING, PanelField
 
 # Inner planners (one factorized panel system each) kept for seen sets met before.
 CACHE_SIZE = 4
-# Panels are never lengthened beyond this many times their small-scene length to fit max_panels.
-MAX_COARSENING = 2.0
 # Thickness (m) of a seen wall's slab outside the workspace.
 _SLAB = 1.0
 
@@ -188,9 +186,11 @@ def slab_polygons(bounds: np.ndarray, walls: tuple[tuple[int, int], ...], reach:
 class LocalFlow:
     """The planner's commands through inner planners of the seen sets (module docstring)."""
 
-    def __init__(self, planner: PotentialFlowPlanner):
+    def __init__(self, planner: PotentialFlowPlanner, reach: float | None = None):
+        # reach: sensing_range, or the working radius of a scene too large to model whole (moving discs
+        # are then all seen)
         self.planner = planner
-        self.reach = float(planner.params.sensing_range)
+        self.reach = float(planner.params.sensing_range if reach is None else reach)
         self.cache: OrderedDict[tuple, PotentialFlowPlanner] = OrderedDict()
         self.active: tuple | None = None
         self.built = False  # whether the last ``inner`` call built its planner
@@ -202,7 +202,7 @@ class LocalFlow:
     def seen_set(self, position: np.ndarray) -> tuple:
         planner = self.planner
         walls = wall_slabs(planner.world.bounds, position, self.reach) if self._panels else ()
-        return planner.seen_obstacles(position), walls
+        return planner.seen_obstacles(position, self.reach), walls
 
     @property
     def _panels(self) -> bool:

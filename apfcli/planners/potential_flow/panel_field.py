@@ -7,7 +7,9 @@ with one point vortex inside each free body, a sink at the target and a compensa
 position at the start of each leg.  The coupled system is LU-factored once at construction; a leg costs one
 back-substitution (``set_target``), a step one vectorized sum over the panels.  Panels are graded along
 long straight edges (``panel_length`` at corners and arcs, up to ``_GRADE`` times that in the middle of
-walls), and a large scene gets longer panels (``max_panels``), so that set-up stays short.
+walls), and a large scene gets longer panels (``max_panels``), so that set-up stays short, at most
+:data:`MAX_COARSENING` times longer: a scene that needs more raises :class:`SceneTooLarge`, and the planner
+models what is near the robot instead (docs/algorithms.md §6.8).
 
 Every inflated boundary, walls included, is a streamline and the field is harmonic, so it has no interior
 minima: every streamline leaving the robot ends at the sink or at one of finitely many saddles.  The leg's
@@ -38,6 +40,23 @@ if TYPE_CHECKING:  # pragma: no cover
 
 # Panels along long straight edges grow up to this many times `panel_length` (graded_ring).
 _GRADE = 8.0
+# Panels are never lengthened beyond this many times their small-scene length to fit max_panels.
+MAX_COARSENING = 2.0
+
+
+class SceneTooLarge(Exception):
+    """The whole scene needs more than ``max_panels`` panels even at :data:`MAX_COARSENING` times their
+    small-scene length: the planner models what is near the robot instead (:func:`working_radius`)."""
+
+    def __init__(self, count: int, max_panels: int):
+        super().__init__(f"{count} panels at {MAX_COARSENING:g} times their length, more than {max_panels}")
+        self.count, self.max_panels = count, max_panels
+
+
+def working_radius(scenario) -> float:
+    """The radius (m) within which `panels` models the obstacles of a scene too large for ``max_panels``
+    (docs/algorithms.md §6.8): 3 m, or 3 s at max_speed if that is more."""
+    return max(3.0, 3.0 * scenario.robot.max_speed)
 
 
 def _moving_disturbance(
@@ -90,6 +109,7 @@ class PanelField:
         bounds = tuple(float(b) for b in world.bounds)
         start = complex(*planner.start)
         h = params.panel_length if params.panel_length is not None else max(0.1, inflation / 3.0)
+        small = h
         for _attempt in range(6):
             space = free_space(bounds, polygons, inflation, circles, panel_length=h)
             keep = [start] + [complex(*t) for t in planner.targets]
@@ -104,7 +124,11 @@ class PanelField:
             count = sum(len(g) for g in graded)
             if count <= params.max_panels:
                 break
-            h *= math.sqrt(count / params.max_panels) * 1.05  # coarser panels for a large scene
+            if h >= MAX_COARSENING * small * (1 - 1e-9):
+                raise SceneTooLarge(count, params.max_panels)
+            # coarser panels for a large scene, never past the bound (a larger one is modelled near the
+            # robot only: automatic_working_radius)
+            h = min(h * math.sqrt(count / params.max_panels) * 1.05, MAX_COARSENING * small)
         self.panel_length = h
         self.space = component
         boundaries = [Boundary(graded[0], outer=True)] + [Boundary(g) for g in graded[1:]]
@@ -217,10 +241,9 @@ class PanelField:
         return shoot_many(self, requests)
 
 
-def panel_count_bound(scenario, params: PotentialFlowParams) -> int:
-    """An upper estimate of the `panels` model's panel count for the whole scene, before any geometry:
-    every inflated boundary (circles, polygons, the shrunk box) cut at the corner panel length h, as if
-    nothing merged and nothing were graded, capped at ``max_panels``."""
+def _boundary_panels(scenario, params: PotentialFlowParams) -> int:
+    """Every inflated boundary of the whole scene (circles, polygons, the box) cut at the small-scene panel
+    length, as if nothing merged and nothing were graded: the panel count before any coarsening."""
     inflation = scenario.robot.radius + params.safety_margin
     h = params.panel_length if params.panel_length is not None else max(0.1, inflation / 3.0)
     xmin, ymin, xmax, ymax = scenario.workspace.bounds
@@ -229,7 +252,13 @@ def panel_count_bound(scenario, params: PotentialFlowParams) -> int:
     for _, points in scenario.static_polygons():
         ring = np.asarray(points, dtype=float)
         perimeter += float(np.hypot(*(np.roll(ring, -1, axis=0) - ring).T).sum()) + 2.0 * math.pi * inflation
-    return min(params.max_panels, math.ceil(perimeter / h))
+    return math.ceil(perimeter / h)
+
+
+def panel_count_bound(scenario, params: PotentialFlowParams) -> int:
+    """An upper estimate of the `panels` model's panel count for the whole scene, before any geometry
+    (:func:`_boundary_panels`), capped at ``max_panels``."""
+    return min(params.max_panels, _boundary_panels(scenario, params))
 
 
 def machine_memory_bytes() -> int | None:
