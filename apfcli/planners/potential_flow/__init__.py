@@ -315,8 +315,9 @@ class PotentialFlowParams(PlannerParams):
         ge=100,
         le=10_000,
         description="`panels`: upper bound on the panel count; a larger scene gets proportionally longer "
-        "panels (the LU's set-up time grows like the cube of the count). At most 10 000: the influence "
-        "matrix then takes 800 MB.",
+        "panels (the LU's set-up time grows like the cube of the count), at most twice their length: a "
+        "scene that needs more is modelled near the robot (docs/algorithms.md §6.8). At most 10 000: the "
+        "influence matrix then takes 800 MB.",
     )
     corner_radius: float | None = Field(
         None,
