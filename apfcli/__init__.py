@@ -24,7 +24,10 @@ from typing import TYPE_CHECKING, Any
 
 # 0.2.0: the lockstep engine computes the same runs in a different order of floating-point operations, so
 # results can differ from 0.1's in the last bits; `apf batch --resume` never mixes the two.
-__version__ = "0.2.0"
+# 0.3.0: trajectory.csv gains the commanded and applied velocities, run folders discs.csv and the time
+# series, and potential-flow models a scene too large for max_panels near the robot instead of coarsening
+# its panels without bound; a resumed batch reruns what 0.2 wrote.
+__version__ = "0.3.0"
 
 _LAZY = {
     "load_scenario": "apfcli.scenario",
