@@ -282,3 +282,31 @@ def test_the_whole_scene_model_never_coarsens_panels_past_twice_their_length() -
     with pytest.warns(LargeSceneWarning, match="more than max_panels"):
         near = PotentialFlowPlanner(world, scenario, PotentialFlowParams(max_panels=100))
     assert near.local is not None and near.local.reach == 3.0
+
+
+def test_a_batch_on_a_scene_too_large_tries_the_whole_scene_once(monkeypatch) -> None:
+    """The robots of a batch share their world: the whole-scene panel model that finds the scene too large
+    is attempted once, not once per robot."""
+    import warnings
+
+    from apfcli.generate import generate
+    from apfcli.planners.potential_flow.panel_field import PanelField
+    from apfcli.scenario import scenario_from_dict
+    from apfcli.sim import simulate_many
+
+    [data] = generate("stress", 0, 1)
+    data["sim"] = {"max_time": 0.5}
+    scenario = scenario_from_dict(data)
+    attempts = []
+    real = PanelField.__init__
+
+    def counted(self, planner):
+        attempts.append(type(self))
+        real(self, planner)
+
+    monkeypatch.setattr(PanelField, "__init__", counted)
+    start = np.array(scenario.robot.start)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        simulate_many(scenario, np.array([start, start + [0.0, 0.3], start + [0.0, -0.3]]), "potential-flow")
+    assert attempts == [PanelField]  # the local models (LocalPanelField) have a constructor of their own

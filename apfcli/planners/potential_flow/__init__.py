@@ -92,6 +92,7 @@ Measurements (success, path quality, set-up and step cost): ``benchmarks/potenti
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -132,6 +133,11 @@ PAPER_SETTINGS: dict[str, str] = {
 }
 # Options that only the `ellipses` model implements, with the value that needs it.
 ELLIPSES_ONLY: dict[str, str] = {"weighting": "nearest", "chasing_beta": "paper", "speed_model": "flow"}
+
+
+# Worlds (and parameters) found too large to be modelled whole: the verdict costs several attempts at the
+# whole scene's free space, and the robots of a batch share their world, so each batch pays it once.
+_TOO_LARGE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 class LargeSceneWarning(UserWarning):
@@ -473,8 +479,12 @@ class PotentialFlowPlanner(Planner):
         )
         if params.obstacle_model == "panels":
             try:
+                known = _TOO_LARGE.get(world, {}).get(params.model_dump_json())
+                if known is not None:  # a robot of the same batch found it already
+                    raise known
                 self.panels: PanelField | None = self.panel_field_class(self)
             except SceneTooLarge as too_large:
+                _TOO_LARGE.setdefault(world, {})[params.model_dump_json()] = too_large
                 self._model_what_is_near(scenario, too_large)
                 return
             self.ellipses: EllipseModel | None = None
