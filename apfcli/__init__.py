@@ -27,7 +27,10 @@ from typing import TYPE_CHECKING, Any
 # 0.3.0: trajectory.csv gains the commanded and applied velocities, run folders discs.csv and the time
 # series, and potential-flow models a scene too large for max_panels near the robot instead of coarsening
 # its panels without bound; a resumed batch reruns what 0.2 wrote.
-__version__ = "0.3.0"
+# 0.4.0: potential-flow's `panels` field sums far panels by multipole expansion (to 1e-12 of the far field,
+# docs/algorithms.md §6.10), which changes its results in the last digits, and a leg without a shot departs
+# along the field's regular part instead of sitting on its source; a resumed batch reruns what 0.3 wrote.
+__version__ = "0.4.0"
 
 _LAZY = {
     "load_scenario": "apfcli.scenario",

@@ -839,3 +839,21 @@ def test_field_plots_estimate_du_dt_from_the_state_one_step_earlier() -> None:
     assert desired[:, 0] + 1j * desired[:, 1] == pytest.approx(expected, rel=1e-9)
     still = planner_for(scenario, variant="paper").field(points, t)
     assert np.abs(still - desired).max() > 1e-3  # the term changes the field
+
+
+@pytest.mark.parametrize("name", ["single-cylinder", "corridor"])
+def test_a_leg_without_a_shot_departs_along_the_regular_field(name):
+    # shooting_directions 0 "departs along the field's regular part": before 0.4 the robot sat on its leg's
+    # compensating source, where the field is infinite, and ended stuck having moved 0 m
+    from apfcli.scenario import PlannerSpec
+    from apfcli.scenario.loader import load_scenario
+    from apfcli.sim import simulate
+
+    scenario = load_scenario(f"scenarios/{name}.yaml")
+    run = simulate(scenario, PlannerSpec(name="potential-flow", params={"shooting_directions": 0}))
+    assert run.status == "reached"
+    start = np.array(scenario.robot.start)
+    goal = np.array(scenario.targets[-1].position)
+    length = float(np.hypot(np.diff(run.x), np.diff(run.y)).sum())
+    assert length >= np.hypot(*(goal - start)) - 0.5  # at least the straight line, less a tolerance
+    assert np.hypot(run.x[1] - run.x[0], run.y[1] - run.y[0]) > 0  # it moves from the first step

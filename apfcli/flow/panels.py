@@ -56,6 +56,8 @@ from numpy.typing import ArrayLike, NDArray
 if TYPE_CHECKING:  # pragma: no cover
     from shapely.geometry.base import BaseGeometry
 
+    from apfcli.flow.panel_tree import PanelTree
+
 ComplexArray = NDArray[np.complex128]
 FloatArray = NDArray[np.float64]
 
@@ -332,7 +334,9 @@ class PanelModel:
         self.sink_strength = 0.0
         self.source_point: complex | None = None
         self._coefficient_cache: tuple[Any, FloatArray, ComplexArray, ComplexArray] | None = None
+        self._expansion_cache: tuple[Any, ComplexArray, ComplexArray] | None = None
         self._kernel_workspace: _Workspace | None = None
+        self._tree: Any = None
 
     # --------------------------------------------------------------------------------------------------------
     # sizes
@@ -681,7 +685,12 @@ class PanelModel:
         strengths = [-self.sink_strength] + ([] if self.source_point is None else [self.sink_strength])
         self._target_rhs = self._element_rhs(np.array(points), np.array(strengths), vortex=False).sum(axis=1)
         self._target_solution = self._solve(self._target_rhs)
+        self.forget_coefficients()
+
+    def forget_coefficients(self) -> None:
+        """Drop the cached kernel coefficients and expansions (after the leg's solution changed)."""
         self._coefficient_cache = None
+        self._expansion_cache = None
 
     def _gammas(self, gammas: ArrayLike | None) -> FloatArray:
         if gammas is None:
@@ -694,8 +703,14 @@ class PanelModel:
     def right_hand_side(self, gammas: ArrayLike | None = None) -> FloatArray:
         """The system's right-hand side for the current target and circulations ``gammas`` (for checks: the
         model itself never solves with it, it superposes the stored solutions)."""
-        if self._target_rhs is None:
+        if self.target is None:
             raise RuntimeError("call set_target first")
+        if self._target_rhs is None:  # a leg restored without it (the batch keeps solutions only)
+            points = [self.target] + ([] if self.source_point is None else [self.source_point])
+            strengths = [-self.sink_strength] + ([] if self.source_point is None else [self.sink_strength])
+            self._target_rhs = self._element_rhs(np.array(points), np.array(strengths), vortex=False).sum(
+                axis=1
+            )
         return self._target_rhs + self._vortex_rhs() @ self._gammas(gammas)
 
     def solution(self, gammas: ArrayLike | None = None) -> FloatArray:
@@ -740,6 +755,33 @@ class PanelModel:
     # evaluation
     # --------------------------------------------------------------------------------------------------------
 
+    @property
+    def tree(self) -> PanelTree:
+        """The panels sorted into a tree for the fast evaluation of the field (built on first use)."""
+        if self._tree is None:
+            from apfcli.flow.panel_tree import PanelTree
+
+            self._tree = PanelTree(self.z1, self.z2)
+        return self._tree
+
+    def expansions(self, gammas: ArrayLike | None = None) -> tuple[ComplexArray, ComplexArray]:
+        """The panels' coefficients ``σ_j e^{-iθ_j}`` (1, P) in the tree's order and every tree node's
+        multipole expansion (1, nodes, order) for circulations ``gammas``: what
+        :meth:`PanelTree.evaluate <apfcli.flow.panel_tree.PanelTree.evaluate>` needs, cached until the
+        circulations or the leg change."""
+        g = self._gammas(gammas)
+        key = tuple(g.tolist())
+        if self._expansion_cache is None or self._expansion_cache[0] != key:
+            kappa = self.tree_coefficients(g)
+            self._expansion_cache = (key, kappa, self.tree.multipoles(kappa))
+        return self._expansion_cache[1:]
+
+    def tree_coefficients(self, gammas: ArrayLike | None = None) -> ComplexArray:
+        """The panels' coefficients ``σ_j e^{-iθ_j}`` (1, P) in the tree's order, not cached."""
+        if self.target is None:
+            raise RuntimeError("call set_target first")
+        return self.tree.permute(self.strengths(self._gammas(gammas)) * np.conj(self.tangents))[None]
+
     def conjugate_velocity(
         self, z: ArrayLike, gammas: ArrayLike | None = None, include_source: bool = True
     ) -> ComplexArray:
@@ -747,12 +789,31 @@ class PanelModel:
 
         ``gammas`` are the bodies' circulations (``> 0`` clockwise; order of the hole boundaries).
         ``include_source=False`` drops the compensating source's own term: at the leg's start, where the
-        source sits, that is the regular part of the field, i.e. the direction the robot departs in.  Points
-        are processed in chunks of ``CHUNK_ELEMENTS / P`` so memory stays bounded; their work arrays are
-        kept for the next call (the shooting and the simulator call with the same few points again and
-        again), so a model must not be evaluated from several threads at once.  Points must lie in the
-        fluid (on a panel the value is one side's limit; inside a body it is meaningless).
+        source sits, that is the regular part of the field, i.e. the direction the robot departs in.  The
+        panels' sum is evaluated by the tree (:mod:`apfcli.flow.panel_tree`: near panels exactly, far groups
+        by their multipole expansions, to 1e-12 of the far field's size); :meth:`exact_conjugate_velocity`
+        sums every panel.  Points must lie in the fluid (on a panel the value is one side's limit; inside a
+        body it is meaningless).
         """
+        z = np.asarray(z, dtype=np.complex128)
+        flat = z.reshape(-1)
+        _, positions, strengths = self._coefficients(gammas, include_source)
+        kappa, multipoles = self.expansions(gammas)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = self.tree.evaluate(flat, np.zeros(flat.shape, dtype=np.int64), kappa, multipoles)
+            # the point singularities in chunks of CHUNK_ELEMENTS / P points, as the batch and the shooting
+            # cut them (a matrix product's bits can depend on its number of rows)
+            rows = max(1, CHUNK_ELEMENTS // max(self.n_panels, 1))
+            for lo in range(0, flat.shape[0], rows):
+                chunk = flat[lo : lo + rows]
+                out[lo : lo + rows] += (1.0 / (chunk[:, None] - positions)) @ strengths
+        return out.reshape(z.shape)
+
+    def exact_conjugate_velocity(
+        self, z: ArrayLike, gammas: ArrayLike | None = None, include_source: bool = True
+    ) -> ComplexArray:
+        """:meth:`conjugate_velocity` with every panel summed exactly (for checks of the tree: about 30 ns a
+        panel and a point)."""
         z = np.asarray(z, dtype=np.complex128)
         flat = z.reshape(-1)
         coefficients, positions, strengths = self._coefficients(gammas, include_source)

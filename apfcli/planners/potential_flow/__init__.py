@@ -697,6 +697,9 @@ class PotentialFlowPlanner(Planner):
             ]
             for k, departure in zip(retry, panels.shoot_many(shots), strict=True):
                 legs[k].departure = departure
+        for leg in legs:
+            if leg.departure is None:  # no shooting, or no streamline through: the field's regular part
+                leg.departure = self._regular_departure(leg)
         panels.set_leg(legs[-1].sink, legs[-1].source)  # as one launch after another leaves the model
         radius = max(panels.panel_length, 0.05)
         for leg, z in zip(legs, positions, strict=True):
@@ -704,6 +707,19 @@ class PotentialFlowPlanner(Planner):
             if leg.departure is not None and abs(z - leg.source) > 1e-9:
                 start = leg.source + radius * leg.departure
                 leg.departure = (start - z) / abs(start - z)
+
+    def _regular_departure(self, leg: Leg) -> complex | None:
+        """The direction of the static field's regular part at the leg's compensating source (the field
+        without the source's own term, which is singular there), or None where it vanishes: where the robot
+        departs when no shot chose a streamline (docs/algorithms.md §6.9).  Summed over every panel: one point
+        once a leg costs less so than the tree's expansions of the leg (panel_tree)."""
+        self.panels.set_leg(leg.sink, leg.source)
+        model = self.panels.model
+        c = complex(model.exact_conjugate_velocity(np.array([leg.source]), leg.strengths, False)[0])
+        size = abs(c)
+        if not (math.isfinite(size) and size > fe.TINY):
+            return None
+        return c.conjugate() / size
 
     def _conjugate(self, z: np.ndarray, leg: Leg, moving: MovingEllipses) -> np.ndarray:
         if self.panels is not None:

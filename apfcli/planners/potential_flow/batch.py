@@ -10,14 +10,15 @@ module changes where the work is done and where the state lives.
   shares one planner, the *template*. A leg's sink/source solution (one back-substitution) is kept per
   (sink, source), so switching robots never solves again.
 * **Per-robot state in arrays**: the leg's sink, source, departure direction and radius, the slow-flow
-  counter, the escape countdown, the stagnation window as a ring buffer per robot, and each robot's kernel
-  coefficients ``sigma_j e^{-i theta_j}`` (P, 2) and point singularities, rebuilt only when its leg changes.
-* **Vectorized step** for the robots whose leg has no vortex switched on (the common case): the field at R
-  points against the P panels with each robot's own coefficients (a stacked matrix product, one slice per
-  robot), the panel field at the centres of the moving discs near each robot (robots grouped by which
-  discs are near them, as the scalar planner selects them), the guard's constraint pieces, its cyclic
-  projections masked over the robots for a fixed number of sweeps, the half-clearance cap, and the
-  stagnation tests over the ring buffers.
+  counter, the escape countdown, the stagnation window as a ring buffer per robot, and each robot's panel
+  coefficients ``sigma_j e^{-i theta_j}`` (P,), their expansions in the tree (about 71 KB a robot at 1 800
+  panels) and point singularities, rebuilt only when its leg changes (every robot's first leg at set-up).
+* **Vectorized step** for the robots whose leg has no vortex switched on (the common case): the panel
+  field at every robot, and at the centres of the moving discs near it (robots grouped by which discs are
+  near them, as the scalar planner selects them), by the panel tree with each robot's own coefficients and
+  expansions (:mod:`apfcli.flow.panel_tree`, one compiled call on every core for all robots), the guard's
+  constraint pieces, its cyclic projections masked over the robots for a fixed number of sweeps, the
+  half-clearance cap, and the stagnation tests over the ring buffers.
 * **New legs together**: the shooting (§6.9) of every robot that starts a leg in the same step (all of
   them at set-up) is one lockstep integration (:mod:`apfcli.planners.potential_flow.shooting`), each
   robot getting the departure it gets alone.
@@ -34,11 +35,12 @@ ellipses`` (the rear-shadow rule and its escapes are per robot and branchy), a s
 batch of one robot (so that `apf run` is the scalar planner itself) use the per-robot adapter.
 
 **The same numbers as one robot alone, to the last bit** (tests/test_potential_flow_batch.py). Every
-element-wise numpy operation gives the same bits for one element as for many; numpy's matrix products give
-the same bits for each slice of a stacked product as for that matrix alone (``(1, P) @ (P, 2)`` per robot,
-as the scalar planner computes it), whereas ``einsum`` or one ``(R, P) @ (P, 2)`` product would not, nor
-would an ``lu_solve`` with R right-hand sides; so the legs are solved one by one (at leg changes only) and
-the products are stacked. Python's ``math.hypot`` and ``math.expm1`` differ from numpy's in the last bit
+element-wise numpy operation gives the same bits for one element as for many, and so does the panel tree,
+which evaluates each point by the same compiled loop; numpy's matrix products give the same bits for each
+slice of a stacked product as for that matrix alone (the point singularities' ``(1 + discs, S) @ (S, 1)``
+per robot, as the scalar planner computes them), whereas ``einsum`` or one product over all robots would
+not, nor would an ``lu_solve`` with R right-hand sides; so the legs are solved one by one (at leg changes
+only) and the products are stacked. Python's ``math.hypot`` and ``math.expm1`` differ from numpy's in the last bit
 for some inputs, so the values the scalar planner takes from ``math`` (the braking speed, the guard's
 speed, the stagnation window's travel) are computed with ``math`` element by element; numpy's ``hypot``
 equals Python's complex ``abs``.
@@ -70,10 +72,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from apfcli.engine.world import World
     from apfcli.planners.potential_flow import Leg, PotentialFlowParams, PotentialFlowPlanner
     from apfcli.scenario import Scenario
-
-# Points per block of the panel kernel, times the panels: (block, P) temporaries of half a megabyte stay in
-# the cache (a block of 2^18 elements was about 1.5 times slower).
-_BLOCK_ELEMENTS = 1 << 15
 
 
 def batch_planner(
@@ -214,7 +212,7 @@ def _memoize_legs(panels, capacity: int) -> None:
                 model.target,
                 model.sink_strength,
                 model.source_point,
-                model._target_rhs,
+                None,  # the right-hand side only serves checks (PanelModel.right_hand_side recomputes it)
                 model._target_solution,
             )
             memo[key] = state
@@ -224,7 +222,7 @@ def _memoize_legs(panels, capacity: int) -> None:
             memo.move_to_end(key)
             model.target, model.sink_strength, model.source_point = state[:3]
             model._target_rhs, model._target_solution = state[3:]
-            model._coefficient_cache = None
+            model.forget_coefficients()
         panels._leg_key = key
 
     panels.set_leg = set_leg
@@ -283,7 +281,6 @@ class PotentialFlowBatch(BatchPlanner):
         self.count = count
         self.rate = _FixedRate()
         self._geometry_cache: dict = {}
-        self._buffers: dict[str, np.ndarray] = {}
 
         # one template planner per geometry key; robot r uses templates[group[r]]
         keys: dict = {}
@@ -340,7 +337,12 @@ class PotentialFlowBatch(BatchPlanner):
         self.escape_steps = np.zeros(count, dtype=int)
         self.vortex_on = np.zeros(count, dtype=bool)  # some vortex on: stepped by the template
         self.fixed_on = np.zeros(count, dtype=bool)
-        self.coefficients = np.zeros((count, width, 2))
+        from apfcli.flow.panel_tree import ORDER
+
+        nodes = max(m.tree.n_nodes for m in models)
+        # each robot's panel coefficients (tree order) and the tree's expansions of them (panel_tree)
+        self.kappa = np.zeros((count, width), dtype=complex)
+        self.multipoles = np.zeros((count, nodes, ORDER), dtype=complex)
         self.singular_at = np.zeros((count, singular), dtype=complex)
         self.singular_strength = np.zeros((count, singular), dtype=complex)
         self.dirty = np.ones(count, dtype=bool)
@@ -353,6 +355,7 @@ class PotentialFlowBatch(BatchPlanner):
         self.in_leg = np.zeros(count, dtype=bool)  # the stagnation window lives in the Leg's list
         for r in range(count):
             self._import(r)
+        self._refresh_many(np.arange(count))  # every robot's first leg: set-up, not a step
 
     # ------------------------------------------------------------------------------------------------------
     # geometry key (the start-dependent choices of PanelField.__init__, replayed with cached geometry)
@@ -468,16 +471,28 @@ class PotentialFlowBatch(BatchPlanner):
             self.in_leg[r] = True
         return leg
 
-    def _refresh(self, r: int) -> None:
-        """Robot r's kernel coefficients from its leg (the model's own `_coefficients`)."""
-        leg = self.legs[r]
-        template = self.templates[self.group[r]]
-        template.panels.set_leg(leg.sink, leg.source)
-        panel, positions, strengths = template.panels.model._coefficients(leg.strengths, True)
-        self.coefficients[r, : len(panel)] = panel
-        self.singular_at[r, : len(positions)] = positions
-        self.singular_strength[r, : len(strengths)] = strengths
-        self.dirty[r] = False
+    def _refresh_many(self, robots: np.ndarray) -> None:
+        """The robots' kernel coefficients from their legs, as the model computes its own
+        (:meth:`PanelModel.expansions`): the expansions of a template's robots in one call, each robot's set
+        computed alone."""
+        for g, template in enumerate(self.templates):
+            mine = [int(r) for r in robots if self.group[r] == g]
+            if not mine:
+                continue
+            model = template.panels.model
+            p = model.n_panels
+            for r in mine:
+                leg = self.legs[r]
+                template.panels.set_leg(leg.sink, leg.source)
+                _, positions, strengths = model._coefficients(leg.strengths, True)
+                self.kappa[r, :p] = model.tree_coefficients(leg.strengths)[0]
+                self.singular_at[r, : len(positions)] = positions
+                self.singular_strength[r, : len(strengths)] = strengths
+            for lo in range(0, len(mine), 1024):  # bounded temporaries
+                part = mine[lo : lo + 1024]
+                multipoles = model.tree.multipoles(self.kappa[part, :p])
+                self.multipoles[part, : multipoles.shape[1]] = multipoles
+            self.dirty[mine] = False
 
     # ------------------------------------------------------------------------------------------------------
     # one step
@@ -554,74 +569,42 @@ class PotentialFlowBatch(BatchPlanner):
             return out
         return self._field_group(template, rows_r, z, moving)
 
-    def _work(self, name: str, shape: tuple, dtype) -> np.ndarray:
-        """A work array of ``shape``: a view of a flat buffer kept between calls, grown when needed."""
-        size = int(np.prod(shape))
-        buffer = self._buffers.get(name)
-        if buffer is None or buffer.size < size or buffer.dtype != np.dtype(dtype):
-            buffer = self._buffers[name] = np.empty(max(size, 1), dtype=dtype)
-        return buffer[:size].reshape(shape)
-
     def _field_group(self, template, robots: np.ndarray, z: np.ndarray, moving: MovingEllipses) -> np.ndarray:
+        """The panel field (each robot's own sets in the tree) and the point singularities at each robot
+        and at the centres of the discs it keeps, then the discs' disturbances robot by robot."""
         model = template.panels.model
-        p = model.n_panels
         extra = len(moving)
+        points = (
+            z[:, None]
+            if not extra
+            else np.concatenate([z[:, None], np.broadcast_to(moving.centre, (len(z), extra))], axis=1)
+        )
+        which = np.repeat(robots, 1 + extra)
         out = np.empty(len(z), dtype=complex)
-        block = max(1, _BLOCK_ELEMENTS // max(p * (1 + extra), 1))
         with np.errstate(divide="ignore", invalid="ignore"):
-            for lo in range(0, len(z), block):
-                sl = slice(lo, lo + block)
-                zr = z[sl]
-                r = robots[sl]
-                points = (
-                    zr[:, None]
-                    if not extra
-                    else np.concatenate(
-                        [zr[:, None], np.broadcast_to(moving.centre, (len(zr), extra))], axis=1
+            c = model.tree.evaluate(points.reshape(-1), which, self.kappa, self.multipoles)
+            c = c.reshape(len(z), 1 + extra)
+            singular = 2 + len(template.bodies)
+            # one (1 + extra, S) @ (S, 1) product per robot, the scalar call's shape
+            c += np.matmul(
+                1.0 / (points[:, :, None] - self.singular_at[robots, :singular][:, None, :]),
+                self.singular_strength[robots, :singular][:, :, None],
+            )[:, :, 0]
+            if extra:
+                stream = np.conj(c[:, 1:])
+                stream = np.where(np.isfinite(stream), stream, 0.0)
+                # robot by robot, with the scalar planner's shapes: numpy's complex product takes
+                # another loop (and rounding) when an operand is broadcast, as the scalar call's are
+                depth = 0.5 * template.inflation
+                for i in range(len(z)):
+                    out[i] = (
+                        c[i, 0]
+                        + _moving_disturbance(z[i : i + 1, None], moving, stream[i], template.params, depth)[
+                            0
+                        ]
                     )
-                )
-                column = points[:, :, None]
-                shape = (len(zr), 1 + extra, p)
-                # the scalar kernel's operations (PanelModel._panel_terms), into work arrays kept between
-                # steps (fresh (block, P) temporaries cost a third of the time)
-                ratio = np.subtract(column, model.z1, out=self._work("ratio", shape, complex))
-                ratio /= np.subtract(column, model.z2, out=self._work("denominator", shape, complex))
-                log_ratio = np.log(
-                    np.abs(ratio, out=self._work("size", shape, float)), out=self._work("log", shape, float)
-                )
-                real, imag = self._work("real", shape, float), self._work("imag", shape, float)
-                np.copyto(real, ratio.real)
-                np.copyto(imag, ratio.imag)
-                angle = np.arctan2(imag, real, out=self._work("angle", shape, float))
-                coefficients = np.take(
-                    self.coefficients[:, :p] if self.coefficients.shape[1] != p else self.coefficients,
-                    r,
-                    axis=0,
-                    out=self._work("coefficients", (len(zr), p, 2), float),
-                )
-                a = np.matmul(log_ratio, coefficients, out=self._work("a", (len(zr), 1 + extra, 2), float))
-                b = np.matmul(angle, coefficients, out=self._work("b", (len(zr), 1 + extra, 2), float))
-                c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
-                singular = 2 + len(template.bodies)
-                c += np.matmul(
-                    1.0 / (column - self.singular_at[r, :singular][:, None, :]),
-                    self.singular_strength[r, :singular][:, :, None],
-                )[:, :, 0]
-                if extra:
-                    stream = np.conj(c[:, 1:])
-                    stream = np.where(np.isfinite(stream), stream, 0.0)
-                    # robot by robot, with the scalar planner's shapes: numpy's complex product takes
-                    # another loop (and rounding) when an operand is broadcast, as the scalar call's are
-                    depth = 0.5 * template.inflation
-                    for i in range(len(zr)):
-                        out[lo + i] = (
-                            c[i, 0]
-                            + _moving_disturbance(
-                                zr[i : i + 1, None], moving, stream[i], template.params, depth
-                            )[0]
-                        )
-                else:
-                    out[sl] = c[:, 0]
+            else:
+                out[:] = c[:, 0]
         return out
 
     def _pieces(self, template, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -696,8 +679,9 @@ class PotentialFlowBatch(BatchPlanner):
         template = self.templates[g]
         params = template.params
         robots = obs.robots[rows]
-        for r in robots[self.dirty[robots]]:
-            self._refresh(int(r))
+        dirty = robots[self.dirty[robots]]
+        if len(dirty):
+            self._refresh_many(dirty)
         positions = np.asarray(obs.positions[rows], dtype=float)
         z = positions[:, 0] + 1j * positions[:, 1]
         moving = template._moving(moving_positions, moving_velocities, self.rate.value)

@@ -8,12 +8,14 @@ arithmetic is the one-leg arithmetic, so every leg gets the departure it gets al
 
 What makes that hold (checked by tests/test_potential_flow_batch.py):
 
-* every element-wise numpy operation gives the same bits for an element whatever else is in the array;
-* the panel kernel's matrix products (``(K, P) @ (P, 2)`` for a leg's K live rows against its own
-  coefficients) do not: OpenBLAS computes the last ``K mod 4`` rows with other kernels, so a row's bits
-  depend on how many rows share its product.  The legs' products are therefore stacked, one slice per leg
-  (and per chunk of :data:`apfcli.flow.panels.CHUNK_ELEMENTS` / P rows, as the one-leg call chunks), legs
-  with the same row count in one ``np.matmul``, which gives each slice the bits of that matrix alone;
+* every element-wise numpy operation gives the same bits for an element whatever else is in the array,
+  and so does the panel tree (:mod:`apfcli.flow.panel_tree`), each row evaluated with its leg's own
+  coefficients and expansions;
+* the point singularities' matrix products (``(K, S) @ (S,)`` for a leg's K live rows) may not: OpenBLAS
+  computes the last ``K mod 4`` rows of a product with other kernels, so a row's bits can depend on how
+  many rows share its product.  The legs' products are therefore stacked, one slice per leg (and per chunk
+  of :data:`apfcli.flow.panels.CHUNK_ELEMENTS` / P rows, as the one-leg call chunks), legs with the same
+  row count in one ``np.matmul``, which gives each slice the bits of that matrix alone;
 * the static distance query (``World.static.min_distance``) is row by row, so the distance of a step's end
   point, needed to reject the step, is kept as the next step's clearance rather than computed again.
 
@@ -89,28 +91,22 @@ class _Kernel:
             self.gammas = gammas
             return
         model = self.model
-        coefficients, positions, strengths = [], [], []
+        kappa, multipoles, positions, strengths = [], [], [], []
         for source, sink, gammas, _ in requests:
             field.set_leg(sink, source)
-            c, p, s = model._coefficients(gammas, True)
-            coefficients.append(c)
+            _, p, s = model._coefficients(gammas, True)
+            k, m = model.expansions(gammas)
+            kappa.append(k[0])
+            multipoles.append(m[0])
             positions.append(p)
             strengths.append(s)
-        self.coefficients = np.stack(coefficients)  # (L, P, 2)
+        self.kappa = np.stack(kappa)  # (L, P), the tree's order
+        self.multipoles = np.stack(multipoles)  # (L, nodes, order)
         self.positions = np.stack(positions)  # (L, S)
         self.strengths = np.stack(strengths)  # (L, S)
         from apfcli.flow.panels import CHUNK_ELEMENTS
 
         self.chunk_rows = max(1, CHUNK_ELEMENTS // max(model.n_panels, 1))
-        self._buffers: dict[str, np.ndarray] = {}
-
-    def _work(self, name: str, rows: int, dtype: type = np.float64) -> np.ndarray:
-        """A (rows, P) work array: a view of a buffer kept between calls, grown when needed."""
-        panels = self.model.n_panels
-        buffer = self._buffers.get(name)
-        if buffer is None or buffer.size < rows * panels:
-            buffer = self._buffers[name] = np.empty(rows * panels, dtype=dtype)
-        return buffer[: rows * panels].reshape(rows, panels)
 
     def __call__(self, z: np.ndarray, leg: np.ndarray) -> np.ndarray:
         """c at points ``z`` (N,), row i belonging to leg ``leg[i]`` (rows of a leg contiguous, in order)."""
@@ -142,24 +138,12 @@ class _Kernel:
 
     def _block(self, points: np.ndarray, legs: np.ndarray, rows: int) -> np.ndarray:
         """c at ``points``: ``len(legs)`` chunks of ``rows`` rows each, chunk k of leg ``legs[k]``."""
-        model = self.model
-        column = points[:, None]
-        # PanelModel._panel_terms, the same operations, into work arrays kept between calls (fresh (rows, P)
-        # temporaries cost about a third of the time)
-        work = len(points)
-        ratio = np.subtract(column, model.z1, out=self._work("ratio", work, np.complex128))
-        ratio /= np.subtract(column, model.z2, out=self._work("denominator", work, np.complex128))
-        log_ratio = np.log(np.abs(ratio, out=self._work("size", work)), out=self._work("log_ratio", work))
-        real, imag = self._work("real", work), self._work("imag", work)
-        np.copyto(real, ratio.real)
-        np.copyto(imag, ratio.imag)
-        angle = np.arctan2(imag, real, out=self._work("angle", work))
-        shape = (len(legs), rows, model.n_panels)
-        coefficients = self.coefficients[legs]
-        a = np.matmul(log_ratio.reshape(shape), coefficients)
-        b = np.matmul(angle.reshape(shape), coefficients)
-        c = (a[:, :, 0] - b[:, :, 1]) + 1j * (a[:, :, 1] + b[:, :, 0])
-        near = 1.0 / (points.reshape(shape[:2])[:, :, None] - self.positions[legs][:, None, :])
+        shape = (len(legs), rows)
+        # the panels by the tree, each point with its leg's own set (the same bits as the one-leg call)
+        c = self.model.tree.evaluate(points, np.repeat(legs, rows), self.kappa, self.multipoles).reshape(
+            shape
+        )
+        near = 1.0 / (points.reshape(shape)[:, :, None] - self.positions[legs][:, None, :])
         c += np.matmul(near, self.strengths[legs][:, :, None])[:, :, 0]
         return c.reshape(-1)
 
