@@ -145,3 +145,143 @@ def test_panel_model_field_equals_the_exact_sum(name):
     assert np.all(np.abs(fast - exact) <= (TOLERANCE * (1 + THETA) + 1e-13) * scale)
     assert np.median(np.abs(fast - exact) / np.abs(exact)) < 1e-11  # relative to the flow itself
     assert math.isfinite(float(np.abs(fast).max()))
+
+
+# --------------------------------------------------------------------------------------------------------
+# review of the tree (adversarial cases): the principal branch near panels and node boundaries, the tail
+# bound itself, the rounding of short panels in large nodes, the same bits on every point, one compilation
+
+
+def reference_sum(z: np.ndarray, z1: np.ndarray, z2: np.ndarray, kappa: np.ndarray) -> np.ndarray:
+    """:func:`exact_sum` in extended precision (np.clongdouble: 64-bit mantissa on x86-64, else double)."""
+    ld = np.clongdouble
+    ratio = (z.astype(ld)[:, None] - z1.astype(ld)[None, :]) / (
+        z.astype(ld)[:, None] - z2.astype(ld)[None, :]
+    )
+    return (np.log(ratio) * kappa.astype(ld)[None, :]).sum(axis=1)
+
+
+def rim_panel(rng: np.random.Generator, length: float, offset: complex = 0j):
+    """A node whose only field is one short panel (κ = 1) on the rim of its disc (the rest κ = 0): where
+    ``|(β^k - α^k)/k| <= l ρ^{k-1}`` is tight, so the tail bound is nearly attained; and points just past
+    the opening distance in the panel's direction."""
+    n = 40
+    angle = rng.uniform(0, 2 * np.pi)
+    ring = offset + np.exp(1j * np.linspace(0, 2 * np.pi, n, endpoint=False))
+    start = offset + 0.999 * np.exp(1j * angle)
+    z1 = np.concatenate([ring, [start]])
+    z2 = np.concatenate([offset + (ring - offset) * 1.0001, [start + length * 1j * np.exp(1j * angle)]])
+    kappa = np.zeros(n + 1, dtype=complex)
+    kappa[-1] = np.exp(1j * rng.uniform(0, 2 * np.pi))
+    tree = PanelTree(z1, z2, leaf_size=64)
+    directions = np.exp(1j * (angle + rng.normal(0, 0.05, 200)))
+    points = tree.centre[0] + directions * tree.radius[0] / THETA * (1 + rng.uniform(0, 1e-3, 200))
+    return tree, z1, z2, kappa, points
+
+
+def test_the_principal_branch_near_panels_and_at_node_boundaries():
+    # points 1e-9 m off panels on either side, on their lines' extensions, near their ends, at node centres
+    # and exactly at the opening distance: the tree's sum is the principal log of every ratio (a wrong
+    # branch would be off by 2π|κ_j|, a truncation at a node's boundary by far more than 1e-12)
+    rng = np.random.default_rng(17)
+    z1, z2 = random_panels(rng, 10, 50)
+    kappa = rng.normal(size=len(z1)) + 1j * rng.normal(size=len(z1))
+    tree = PanelTree(z1, z2, leaf_size=8)
+    d = z2 - z1
+    n = 1j * d / np.abs(d)
+    m = 0.5 * (z1 + z2)
+    points = np.concatenate(
+        [m + 1e-9 * n, m - 1e-9 * n, z1 + 1e-9 * (n - d / np.abs(d)), z2 + 0.3 * d, z1 - 0.3 * d,
+         tree.centre, tree.centre + tree.radius / THETA, tree.centre - 1j * tree.radius / THETA]
+    )  # fmt: skip
+    k = tree.permute(kappa)[None]
+    fast = tree.evaluate(points, np.zeros(len(points), dtype=np.int64), k, tree.multipoles(k))
+    error = np.abs(fast - reference_sum(points, z1, z2, kappa)).astype(float)
+    # truncation (1e-12 of the scale away from panels) and rounding (about ε per panel's log near them)
+    bound = TOLERANCE * (1 + THETA) * field_scale(points, z1, z2, kappa) + 1e-13 * np.abs(kappa).sum()
+    assert np.all(error <= bound)
+    assert np.all(error <= 1e-13 * np.abs(kappa).sum())  # in absolute terms: nowhere a branch's 2π|κ|
+
+
+def test_the_tail_bound_holds_and_is_nearly_attained(monkeypatch):
+    # with a looser tolerance the truncation dominates the rounding: the error stays under TOLERANCE S/|w|
+    # and comes within a factor 2 of it on a rim panel (one term fewer, p - 1, would double it)
+    tolerance = 1e-6
+    monkeypatch.setattr(panel_tree, "TOLERANCE", tolerance)
+    orders = np.array(
+        [panel_tree._order((i + 1) * THETA / panel_tree._BINS) for i in range(panel_tree._BINS)]
+    )
+    monkeypatch.setattr(panel_tree, "_ORDERS", orders.astype(np.int64))
+    rng = np.random.default_rng(5)
+    worst = 0.0
+    for _ in range(10):
+        tree, z1, z2, kappa, points = rim_panel(rng, 1e-2)
+        k = tree.permute(kappa)[None]
+        fast = tree.evaluate(points, np.zeros(len(points), dtype=np.int64), k, tree.multipoles(k))
+        error = np.abs(fast - reference_sum(points, z1, z2, kappa)).astype(float)
+        size = (np.abs(kappa) * np.abs(z2 - z1)).sum() / np.abs(points - tree.centre[0])  # S/|w|
+        assert np.all(error <= tolerance * size)
+        worst = max(worst, float(np.max(error / size)))
+    assert worst > 0.5 * tolerance
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="α and β are rounded before β - α is formed: a panel of length l in a node of radius ρ gets a "
+    "relative error ε ρ/l in its expansion (fix: step = (z2[j] - z1[j]) / rho in _multipoles_of_set)",
+)
+def test_short_panels_in_a_large_node_keep_the_bound():
+    rng = np.random.default_rng(5)
+    for offset in (0j, 1e6 - 1e6j):
+        tree, z1, z2, kappa, points = rim_panel(rng, 1e-6, offset)
+        k = tree.permute(kappa)[None]
+        fast = tree.evaluate(points, np.zeros(len(points), dtype=np.int64), k, tree.multipoles(k))
+        error = np.abs(fast - reference_sum(points, z1, z2, kappa)).astype(float)
+        size = (np.abs(kappa) * np.abs(z2 - z1)).sum() / np.abs(points - tree.centre[0])
+        assert np.all(error <= 2 * TOLERANCE * size)  # truncation and a few ε of rounding
+
+
+def test_every_point_gets_the_same_bits_from_either_kernel():
+    # all points (not a sample), several sets, the serial and the threaded kernels called directly; the
+    # expansions of sets passed as the batch passes them (a non-contiguous slice of a wider array)
+    rng = np.random.default_rng(23)
+    z1, z2 = random_panels(rng, 12, 70)
+    tree = PanelTree(z1, z2, leaf_size=16)
+    p = len(z1)
+    wide = np.zeros((9, p + 13), dtype=complex)
+    wide[:, :p] = tree.permute(rng.normal(size=(9, p)) + 1j * rng.normal(size=(9, p)))
+    together = tree.multipoles(wide[:, :p])
+    for s in range(9):
+        assert np.array_equal(tree.multipoles(wide[s, :p]), together[s : s + 1])
+    points = rng.uniform(-5, 45, 4000) + 1j * rng.uniform(-5, 45, 4000)
+    which = rng.integers(0, 9, len(points))
+    arguments = (tree.z1, tree.z2, tree.lo, tree.hi, tree.left, tree.right, tree.centre, tree.radius, THETA,
+                 panel_tree._ORDERS)  # fmt: skip
+    serial = np.empty(len(points), dtype=complex)
+    threaded = np.empty(len(points), dtype=complex)
+    panel_tree._evaluate(points, which, wide, together, *arguments, serial)
+    panel_tree._evaluate_parallel(points, which, wide, together, *arguments, threaded)
+    assert np.array_equal(serial.view(np.float64), threaded.view(np.float64))
+
+
+def test_the_kernels_compile_once_for_the_shapes_the_planners_pass():
+    # the model's (1, P) sets, the batch's (robots, width) array and non-contiguous slices of it, the
+    # shooting's stacked sets: one compiled signature per kernel (another one costs seconds per process)
+    rng = np.random.default_rng(29)
+    z1, z2 = random_panels(rng, 4, 40)
+    tree = PanelTree(z1, z2)
+    p = len(z1)
+    wide = np.zeros((5, p + 7), dtype=complex)
+    wide[:, :p] = tree.permute(rng.normal(size=(5, p)) + 0j)
+    expansions = np.zeros((5, tree.n_nodes + 2, ORDER), dtype=complex)
+    expansions[:, : tree.n_nodes] = tree.multipoles(wide[[0, 2, 4, 1, 3], :p])[[0, 3, 1, 4, 2]]
+    alone = tree.multipoles(tree.permute(rng.normal(size=p) + 0j)[None])
+    points = rng.uniform(0, 40, 100) + 1j * rng.uniform(0, 40, 100)
+    tree.evaluate(points, np.arange(100) % 5, wide, expansions)
+    tree.evaluate(points[:1], np.zeros(1, dtype=np.int32), wide[:1, :p].copy(), alone)
+    tree.evaluate(
+        points[:70].reshape(7, 10), np.repeat(np.arange(7) % 5, 10), np.stack(list(wide)), expansions
+    )
+    for kernel in (panel_tree._evaluate, panel_tree._evaluate_parallel, panel_tree._multipoles,
+                   panel_tree._multipoles_parallel):  # fmt: skip
+        assert len(kernel.signatures) == 1, kernel.signatures
