@@ -1,6 +1,6 @@
 """The panel tree (apfcli/flow/panel_tree.py): far panels by multipole expansion, near ones exactly.
 
-Checked against the exact sum over every panel: within the stated bound (1e-10 of the far field's size,
+Checked against the exact sum over every panel: within the stated bound (1e-12 of the far field's size,
 docs/algorithms.md §6.10) on random panel sets and on the panel models of bundled scenarios; and the same
 bits for a point alone or among others, on one thread or several, which is what keeps a robot of a batch
 equal to its own run.
@@ -101,7 +101,10 @@ def test_inner_expansions_equal_their_panels_expansions():
         assert np.abs(multipoles[node] - direct).max() <= 1e-12 * size
 
 
-def test_a_point_gets_the_same_bits_alone_and_among_others():
+def test_a_point_gets_the_same_bits_alone_and_among_others(monkeypatch):
+    monkeypatch.setenv("APF_KERNEL_THREADS", "2")
+    monkeypatch.setattr(panel_tree, "PARALLEL_POINTS", 64)
+    monkeypatch.setattr(panel_tree, "PARALLEL_SETS", 2)
     rng = np.random.default_rng(7)
     z1, z2 = random_panels(rng, 10, 60)
     sets = rng.normal(size=(5, len(z1))) + 1j * rng.normal(size=(5, len(z1)))
@@ -113,7 +116,7 @@ def test_a_point_gets_the_same_bits_alone_and_among_others():
         assert np.array_equal(alone[0], together[s])
     points = far_points(rng, z1, z2, 500)
     which = rng.integers(0, len(sets), len(points))
-    assert len(points) >= panel_tree.PARALLEL_POINTS  # the threaded kernel
+    assert len(points) >= panel_tree.PARALLEL_POINTS  # split over the threads
     many = tree.evaluate(points, which, kappa, together)
     for i in range(0, len(points), 37):
         one = tree.evaluate(points[i : i + 1], np.zeros(1, dtype=np.int64), kappa[which[i]][None],
@@ -225,12 +228,8 @@ def test_the_tail_bound_holds_and_is_nearly_attained(monkeypatch):
     assert worst > 0.5 * tolerance
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="α and β are rounded before β - α is formed: a panel of length l in a node of radius ρ gets a "
-    "relative error ε ρ/l in its expansion (fix: step = (z2[j] - z1[j]) / rho in _multipoles_of_set)",
-)
 def test_short_panels_in_a_large_node_keep_the_bound():
+    # β - α is formed from the panel's ends, not from the rounded α and β (which lost ε ρ/l)
     rng = np.random.default_rng(5)
     for offset in (0j, 1e6 - 1e6j):
         tree, z1, z2, kappa, points = rim_panel(rng, 1e-6, offset)
@@ -241,7 +240,7 @@ def test_short_panels_in_a_large_node_keep_the_bound():
         assert np.all(error <= 2 * TOLERANCE * size)  # truncation and a few ε of rounding
 
 
-def test_every_point_gets_the_same_bits_from_either_kernel():
+def test_every_point_gets_the_same_bits_from_either_kernel(monkeypatch):
     # all points (not a sample), several sets, the serial and the threaded kernels called directly; the
     # expansions of sets passed as the batch passes them (a non-contiguous slice of a wider array)
     rng = np.random.default_rng(23)
@@ -258,9 +257,9 @@ def test_every_point_gets_the_same_bits_from_either_kernel():
     arguments = (tree.z1, tree.z2, tree.lo, tree.hi, tree.left, tree.right, tree.centre, tree.radius, THETA,
                  panel_tree._ORDERS)  # fmt: skip
     serial = np.empty(len(points), dtype=complex)
-    threaded = np.empty(len(points), dtype=complex)
     panel_tree._evaluate(points, which, wide, together, *arguments, serial)
-    panel_tree._evaluate_parallel(points, which, wide, together, *arguments, threaded)
+    monkeypatch.setenv("APF_KERNEL_THREADS", "3")  # three parts of the points on three threads
+    threaded = tree.evaluate(points, which, wide, together)
     assert np.array_equal(serial.view(np.float64), threaded.view(np.float64))
 
 
@@ -282,6 +281,6 @@ def test_the_kernels_compile_once_for_the_shapes_the_planners_pass():
     tree.evaluate(
         points[:70].reshape(7, 10), np.repeat(np.arange(7) % 5, 10), np.stack(list(wide)), expansions
     )
-    for kernel in (panel_tree._evaluate, panel_tree._evaluate_parallel, panel_tree._multipoles,
-                   panel_tree._multipoles_parallel):  # fmt: skip
+    tree.evaluate(rng.uniform(0, 40, 3000) + 0j, np.arange(3000) % 5, wide, expansions)  # on threads
+    for kernel in (panel_tree._evaluate, panel_tree._multipoles):
         assert len(kernel.signatures) == 1, kernel.signatures

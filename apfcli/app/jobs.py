@@ -547,9 +547,9 @@ def execute_in_worker(jobs: Sequence[Job]) -> list[dict[str, Any]]:
     would only print a traceback)."""
     if threading.current_thread() is threading.main_thread():  # dask runs tasks in threads
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    # the workers already share the cores: potential-flow's panel kernels (numba) run one thread each, read
-    # when numba is first imported (the same numbers on any number of threads: apfcli/flow/panel_tree.py)
-    os.environ["NUMBA_NUM_THREADS"] = "1"
+    # the workers already share the cores: potential-flow's panel kernels run one thread each (the same
+    # numbers on any number of threads: apfcli/flow/panel_tree.py kernel_threads)
+    os.environ["APF_KERNEL_THREADS"] = "1"
     return execute_group(jobs)
 
 

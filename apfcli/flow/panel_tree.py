@@ -26,7 +26,8 @@ error (a few per mille of the flow speed near walls, docs/algorithms.md §6.9).
 **Same bits for one point or many.**  Each point is evaluated by the same compiled loop, with its own
 coefficient set (``which``): the traversal, the expansions and the sums depend on nothing but the point
 and its set, so a robot of a batch gets the bits it gets alone (numba compiles without fast-math, so no
-multiply-add is fused, and a point's loop is the same whether it runs on one thread or several).
+multiply-add is fused, and a point's loop is the same whether it runs on one thread or several:
+:func:`kernel_threads`).
 
 numba is imported with this module, which the panel model imports on first use (start-up time).
 """
@@ -34,6 +35,8 @@ numba is imported with this module, which the panel model imports on first use (
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -45,8 +48,10 @@ LEAF_SIZE = 32
 THETA = 0.5
 #: The truncation error of an expansion, relative to the size of its node's field (module docstring).
 TOLERANCE = 1e-12
-#: Points per call from which the evaluation runs on every core (below, thread start-up costs more).
-PARALLEL_POINTS = 64
+#: Points (or coefficient sets) per call from which the work is split over the cores: below, handing it to
+#: threads costs more than it saves.
+PARALLEL_POINTS = 1024
+PARALLEL_SETS = 8
 
 
 def _order(rate: float) -> int:
@@ -59,6 +64,46 @@ ORDER = _order(THETA)
 #: ``_ORDERS[i]`` is the order for ratios r up to ``(i + 1) THETA / len``: a lookup instead of two logs.
 _BINS = 256
 _ORDERS = np.array([_order((i + 1) * THETA / _BINS) for i in range(_BINS)], dtype=np.int64)
+
+
+_POOL: tuple[ThreadPoolExecutor, int] | None = None  # the threads and their number
+
+
+def kernel_threads() -> int:
+    """Threads the kernels may use: ``APF_KERNEL_THREADS`` if set (a batch's worker processes set 1, since
+    the workers already share the cores), else the usable cores.
+
+    The kernels release the GIL and a pool of plain threads runs them on contiguous parts of the points: a
+    point's result does not depend on the part it falls in.  (numba's own ``parallel=True`` was measured 8
+    times slower than one thread on a loaded machine: its OpenMP layer spins while waiting.)"""
+    value = os.environ.get("APF_KERNEL_THREADS")
+    if value is not None:
+        return max(1, int(value))
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
+
+
+def _split(count: int, minimum: int) -> list[tuple[int, int]]:
+    """``[(lo, hi), ...]``: ``range(count)`` in one part, or in one contiguous part per thread."""
+    threads = kernel_threads() if count >= minimum else 1
+    if threads <= 1:
+        return [(0, count)]
+    edges = np.linspace(0, count, threads + 1).astype(int)
+    return [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True) if b > a]
+
+
+def _run(parts: list[tuple[int, int]], task) -> None:
+    """``task(lo, hi)`` for every part: on the pool's threads when there are several."""
+    global _POOL
+    if len(parts) == 1:
+        task(*parts[0])
+        return
+    if _POOL is None or _POOL[1] < len(parts):
+        _POOL = (ThreadPoolExecutor(max_workers=len(parts), thread_name_prefix="apf-panel-tree"), len(parts))
+    for future in [_POOL[0].submit(task, lo, hi) for lo, hi in parts]:
+        future.result()
 
 
 class PanelTree:
@@ -142,12 +187,17 @@ class PanelTree:
         """Every node's expansion for each coefficient set ``kappa`` (K, P) in tree order: (K, nodes, ORDER),
         scaled by the node's radius (coefficient k is ``A_k / ρ^k``)."""
         kappa = np.ascontiguousarray(np.atleast_2d(kappa), dtype=np.complex128)
+        if kappa.ndim != 2 or kappa.shape[1] != len(self.order):
+            raise ValueError(f"expected coefficient sets of {len(self.order)} panels, got {kappa.shape}")
         out = np.zeros((kappa.shape[0], self.n_nodes, ORDER), dtype=np.complex128)
-        kernel = _multipoles_parallel if kappa.shape[0] > 1 else _multipoles
-        kernel(
-            kappa, self.z1, self.z2, self.lo, self.hi, self.left, self.right, self.centre, self.radius,
-            self.binomial, out,
-        )  # fmt: skip
+
+        def task(lo: int, hi: int) -> None:
+            _multipoles(
+                kappa[lo:hi], self.z1, self.z2, self.lo, self.hi, self.left, self.right, self.centre,
+                self.radius, self.binomial, out[lo:hi],
+            )  # fmt: skip
+
+        _run(_split(kappa.shape[0], PARALLEL_SETS), task)
         return out
 
     def evaluate(
@@ -161,26 +211,36 @@ class PanelTree:
         ``kappa`` (K, P, tree order) and ``multipoles`` (K, nodes, ORDER)."""
         z = np.ascontiguousarray(z, dtype=np.complex128).reshape(-1)
         which = np.ascontiguousarray(which, dtype=np.int64).reshape(-1)
+        kappa = np.ascontiguousarray(kappa, dtype=np.complex128)
+        multipoles = np.ascontiguousarray(multipoles, dtype=np.complex128)
+        # the kernel does not check bounds: a mismatch here would read other memory, not fail
+        if kappa.ndim != 2 or kappa.shape[1] < len(self.order):
+            raise ValueError(
+                f"expected coefficient sets of at least {len(self.order)} panels, got {kappa.shape}"
+            )
+        if multipoles.shape[0] != kappa.shape[0] or multipoles.shape[1] < self.n_nodes:
+            raise ValueError(f"expansions {multipoles.shape} do not match {kappa.shape[0]} sets of this tree")
+        if multipoles.shape[2] != ORDER:
+            raise ValueError(f"expansions of order {multipoles.shape[2]}, expected {ORDER}")
+        if z.shape != which.shape:
+            raise ValueError("one coefficient set per point")
+        if len(which) and (which.min() < 0 or which.max() >= kappa.shape[0]):
+            raise ValueError(f"a point's set is outside 0..{kappa.shape[0] - 1}")
         out = np.empty(z.shape, dtype=np.complex128)
-        kernel = _evaluate_parallel if len(z) >= PARALLEL_POINTS else _evaluate
-        kernel(
-            z, which, kappa, multipoles, self.z1, self.z2, self.lo, self.hi, self.left, self.right,
-            self.centre, self.radius, THETA, _ORDERS, out,
-        )  # fmt: skip
+
+        def task(lo: int, hi: int) -> None:
+            _evaluate(
+                z[lo:hi], which[lo:hi], kappa, multipoles, self.z1, self.z2, self.lo, self.hi, self.left,
+                self.right, self.centre, self.radius, THETA, _ORDERS, out[lo:hi],
+            )  # fmt: skip
+
+        _run(_split(len(z), PARALLEL_POINTS), task)
         return out
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _multipoles(kappa, z1, z2, lo, hi, left, right, centre, radius, binomial, out):  # pragma: no cover
     for s in range(kappa.shape[0]):
-        _multipoles_of_set(s, kappa, z1, z2, lo, hi, left, right, centre, radius, binomial, out)
-
-
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def _multipoles_parallel(
-    kappa, z1, z2, lo, hi, left, right, centre, radius, binomial, out
-):  # pragma: no cover
-    for s in numba.prange(kappa.shape[0]):
         _multipoles_of_set(s, kappa, z1, z2, lo, hi, left, right, centre, radius, binomial, out)
 
 
@@ -200,8 +260,9 @@ def _multipoles_of_set(
             for j in range(lo[node], hi[node]):
                 alpha = (z1[j] - c) / rho
                 beta = (z2[j] - c) / rho
-                # d_k = β^k - α^k by d_k = β d_{k-1} + (β - α) α^{k-1}: no cancellation when α ≈ β
-                step = beta - alpha
+                # d_k = β^k - α^k by d_k = β d_{k-1} + (β - α) α^{k-1}, with β - α from the panel's ends
+                # (exact for close ends; from the rounded α, β a panel of length l would lose ε ρ/l)
+                step = (z2[j] - z1[j]) / rho
                 alpha_power = 1.0 + 0.0j
                 d = 0.0j
                 k_j = kappa[s, j]
@@ -276,17 +337,9 @@ def _point(
     return complex(real, imag)
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, error_model="numpy", nogil=True)
 def _evaluate(z, which, kappa, multipoles, z1, z2, lo, hi, left, right, centre, radius, theta, orders,
               out):  # pragma: no cover  # fmt: skip
     for i in range(z.shape[0]):
-        out[i] = _point(z[i], which[i], kappa, multipoles, z1, z2, lo, hi, left, right, centre, radius, theta,
-                        orders)  # fmt: skip
-
-
-@numba.njit(cache=True, error_model="numpy", parallel=True)
-def _evaluate_parallel(z, which, kappa, multipoles, z1, z2, lo, hi, left, right, centre, radius, theta,
-                       orders, out):  # pragma: no cover  # fmt: skip
-    for i in numba.prange(z.shape[0]):
         out[i] = _point(z[i], which[i], kappa, multipoles, z1, z2, lo, hi, left, right, centre, radius, theta,
                         orders)  # fmt: skip

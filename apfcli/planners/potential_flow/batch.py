@@ -11,8 +11,9 @@ module changes where the work is done and where the state lives.
   (sink, source), so switching robots never solves again.
 * **Per-robot state in arrays**: the leg's sink, source, departure direction and radius, the slow-flow
   counter, the escape countdown, the stagnation window as a ring buffer per robot, and each robot's panel
-  coefficients ``sigma_j e^{-i theta_j}`` (P,), their expansions in the tree (about 71 KB a robot at 1 800
-  panels) and point singularities, rebuilt only when its leg changes (every robot's first leg at set-up).
+  coefficients ``sigma_j e^{-i theta_j}`` (P,), their expansions in the tree (about 112 KB a robot with
+  its coefficients at 1 800 panels) and point singularities, rebuilt only when its leg changes (every
+  robot's first leg at set-up).
 * **Vectorized step** for the robots whose leg has no vortex switched on (the common case): the panel
   field at every robot, and at the centres of the moving discs near it (robots grouped by which discs are
   near them, as the scalar planner selects them), by the panel tree with each robot's own coefficients and
@@ -183,6 +184,11 @@ class PaperBatch(BatchPlanner):
         return BatchCommand(velocities, ["attract"] * count)
 
 
+# Legs whose tree expansions a template keeps for the robots it steps itself (_memoize_legs): about 110 KB
+# each at 1 800 panels.
+_KEPT_EXPANSIONS = 256
+
+
 class _FixedRate:
     """Stands in for a template's SpeedHistory while robots are stepped one by one: every robot of a step
     gets the rate that step's first call computed (each robot alone calls it once per step)."""
@@ -200,11 +206,19 @@ def _memoize_legs(panels, capacity: int) -> None:
     model = panels.model
     q_e = panels.planner.params.q_e
     memo: OrderedDict = OrderedDict()
+    # the tree expansions of the legs of the robots the template steps (a vortex on, an escape): kept per
+    # leg, or every switch between two such robots would compute them again (about 1 ms at 1 800 panels)
+    expansions: OrderedDict = OrderedDict()
 
     def set_leg(sink: complex, source: complex | None) -> None:
         key = (sink, source)
         if key == panels._leg_key:
             return
+        if panels._leg_key is not None and model._expansion_cache is not None:
+            expansions[panels._leg_key] = model._expansion_cache
+            expansions.move_to_end(panels._leg_key)
+            if len(expansions) > _KEPT_EXPANSIONS:
+                expansions.popitem(last=False)
         state = memo.get(key)
         if state is None:
             model.set_target(sink, q_e, source)
@@ -223,6 +237,7 @@ def _memoize_legs(panels, capacity: int) -> None:
             model.target, model.sink_strength, model.source_point = state[:3]
             model._target_rhs, model._target_solution = state[3:]
             model.forget_coefficients()
+        model._expansion_cache = expansions.get(key)  # the same solution, so the same expansions
         panels._leg_key = key
 
     panels.set_leg = set_leg
