@@ -14,8 +14,9 @@ never for asserting in tests. Peak memory (ru_maxrss) is printed at the end.
 ``--adapter`` also times the per-robot adapter (:class:`apfcli.planners.base.PerRobotPlanners`, one planner
 per robot) for planners with a vectorized batch path; ``--params`` gives the planner's parameters as JSON
 (e.g. ``'{"shooting_directions": 0}'`` for potential-flow at 10 000 robots, whose per-robot shooting at each
-leg's start is set-up, not step cost: about 0.3 s per robot on the 10-circle scene, 1 820 panels). Set-up (``for_batch``) is not in
-the per-step figure; it is printed as ``setup s``.
+leg's start is set-up, not step cost: about 0.06 s per robot on the 10-circle scene, 1 820 panels; its
+first legs' back-substitutions and tree expansions are set-up too). Set-up (``for_batch``) is not in the
+per-step figure; it is printed as ``setup s``.
 """
 
 from __future__ import annotations
