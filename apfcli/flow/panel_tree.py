@@ -224,7 +224,12 @@ class PanelTree:
             raise ValueError(f"expansions of order {multipoles.shape[2]}, expected {ORDER}")
         if z.shape != which.shape:
             raise ValueError("one coefficient set per point")
-        if len(which) and (which.min() < 0 or which.max() >= kappa.shape[0]):
+        outside = (
+            which.any()
+            if kappa.shape[0] == 1
+            else len(which) and (which.min() < 0 or which.max() >= kappa.shape[0])
+        )
+        if outside:
             raise ValueError(f"a point's set is outside 0..{kappa.shape[0] - 1}")
         out = np.empty(z.shape, dtype=np.complex128)
 
