@@ -18,7 +18,7 @@ from shapely.geometry import Polygon as ShapelyPolygon
 from apfcli.engine.kinematics import Limits, apply_limits, apply_limits_many
 from apfcli.engine.world import World
 from apfcli.planners.base import robot_scenario
-from apfcli.scenario import load_scenario
+from apfcli.scenario import PlannerSpec, load_scenario
 from apfcli.sim import simulate, simulate_many
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -306,6 +306,46 @@ def test_the_steps_shortcuts_change_no_bit(name: str, monkeypatch: pytest.Monkey
         monkeypatch.setattr(world_module, "_LOOK_AT_ALL_UP_TO", below)
         for planner, expected in fast.items():
             assert _trajectories(simulate_many(scenario, starts, planner, record="full")) == expected
+
+
+def _outcomes(outcomes) -> tuple:
+    arrays = ("starts", "status", "time", "targets_reached", "path_length", "min_clearance_static")
+    arrays += ("min_clearance_moving", "escapes", "steps", "arrivals")
+    return tuple(getattr(outcomes, name).tobytes() for name in arrays) + (repr(outcomes.collisions),)
+
+
+@pytest.mark.parametrize("name", ["room-door-away.yaml", "u-cup.yaml", "crossing-disc.yaml"])
+def test_outcome_runs_skip_only_static_sweeps_that_change_nothing(
+    name: str, monkeypatch: pytest.MonkeyPatch, register_planner
+) -> None:
+    # An outcome run sweeps the static geometry only where the swept minimum may be a new least
+    # clearance or a contact (Lockstep._static_sweep_is_moot); sweeping every step must give the same
+    # bytes, also for robots that drive straight into things (the constant planner).
+    from conftest import ConstantVelocityPlanner
+
+    import apfcli.engine.simulator as simulator
+
+    register_planner("constant", ConstantVelocityPlanner)
+    scenario = scene(name)
+    starts = np.concatenate([[scenario.robot.start], free_starts(scenario, 5, seed=7, margin=0.05)])
+    runs = [("classic", {}), ("follow-wall", {}), ("constant", {"velocity": [0.9, -0.3]})]
+    moot = simulator.Lockstep._static_sweep_is_moot
+    skipped = []
+
+    def counted(self, *args):
+        skipped.append(moot(self, *args))
+        return skipped[-1]
+
+    monkeypatch.setattr(simulator.Lockstep, "_static_sweep_is_moot", counted)
+    spec = {planner: PlannerSpec(name=planner, params=params) for planner, params in runs}
+    batches = {planner: simulate_many(scenario, starts, spec[planner]) for planner in spec}
+    fast_one = _outcomes(simulate_many(scenario, starts[1:2], spec["classic"]))
+    assert any(skipped) and not all(skipped)
+    assert (batches["constant"].status == "collision").any()
+    monkeypatch.setattr(simulator.Lockstep, "_static_sweep_is_moot", lambda self, *args: False)
+    for planner, batch in batches.items():
+        assert _outcomes(simulate_many(scenario, starts, spec[planner])) == _outcomes(batch), planner
+    assert _outcomes(simulate_many(scenario, starts[1:2], spec["classic"])) == fast_one
 
 
 def test_a_robot_is_only_stuck_if_its_windows_ends_are_within_two_radii() -> None:

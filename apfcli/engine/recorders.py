@@ -3,7 +3,10 @@
 steps need not be stored).
 
 The simulator calls ``record`` once per step with the rows of the robots that were active in it; a robot
-that finished in the step records its final (possibly partial) step and then no more.
+that finished in the step records its final (possibly partial) step and then no more. A recorder says
+what it needs: ``keeps_states`` (every state, or only the outcome, for which the simulator leaves out
+what no outcome depends on) and ``static_floor`` (the swept static clearance below which a step changes
+the outcome; None: every step's is recorded).
 """
 
 from __future__ import annotations
@@ -75,14 +78,18 @@ class StepRecord:
     """One step of the active robots ``rows`` (arrays over those rows): their state at the step's end."""
 
     rows: np.ndarray  # (A,) robot indices
-    t: np.ndarray  # (A,) time at the end of the step (earlier than the step's end for a finished robot)
+    # (A,) time at the end of the step (earlier than the step's end for a finished robot); this field,
+    # clearances and discs_at_start are None for a recorder that does not keep states
+    t: np.ndarray | None
     positions: np.ndarray  # (A, 2)
     headings: np.ndarray  # (A,)
     speeds: np.ndarray  # (A,)
     commanded: np.ndarray  # (A, 2) the planner's desired velocities
     targets: np.ndarray  # (A,) active target index (the last one once reached)
-    clearances: np.ndarray  # (A,) clearance at the end point
-    swept_static: np.ndarray  # (A,) least static clearance over the step
+    clearances: np.ndarray | None  # (A,) clearance at the end point
+    # (A,) least static clearance over the step; None: not swept, each robot's provably above the
+    # recorder's static_floor (never for a recorder that keeps states)
+    swept_static: np.ndarray | None
     swept_moving: np.ndarray  # (A,) least moving-disc clearance over the step (inf without discs)
     modes: list[str]  # what each planner did in the step
     readings: np.ndarray | None  # (A, K)
@@ -94,6 +101,8 @@ class StepRecord:
 class TrajectoryRecorder:
     """Every state of every robot, in arrays that grow by doubling (nothing is preallocated for the
     worst case of ``max_time / dt`` steps)."""
+
+    keeps_states = True
 
     def __init__(self, count: int, reading_count: int | None):
         self.count = count
@@ -139,6 +148,10 @@ class TrajectoryRecorder:
         a["clearance"][0] = clearances
         self._size = 1
         self.length[:] = 1
+
+    def static_floor(self, rows: np.ndarray) -> None:
+        """None: every step's swept static clearance is recorded."""
+        return None
 
     def record(self, step: StepRecord) -> None:
         if self._size == self._capacity:
@@ -258,6 +271,8 @@ class Outcomes:
 class OutcomeRecorder:
     """Each robot's outcome only: running sums and minima, updated per step."""
 
+    keeps_states = False  # neither times, headings, speeds, commands, targets nor end clearances
+
     def __init__(self, count: int, escape_modes: frozenset[str]):
         self.count = count
         self.escape_modes = escape_modes
@@ -275,20 +290,28 @@ class OutcomeRecorder:
         self._last = positions.copy()
         self.first_clearance = clearances.copy()
 
+    def static_floor(self, rows: np.ndarray) -> np.ndarray:
+        """(A,) the least swept static clearance so far of the robots ``rows`` (+inf before their first
+        step): a step whose swept static clearance is above it leaves their outcomes as they are."""
+        return self.min_static if len(rows) == self.count else self.min_static[rows]
+
     def record(self, step: StepRecord) -> None:
         rows = step.rows
+        swept_static = step.swept_static  # None: provably above min_static (static_floor), nothing to do
         if len(rows) == self.count:  # every robot active (rows is 0..count-1): in place, no gathers
             moved = step.positions - self._last
             self.path_length += np.hypot(moved[:, 0], moved[:, 1])
             self._last[:] = step.positions
-            np.minimum(self.min_static, step.swept_static, out=self.min_static)
+            if swept_static is not None:
+                np.minimum(self.min_static, swept_static, out=self.min_static)
             np.minimum(self.min_moving, step.swept_moving, out=self.min_moving)
             self.steps += 1
         else:
             moved = step.positions - self._last[rows]
             self.path_length[rows] += np.hypot(moved[:, 0], moved[:, 1])
             self._last[rows] = step.positions
-            self.min_static[rows] = np.minimum(self.min_static[rows], step.swept_static)
+            if swept_static is not None:
+                self.min_static[rows] = np.minimum(self.min_static[rows], swept_static)
             self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
             self.steps[rows] += 1
         if self.escape_modes.isdisjoint(step.modes):  # the common case, at C speed

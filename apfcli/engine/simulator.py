@@ -41,6 +41,9 @@ from apfcli.scenario import PlannerSpec, Scenario
 
 # Slack (m) of the filter that picks the robots which may reach their target in a step (see step()).
 REACH_MARGIN = 1e-6
+# Slack (m) of the bound below which a step's static sweep may matter to an outcome (_static_sweep_is_moot):
+# far above the rounding of distances at coordinates up to 1e6 m, far below any clearance worth recording.
+SWEEP_MARGIN = 1e-6
 STUCK_CHECK_EVERY = 5  # steps between stuck checks (the window moves by this much between checks)
 # How a robot's run stands, as small integers in the engine's arrays; the names are the statuses.
 RUNNING, REACHED, COLLISION, STUCK, TIMEOUT = range(5)
@@ -242,6 +245,16 @@ class Lockstep:
         self._next_reach_check = self.n + max(1, int(float(slack.min()) / self._step_bound) - 1)
         return None
 
+    def _static_sweep_is_moot(self, nearest: np.ndarray, step_length: np.ndarray, floor: np.ndarray) -> bool:
+        """Whether the step's static sweep can change nothing an outcome recorder keeps: its least static
+        clearance ``floor`` (A,) so far, and no contact. Distances are 1-Lipschitz, so a robot's static
+        clearance over the step is at least its nearest static distance ``nearest`` (A,) at the start less
+        the step's length ``step_length`` (A,) less the robot radius; where that bound, less SWEEP_MARGIN,
+        is above both the floor and 0 for every robot, the swept minimum is neither a new minimum nor a
+        contact (tests/test_engine.py checks every outcome against a sweep done every step)."""
+        margin = self.world.robot_radius + SWEEP_MARGIN
+        return bool(np.all(nearest - step_length - margin > np.maximum(floor, 0.0)))
+
     def step(self, rows: np.ndarray, recorder) -> bool:
         """One step of the robots ``rows`` (sorted, all RUNNING): the phases of the module docstring.
         Returns whether some robot's run ended in it."""
@@ -295,19 +308,29 @@ class Lockstep:
         p1 = p0 + velocity * dt
 
         # sweep: only obstacles that can be nearest to some point of the step matter
-        # (World.near_columns); the walls' distances at the start come from the same table
+        # (World.near_columns); the walls' distances at the start come from the same table. A recorder of
+        # outcomes only needs no end clearance, and no static sweep where it provably changes nothing
+        # (_static_sweep_is_moot): then static_clearance is None, and so is end_clearance
         start_distances = table[0][0] if table else world.static.column_distances(p0)
         step_length = speed * dt
-        near = world.near_columns(start_distances, step_length)
-        sweep = world.sweep_many(p0, p1, t, t + dt, near, start_distances, with_column=False)
+        states = recorder.keeps_states
+        nearest = None if states else np.minimum.reduce(start_distances, axis=1)
+        static = states or not self._static_sweep_is_moot(nearest, step_length, recorder.static_floor(rows))
+        near = world.near_columns(start_distances, step_length, nearest) if static else None
+        sweep = world.sweep_many(
+            p0, p1, t, t + dt, near, start_distances, with_column=False, with_end=states, static=static
+        )
         clearance = sweep.end_clearance
         swept_static, swept_moving = sweep.static_clearance, sweep.moving_clearance
 
         # contact: where the step first touches something (bisection, only for the robots that touch)
         contact = None
         touching = ()
-        least = swept_static if not world.moving.count else np.minimum(swept_static, swept_moving)
-        if not least.min() >= 0:  # (also true for a NaN, which the flatnonzero then leaves out)
+        if not static:  # the static geometry provably out of reach of every step
+            least = swept_moving if world.moving.count else None
+        else:
+            least = swept_static if not world.moving.count else np.minimum(swept_static, swept_moving)
+        if least is not None and not least.min() >= 0:  # (also for a NaN, which flatnonzero leaves out)
             touching = np.flatnonzero(least < 0)
             contact = np.ones(len(rows))
             for k in touching:
@@ -354,10 +377,15 @@ class Lockstep:
 
         # the steps cut short: the goal reached, a contact (written into copies of the step's arrays)
         status = None
-        end_t = np.full(len(rows), t + dt)
+        end_t = np.full(len(rows), t + dt) if states else None
         finished_goal = np.flatnonzero(target >= n_targets) if advanced else ()
         if len(finished_goal) or len(touching):
             status = np.zeros(len(rows), dtype=np.int8)
+            if end_t is None:
+                end_t = np.full(len(rows), t + dt)
+            if clearance is None:  # a run ends in this step: the whole sweep after all, as if kept
+                sweep = world.sweep_many(p0, p1, t, t + dt, None, start_distances, with_column=False)
+                clearance, swept_static = sweep.end_clearance, sweep.static_clearance
             clearance, swept_static, swept_moving = clearance.copy(), swept_static.copy(), swept_moving.copy()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact
             status[k] = REACHED
@@ -423,7 +451,9 @@ class Lockstep:
                 modes=list(command.modes),
                 readings=None if command.readings is None else np.asarray(command.readings, dtype=float),
                 discs_at_start=(
-                    np.hstack([moving_positions, moving_velocities]) if world.moving.count else None
+                    np.hstack([moving_positions, moving_velocities])
+                    if world.moving.count and states
+                    else None
                 ),
             )
         )
@@ -454,6 +484,8 @@ class Lockstep:
             finished = status != RUNNING
             if finished.any():
                 ended = True
+                if end_t is None:
+                    end_t = np.full(len(rows), t + dt)
                 self.status[rows[finished]] = status[finished]
                 self.end_time[rows[finished]] = end_t[finished]
         self.timers.sim += time.perf_counter() - clock

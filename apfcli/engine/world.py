@@ -213,7 +213,8 @@ class StaticGeometry:
         columns: np.ndarray | None = None,
         start_distances: np.ndarray | None = None,
         with_column: bool = True,
-    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray]:
+        with_end: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
         """:meth:`sweep_with_end` for R segments p0-p1 (R, 2) at once: the minimum distance (R,) from each
         segment to the static geometry, the column (R,) that attains it, and the end point's distance (R,).
 
@@ -221,7 +222,8 @@ class StaticGeometry:
         caller guarantees that the others cannot attain either minimum (:meth:`World.near_columns`).
         ``start_distances`` (R, S), this geometry's distances at p0 (:meth:`distances` or
         :meth:`column_distances`), saves computing the walls' distances at p0 again. Without
-        ``with_column`` the column is not looked for (None): the minima alone take fewer numpy calls.
+        ``with_column`` the column is not looked for (None), and without ``with_end`` neither is the end
+        point's distance (None): the minima alone take fewer numpy calls.
         """
         c, p = self.n_circles, self.n_polygons
         end_walls = self.wall_distances(p1)
@@ -229,7 +231,7 @@ class StaticGeometry:
         # The box is convex: the segment's distance to each wall is attained at an end point (and the
         # rounding of x - xmin is monotonic, so this is min(x0, x1) - xmin to the bit).
         walls = np.minimum(start_walls, end_walls)
-        end = end_walls.min(axis=1)
+        end = end_walls.min(axis=1) if with_end else None
         rows = column = None
         if with_column:
             wall = walls.argmin(axis=1)
@@ -253,9 +255,10 @@ class StaticGeometry:
                 column = np.where(closer, k if circles is None else circles[k], column)
             else:
                 best = np.minimum(best, gaps.min(axis=1))
-            gap = p1[:, None, :] - centres
-            end_gaps = np.hypot(gap[..., 0], gap[..., 1]) - radii
-            end = np.minimum(end, end_gaps.min(axis=1))
+            if with_end:
+                gap = p1[:, None, :] - centres
+                end_gaps = np.hypot(gap[..., 0], gap[..., 1]) - radii
+                end = np.minimum(end, end_gaps.min(axis=1))
         if p:
             if columns is None:
                 edges = np.arange(len(self.edge_start))
@@ -273,7 +276,8 @@ class StaticGeometry:
                     column = np.where(closer, c + self.edge_polygon[edges[k]], column)
                 else:
                     best = np.minimum(best, d_edges.min(axis=1))
-                end = np.minimum(end, end_edges.min(axis=1))
+                if with_end:
+                    end = np.minimum(end, end_edges.min(axis=1))
         return best, column, end
 
 
@@ -443,11 +447,11 @@ class Sweep:
 class SweepMany:
     """:class:`Sweep` for R robots: arrays (R,)."""
 
-    static_clearance: np.ndarray
+    static_clearance: np.ndarray | None  # None when the sweep was asked without the static geometry
     static_column: np.ndarray | None  # None when the sweep was asked without it
     moving_clearance: np.ndarray  # +inf without moving discs
     moving_index: np.ndarray  # -1 without moving discs
-    end_clearance: np.ndarray
+    end_clearance: np.ndarray | None  # None when the sweep was asked without it
 
     @property
     def clearance(self) -> np.ndarray:
@@ -543,30 +547,41 @@ class World:
         columns: np.ndarray | None = None,
         start_distances: np.ndarray | None = None,
         with_column: bool = True,
+        with_end: bool = True,
+        static: bool = True,
     ) -> SweepMany:
         """:meth:`sweep` for R robots moving p0 -> p1 (R, 2) during the same [t0, t1]; ``columns``,
-        ``start_distances`` and ``with_column`` (static_column None without it) as in
-        :meth:`StaticGeometry.sweep_many`. Without moving discs the moving clearances (+inf) and indices
-        (-1) are shared read-only arrays: copy them before writing into them."""
-        static_distance, column, end_distance = self.static.sweep_many(
-            p0, p1, columns, start_distances, with_column
-        )
+        ``start_distances``, ``with_column`` (static_column None without it) and ``with_end``
+        (end_clearance None without it) as in :meth:`StaticGeometry.sweep_many`. Without ``static`` only
+        the moving discs are swept (static_clearance, static_column and end_clearance None): for a caller
+        that has proved the static minimum cannot matter (the simulator's outcome runs). Without moving
+        discs the moving clearances (+inf) and indices (-1) are shared read-only arrays: copy them before
+        writing into them."""
+        static_distance = column = end_distance = None
+        with_end = with_end and static  # the end point's clearance needs its static distance
+        if static:
+            static_distance, column, end_distance = self.static.sweep_many(
+                p0, p1, columns, start_distances, with_column, with_end
+            )
         count = len(p0)
         if self.moving.count:
             gaps = self._closest_approach_many(p0, p1, t0, t1)
             moving_index = gaps.argmin(axis=1)
             moving_clearance = gaps[np.arange(count), moving_index] - self.robot_radius
-            centres = self.moving.positions(t1)
-            end_gaps = np.hypot(p1[:, 0:1] - centres[:, 0], p1[:, 1:2] - centres[:, 1]) - self.moving.radii
-            end_distance = np.minimum(end_distance, end_gaps.min(axis=1))
+            if with_end:
+                centres = self.moving.positions(t1)
+                end_gaps = (
+                    np.hypot(p1[:, 0:1] - centres[:, 0], p1[:, 1:2] - centres[:, 1]) - self.moving.radii
+                )
+                end_distance = np.minimum(end_distance, end_gaps.min(axis=1))
         else:
             moving_clearance, moving_index = self._no_discs(count)
         return SweepMany(
-            static_distance - self.robot_radius,
+            None if static_distance is None else static_distance - self.robot_radius,
             column,
             moving_clearance,
             moving_index,
-            end_distance - self.robot_radius,
+            None if end_distance is None else end_distance - self.robot_radius,
         )
 
     def _no_discs(self, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -580,16 +595,21 @@ class World:
             self._no_disc_arrays[count] = cached
         return cached
 
-    def near_columns(self, start_distances: np.ndarray, step_lengths: np.ndarray) -> np.ndarray | None:
+    def near_columns(
+        self, start_distances: np.ndarray, step_lengths: np.ndarray, nearest: np.ndarray | None = None
+    ) -> np.ndarray | None:
         """(S,) bool: the static columns that can be nearest to some point of some robot's step, from the
         robots' distances (R, S) at the steps' starts and the steps' lengths (R,); None (look at every
-        column) when there are too few obstacles for leaving some out to pay.
+        column) when there are too few obstacles for leaving some out to pay. ``nearest`` (R,), the rows'
+        minima of ``start_distances``, saves computing them again.
 
         Distances are 1-Lipschitz, so an obstacle further than the nearest one plus twice the step at the
         start is neither the nearest on the step nor at its end (the 1e-9 m covers rounding)."""
         if self.static.n_circles + len(self.static.edge_start) <= _LOOK_AT_ALL_UP_TO:
             return None
-        reach = start_distances.min(axis=1) + 2.0 * step_lengths + 1e-9
+        if nearest is None:
+            nearest = start_distances.min(axis=1)
+        reach = nearest + 2.0 * step_lengths + 1e-9
         return (start_distances <= reach[:, None]).any(axis=0)
 
     def _closest_approach_many(self, p0: np.ndarray, p1: np.ndarray, t0: float, t1: float) -> np.ndarray:
