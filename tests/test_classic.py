@@ -127,3 +127,33 @@ def test_classic_field_is_the_negative_gradient_of_khatibs_potential() -> None:
     )
     field = planner.field(points, 0.0)
     np.testing.assert_allclose(field, -gradient, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("eta", [1.0, 0.37, 250.0])
+def test_the_repulsions_magnitude_is_khatibs_where_to_the_bit(eta: float) -> None:
+    # ClassicPlanner._repulsion takes max(closeness, 0) / (rho * rho) for the textbook
+    # where(rho <= rho0, closeness / rho**2, 0): the same bits for every clearance, at rho0 and its
+    # neighbours, at the floor and for an unseen obstacle (+inf) included
+    from conftest import make_scenario
+
+    from apfcli.engine.world import World
+    from apfcli.planners.classic import _RHO_FLOOR, ClassicParams, ClassicPlanner
+
+    scenario = make_scenario()
+    rho0 = 2.0
+    planner = ClassicPlanner(World(scenario), scenario, ClassicParams(rho0=rho0, eta=eta))
+    rng = np.random.default_rng(5)
+    rho = np.concatenate(
+        [
+            rng.uniform(_RHO_FLOOR, 3 * rho0, 20_000),
+            np.exp(rng.uniform(-7, 3, 5_000)),
+            [_RHO_FLOOR, rho0, np.nextafter(rho0, 0), np.nextafter(rho0, 9), 1e7, np.inf],
+        ]
+    ).reshape(-1, 2)
+    distance = rho + planner.inflation  # _repulsion subtracts the inflation again (rounding: any rho will do)
+    gradient = rng.normal(size=(*distance.shape, 2))
+    got = planner._repulsion(distance, gradient)
+    rho = np.maximum(distance - planner.inflation, _RHO_FLOOR)
+    closeness = eta * (1.0 / rho - 1.0 / rho0)
+    textbook = np.where(rho <= rho0, closeness / rho**2, 0.0)
+    assert got.tobytes() == np.einsum("nk,nkj->nj", textbook, gradient).tobytes()

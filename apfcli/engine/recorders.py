@@ -90,7 +90,9 @@ class StepRecord:
     # (A,) least static clearance over the step; None: not swept, each robot's provably above the
     # recorder's static_floor (never for a recorder that keeps states)
     swept_static: np.ndarray | None
-    swept_moving: np.ndarray  # (A,) least moving-disc clearance over the step (inf without discs)
+    # (A,) least moving-disc clearance over the step (inf without discs; None without discs for a recorder
+    # that does not keep states)
+    swept_moving: np.ndarray | None
     modes: list[str]  # what each planner did in the step
     readings: np.ndarray | None  # (A, K)
     # (M, 4) x, y, vx, vy of the moving discs at the step's start, as the planners observed them and the
@@ -282,7 +284,8 @@ class OutcomeRecorder:
         self.escapes = np.zeros(count, dtype=int)
         self.escaping = np.zeros(count, dtype=bool)
         self._any_escaping = False  # whether any robot is escaping now (most steps: no work for escapes)
-        self.steps = np.zeros(count, dtype=int)
+        self._steps = np.zeros(count, dtype=int)
+        self._steps_of_all = 0  # steps made by every robot since _steps was last brought up to date
         self._last = np.zeros((count, 2))
         self.first_clearance = np.zeros(count)
 
@@ -304,16 +307,19 @@ class OutcomeRecorder:
             self._last[:] = step.positions
             if swept_static is not None:
                 np.minimum(self.min_static, swept_static, out=self.min_static)
-            np.minimum(self.min_moving, step.swept_moving, out=self.min_moving)
-            self.steps += 1
+            if step.swept_moving is not None:
+                np.minimum(self.min_moving, step.swept_moving, out=self.min_moving)
+            self._steps_of_all += 1  # a Python int: the array is brought up to date when read
         else:
             moved = step.positions - self._last[rows]
             self.path_length[rows] += np.hypot(moved[:, 0], moved[:, 1])
             self._last[rows] = step.positions
             if swept_static is not None:
                 self.min_static[rows] = np.minimum(self.min_static[rows], swept_static)
-            self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
-            self.steps[rows] += 1
+            if step.swept_moving is not None:
+                self.min_moving[rows] = np.minimum(self.min_moving[rows], step.swept_moving)
+            steps = self.steps
+            steps[rows] += 1
         if self.escape_modes.isdisjoint(step.modes):  # the common case, at C speed
             if self._any_escaping:
                 self.escaping[rows] = False
@@ -323,6 +329,14 @@ class OutcomeRecorder:
             self.escapes[rows] += inside & ~self.escaping[rows]
             self.escaping[rows] = inside
             self._any_escaping = bool(self.escaping.any())
+
+    @property
+    def steps(self) -> np.ndarray:
+        """(R,) int, the steps each robot made."""
+        if self._steps_of_all:
+            self._steps += self._steps_of_all
+            self._steps_of_all = 0
+        return self._steps
 
     def min_clearance_static(self) -> np.ndarray:
         # A robot that made no step has only its start.

@@ -197,6 +197,7 @@ class Lockstep:
         # D - tolerance away cannot reach within the next (D - tolerance) / step_bound - 1 steps; before
         # that step the reach check has nothing to do (most steps of a run).
         self._step_bound = self.limits.max_speed * self.dt * (1.0 + 1e-6) + 1e-9
+        self._sweep_margin = self.world.robot_radius + SWEEP_MARGIN  # see _static_sweep_is_moot
         self._next_reach_check = 0
         # Whether the state arrays (position, velocity, heading, target) were handed out whole, as a step's
         # observation of every robot: then they must be copied before any row of them is written.
@@ -252,8 +253,9 @@ class Lockstep:
         the step's length ``step_length`` (A,) less the robot radius; where that bound, less SWEEP_MARGIN,
         is above both the floor and 0 for every robot, the swept minimum is neither a new minimum nor a
         contact (tests/test_engine.py checks every outcome against a sweep done every step)."""
-        margin = self.world.robot_radius + SWEEP_MARGIN
-        return bool(np.all(nearest - step_length - margin > np.maximum(floor, 0.0)))
+        # min over the rows of (bound - floor) > radius + margin: the all() of a comparison in fewer calls
+        gap = nearest - step_length - np.maximum(floor, 0.0)
+        return bool(np.minimum.reduce(gap, axis=None, initial=np.inf) > self._sweep_margin)
 
     def step(self, rows: np.ndarray, recorder) -> bool:
         """One step of the robots ``rows`` (sorted, all RUNNING): the phases of the module docstring.
@@ -322,6 +324,8 @@ class Lockstep:
         )
         clearance = sweep.end_clearance
         swept_static, swept_moving = sweep.static_clearance, sweep.moving_clearance
+        if not (states or world.moving.count):  # +inf: nothing for an outcome to keep
+            swept_moving = None
 
         # contact: where the step first touches something (bisection, only for the robots that touch)
         contact = None
@@ -385,7 +389,11 @@ class Lockstep:
                 end_t = np.full(len(rows), t + dt)
             if clearance is None:  # a run ends in this step: the whole sweep after all, as if kept
                 sweep = world.sweep_many(p0, p1, t, t + dt, None, start_distances, with_column=False)
-                clearance, swept_static = sweep.end_clearance, sweep.static_clearance
+                clearance, swept_static, swept_moving = (
+                    sweep.end_clearance,
+                    sweep.static_clearance,
+                    sweep.moving_clearance,
+                )
             clearance, swept_static, swept_moving = clearance.copy(), swept_static.copy(), swept_moving.copy()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact
             status[k] = REACHED
@@ -492,7 +500,11 @@ class Lockstep:
         return ended
 
     def _check_command(self, desired: np.ndarray, rows: np.ndarray, positions: np.ndarray) -> None:
-        if desired.shape != (len(rows), 2) or not np.isfinite(desired).all():
+        # A finite sum says every entry is finite in one numpy call; only an overflowing sum of finite
+        # entries is looked at entry by entry.
+        if desired.shape != (len(rows), 2) or (
+            not math.isfinite(np.add.reduce(desired, axis=None)) and not np.isfinite(desired).all()
+        ):
             bad = 0
             if desired.shape == (len(rows), 2):
                 bad = int(np.flatnonzero(~np.all(np.isfinite(desired), axis=1))[0])

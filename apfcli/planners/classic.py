@@ -73,7 +73,10 @@ class ClassicPlanner(Planner, BatchPlanner):
         closeness = 1.0 / rho - 1.0 / rho0
         if eta != 1.0:  # (the default gain: eta * x is x to the bit, one numpy call less)
             closeness = eta * closeness
-        magnitude = np.where(rho <= rho0, closeness / rho**2, 0.0)
+        # Zero beyond rho0: there 1/rho <= 1/rho0 (division rounds monotonically), so closeness <= 0, and
+        # max(closeness, 0) / rho² is +0.0, as is the textbook where(rho <= rho0, closeness / rho², 0);
+        # within rho0 the two are the same division (rho**2 is rho * rho to the bit). One call fewer.
+        magnitude = np.maximum(closeness, 0.0) / (rho * rho)
         return np.einsum("nk,nkj->nj", magnitude, gradient)
 
     def field(self, points: np.ndarray, t: float, target_index: int = 0) -> np.ndarray:
