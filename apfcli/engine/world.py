@@ -44,6 +44,7 @@ WALL_NAMES = ("wall xmin", "wall xmax", "wall ymin", "wall ymax")
 WALL_NORMALS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # into the workspace
 # x - xmin = x + (-xmin) and xmax - x = -x + xmax to the bit (StaticGeometry.wall_distances)
 _WALL_SIGNS = np.array([1.0, -1.0])
+_EPS = np.array(EPS)  # a 0-d array: a ufunc takes it in fewer steps than the Python float
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -58,6 +59,8 @@ class StaticGeometry:
         self.circle_sources = np.array([i for i, _ in circles], dtype=int)
         self.circle_centers = np.array([c.center for _, c in circles], dtype=float).reshape(-1, 2)
         self.circle_radii = np.array([c.radius for _, c in circles], dtype=float)
+        # (1, C): for one robot, subtracting it from a (1, C) row needs no broadcasting (cheaper per call)
+        self._radii_row = self.circle_radii[None]
 
         polygons = scenario.static_polygons()
         self.polygon_sources = np.array([i for i, _ in polygons], dtype=int)
@@ -122,8 +125,8 @@ class StaticGeometry:
             diff = points[:, None, :] - self.circle_centers  # (N, C, 2): dx, dy
             squares = diff * diff
             norm = np.sqrt(squares[..., 0] + squares[..., 1])
-            np.subtract(norm, self.circle_radii, out=distance[:, :c])
-            np.divide(diff, np.maximum(norm, EPS)[..., None], out=gradient[:, :c])
+            np.subtract(norm, self._radii_row, out=distance[:, :c])
+            np.divide(diff, np.maximum(norm, _EPS)[..., None], out=gradient[:, :c])
         if p:
             d_edges, closest = point_segment_distance(points, self.edge_start, self.edge_end)
             d_padded = np.concatenate([d_edges, np.full((n, 1), np.inf)], axis=1)
