@@ -319,8 +319,18 @@ class Lockstep:
         nearest = None if states else np.minimum.reduce(start_distances, axis=1)
         static = states or not self._static_sweep_is_moot(nearest, step_length, recorder.static_floor(rows))
         near = world.near_columns(start_distances, step_length, nearest) if static else None
+        # end clearances with every real sweep (nearly free then): a step in which a run ends needs them,
+        # and in a large batch (a basin) some run ends in most steps
         sweep = world.sweep_many(
-            p0, p1, t, t + dt, near, start_distances, with_column=False, with_end=states, static=static
+            p0,
+            p1,
+            t,
+            t + dt,
+            near,
+            start_distances,
+            with_column=False,
+            with_end=states or static,
+            static=static,
         )
         clearance = sweep.end_clearance
         swept_static, swept_moving = sweep.static_clearance, sweep.moving_clearance
@@ -394,6 +404,8 @@ class Lockstep:
                     sweep.static_clearance,
                     sweep.moving_clearance,
                 )
+            if swept_moving is None:  # no discs: the sweep's +inf, as the recorders expect for a run's end
+                swept_moving = sweep.moving_clearance
             clearance, swept_static, swept_moving = clearance.copy(), swept_static.copy(), swept_moving.copy()
         for k in finished_goal:  # the run ends where the goal was reached, before any later contact
             status[k] = REACHED
