@@ -112,7 +112,8 @@ class PanelTree:
     ``order`` lists the panels leaf by leaf; a node holds ``order[lo:hi]``.  Nodes are numbered depth first
     (the root is 0, children after their parent), ``left``/``right`` are -1 at leaves.  A leaf's radius
     bounds its panels' ends; an inner node's bounds its children's discs, so that moving their expansions
-    to its centre never adds numbers larger than the result (:func:`_multipoles`).
+    to its centre adds terms whose sizes sum to at most the bound on the result, and nothing is lost to
+    cancellation (:func:`_multipoles`).
     """
 
     def __init__(self, z1: NDArray[np.complex128], z2: NDArray[np.complex128], leaf_size: int = LEAF_SIZE):
