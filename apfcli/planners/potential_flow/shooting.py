@@ -42,9 +42,6 @@ if TYPE_CHECKING:  # pragma: no cover
 # Legs stepped together: about this many (legs x directions x panels) kernel elements per step, so that the
 # per-step Python work is shared by many legs while the per-leg state stays small.
 LOCKSTEP_ELEMENTS = 1 << 19
-# Kernel elements (rows x panels) per block of whole chunks: the block's work arrays (about 70 bytes an
-# element) stay in the cache.
-BLOCK_ELEMENTS = 1 << 15
 # Streamline steps before a shot gives up (§6.9: a few dozen are usual).
 MAX_STEPS = 800
 # Stop a leg's shot once no live streamline can still succeed (:func:`_settled`); False only for tests.
@@ -112,7 +109,6 @@ class _Kernel:
         """c at points ``z`` (N,), row i belonging to leg ``leg[i]`` (rows of a leg contiguous, in order)."""
         if self.single:
             return self.model.conjugate_velocity(z, self.gammas)
-        model = self.model
         n = len(z)
         out = np.empty(n, dtype=np.complex128)
         if not n:
@@ -126,14 +122,10 @@ class _Kernel:
         first_of_chunk = np.flatnonzero(np.r_[True, (leg[1:] != leg[:-1]) | (chunk[1:] != chunk[:-1])])
         chunk_sizes = np.diff(np.r_[first_of_chunk, n])
         with np.errstate(divide="ignore", invalid="ignore"):
-            for rows in np.unique(chunk_sizes):
-                firsts_all = first_of_chunk[chunk_sizes == rows]
-                # whole chunks per block, about BLOCK_ELEMENTS kernel elements: the work arrays stay in cache
-                per_block = max(1, BLOCK_ELEMENTS // (int(rows) * model.n_panels))
-                for lo in range(0, len(firsts_all), per_block):
-                    firsts = firsts_all[lo : lo + per_block]
-                    index = (firsts[:, None] + np.arange(rows)[None, :]).reshape(-1)
-                    out[index] = self._block(z[index], leg[firsts], int(rows))
+            for rows in np.unique(chunk_sizes):  # the chunks of one size in one call (one stacked product)
+                firsts = first_of_chunk[chunk_sizes == rows]
+                index = (firsts[:, None] + np.arange(rows)[None, :]).reshape(-1)
+                out[index] = self._block(z[index], leg[firsts], int(rows))
         return out
 
     def _block(self, points: np.ndarray, legs: np.ndarray, rows: int) -> np.ndarray:
